@@ -5,6 +5,8 @@ Semantics (the same as cosim's, see fmu/cosim/src/master.rs):
 - instantiate, setupExperiment(start, stop), parameter bindings (inline and .ssv) set, then
   enterInitializationMode; inputs and outputs are propagated once per component through the
   connections in Gauss-Seidel order; exitInitializationMode; outputs read; row at t0.
+- Communication points t_k = start + k h as fmpy computes them; each doStep goes from t_k to
+  t_(k+1) (its size t_(k+1) - t_k).
 - Jacobi: every component's inputs are set from the outputs at t, then all step to t+h.
 - Gauss-Seidel: components in topological order of the connection graph (SSD order among
   equals), each setting its inputs from the newest outputs, stepping, and reading its outputs.
@@ -180,17 +182,19 @@ def simulate(ssd_path, step, stop_time=None, algorithm="jacobi", record=()):
         rows = [row(start)]
         steps = int(round((stop - start) / step))
         for k in range(steps):
+            # fmpy's grid: t_k = start + k h, each step from t_k to t_(k+1).
             t = start + k * step
+            h = start + (k + 1) * step - t
             if algorithm == "jacobi":
                 for s in slaves:
                     set_inputs(s)
                 for s in slaves:
-                    s.fmu.doStep(currentCommunicationPoint=t, communicationStepSize=step)
+                    s.fmu.doStep(currentCommunicationPoint=t, communicationStepSize=h)
                     read_outputs(s)
             else:
                 for i in order:
                     set_inputs(slaves[i])
-                    slaves[i].fmu.doStep(currentCommunicationPoint=t, communicationStepSize=step)
+                    slaves[i].fmu.doStep(currentCommunicationPoint=t, communicationStepSize=h)
                     read_outputs(slaves[i])
             rows.append(row(start + (k + 1) * step))
     finally:

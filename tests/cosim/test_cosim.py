@@ -255,8 +255,10 @@ def test_malformed_or_inconsistent_systems_fail_with_one_clear_line(tmp_path, c_
                           "--param a.k=abc", "not a Real number")
     assert_one_line_error(run_cosim("run", ssd, "--step", "0.1", "--param", "a.y=1", "-o", out, check=False),
                           "causality output")
-    assert_one_line_error(run_cosim("run", ssd, "--step", "0.3", "-o", out, check=False),
-                          "not a whole number of steps")
+    # A stop time off the step grid: these FMUs handle a variable step, so the last one is shorter.
+    off_grid = tmp_path / "off_grid.csv"
+    run_cosim("run", ssd, "--step", "0.3", "-o", off_grid)
+    assert [float(line.split(",")[0]) for line in off_grid.read_text().splitlines()[-2:]] == [3 * 0.3, 1.0]
     assert_one_line_error(run_cosim("run", tmp_path / "nothing.ssp", "--step", "0.1", check=False),
                           "nothing.ssp", "not found")
     assert not out.exists()

@@ -151,6 +151,7 @@ fn main() {
                 step_size: h,
                 algorithm: Algorithm::Jacobi,
                 record: recorded.iter().map(|v| format!("m0.{}", v.name)).collect(),
+                input_file: None,
                 output: Some(dir.join("results.csv")),
                 keep_results: false,
                 threads: 1,

@@ -136,6 +136,7 @@ type GetFn<T> =
 type SetFn<T> =
     unsafe extern "C" fn(fmi2Component, *const fmi2ValueReference, usize, *const T) -> fmi2Status;
 type DoStepFn = unsafe extern "C" fn(fmi2Component, fmi2Real, fmi2Real, fmi2Boolean) -> fmi2Status;
+type StatusFn<T> = unsafe extern "C" fn(fmi2Component, fmi2StatusKind, *mut T) -> fmi2Status;
 
 /// The FMI 2.0 functions cosim calls, resolved once from the shared library.
 #[derive(Clone, Copy)]
@@ -155,6 +156,9 @@ struct Api {
     set_boolean: SetFn<fmi2Boolean>,
     set_string: SetFn<fmi2String>,
     do_step: DoStepFn,
+    /// Optional: asked only after an fmi2Discard, whether the FMU wants to end the run.
+    get_boolean_status: Option<StatusFn<fmi2Boolean>>,
+    get_real_status: Option<StatusFn<fmi2Real>>,
 }
 
 /// An unzipped FMU with its binary loaded; instances keep it alive through an `Arc`.
@@ -269,6 +273,16 @@ impl Fmu {
             set_boolean: symbol!("fmi2SetBoolean", SetFn<fmi2Boolean>),
             set_string: symbol!("fmi2SetString", SetFn<fmi2String>),
             do_step: symbol!("fmi2DoStep", DoStepFn),
+            // SAFETY: the FMI 2.0 signatures of these symbols.
+            get_boolean_status: unsafe {
+                library.get::<StatusFn<fmi2Boolean>>(b"fmi2GetBooleanStatus\0")
+            }
+            .ok()
+            .map(|s| *s),
+            // SAFETY: as above.
+            get_real_status: unsafe { library.get::<StatusFn<fmi2Real>>(b"fmi2GetRealStatus\0") }
+                .ok()
+                .map(|s| *s),
         };
         Ok(Fmu {
             path: path.to_path_buf(),
@@ -552,6 +566,30 @@ impl Instance {
         // SAFETY: live instance.
         let status = unsafe { (self.fmu.api.do_step)(self.component, time, step, fmi2True) };
         self.check("fmi2DoStep", status)
+    }
+
+    /// After an fmi2DoStep that returned fmi2Discard: the time the FMU reached, if it asks to
+    /// end the simulation there (fmi2GetBooleanStatus(fmi2Terminated) true; the time from
+    /// fmi2GetRealStatus(fmi2LastSuccessfulTime), or `fallback` where the FMU cannot tell).
+    pub fn terminated_at(&mut self, fallback: f64) -> Option<f64> {
+        let get_boolean_status = self.fmu.api.get_boolean_status?;
+        let mut terminated: fmi2Boolean = fmi2False;
+        // SAFETY: live instance, one output value.
+        let status = unsafe { get_boolean_status(self.component, fmi2Terminated, &mut terminated) };
+        if status != fmi2OK || terminated == fmi2False {
+            return None;
+        }
+        let mut time = fallback;
+        if let Some(get_real_status) = self.fmu.api.get_real_status {
+            let mut reached = 0.0;
+            // SAFETY: live instance, one output value.
+            let status =
+                unsafe { get_real_status(self.component, fmi2LastSuccessfulTime, &mut reached) };
+            if status == fmi2OK && reached.is_finite() {
+                time = reached;
+            }
+        }
+        Some(time)
     }
 
     transfer!(

@@ -11,9 +11,11 @@
 pub mod error;
 pub mod export;
 pub mod import;
+pub mod input_file;
 pub mod master;
 pub mod model_description;
 pub mod plot;
+pub mod source;
 pub mod ssp;
 pub mod system;
 pub mod units;

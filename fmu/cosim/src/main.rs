@@ -2,11 +2,14 @@
 use clap::{Parser, Subcommand};
 use cosim::error::Result;
 use cosim::import::Fmu;
+use cosim::input_file::InputFile;
 use cosim::master::{self, Algorithm, RunOptions};
+use cosim::system::Override;
 use cosim::{ssp, system};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
+use std::sync::Arc;
 
 #[derive(Parser)]
 #[command(
@@ -19,54 +22,73 @@ struct Cli {
     command: Command,
 }
 
+/// `cosim run`'s arguments.
+#[derive(clap::Args)]
+struct RunArgs {
+    /// The system: an .ssp archive, an .ssd file next to its FMUs, or a single .fmu.
+    system: PathBuf,
+    /// End of the simulation in seconds [default: the SSD's or FMUs' DefaultExperiment].
+    #[arg(long, value_name = "T")]
+    stop_time: Option<f64>,
+    /// Start of the simulation in seconds [default: the SSD's (or the single FMU's)
+    /// DefaultExperiment, else 0].
+    #[arg(long, value_name = "T")]
+    start_time: Option<f64>,
+    /// Communication step size in seconds [default: the smallest FMU DefaultExperiment
+    /// stepSize, else fmpy's rule: 10^(round(log10(stop - start)) - 3)].
+    #[arg(long, value_name = "H")]
+    step: Option<f64>,
+    /// How components are stepped within a communication step.
+    #[arg(long, value_enum, default_value = "jacobi")]
+    algorithm: Algorithm,
+    /// Results CSV: `time` then one column per recorded variable, as fmpy writes it.
+    #[arg(long, short, value_name = "FILE")]
+    output: Option<PathBuf>,
+    /// PNG plot of the recorded variables.
+    #[arg(long, value_name = "FILE")]
+    plot: Option<PathBuf>,
+    /// Variables to record, as Component.variable (a single FMU: its variable names)
+    /// [default: every output].
+    #[arg(long, value_name = "VAR", num_args = 1..)]
+    record: Vec<String>,
+    /// Set a variable before initialization: NAME=VALUE, NAME as --record names it; any type
+    /// (Real, Integer, Boolean true/false/1/0, String, Enumeration by value or item name).
+    /// Parameters, inputs and variables whose start is exact or approx. Repeatable.
+    #[arg(long, value_name = "NAME=VALUE")]
+    start_value: Vec<String>,
+    /// The same as --start-value, for a system's Component.variable.
+    #[arg(long, value_name = "Component.var=VALUE")]
+    param: Vec<String>,
+    /// Time-varying inputs: a CSV in fmpy's layout (`time` then one column per input, named as
+    /// --record names variables); continuous Real inputs interpolated linearly, discrete ones
+    /// held (see the README).
+    #[arg(long, value_name = "FILE.csv")]
+    input_file: Option<PathBuf>,
+    /// Threads for Jacobi: 0 decides from measured doStep costs, 1 is sequential.
+    #[arg(long, default_value_t = 0)]
+    threads: usize,
+    /// Pass loggingOn=true to the FMUs.
+    #[arg(long)]
+    fmu_logging: bool,
+    /// Print no summary and no progress bar.
+    #[arg(long, short)]
+    quiet: bool,
+}
+
 #[derive(Subcommand)]
 enum Command {
-    /// Simulate a system with a fixed communication step and write the results.
-    Run {
-        /// The system: an .ssp archive or an .ssd file next to its FMUs.
-        system: PathBuf,
-        /// End of the simulation in seconds [default: the SSD's or FMUs' DefaultExperiment].
-        #[arg(long, value_name = "T")]
-        stop_time: Option<f64>,
-        /// Start of the simulation in seconds [default: the SSD's DefaultExperiment, else 0].
-        #[arg(long, value_name = "T")]
-        start_time: Option<f64>,
-        /// Communication step size in seconds [default: the smallest FMU DefaultExperiment stepSize].
-        #[arg(long, value_name = "H")]
-        step: Option<f64>,
-        /// How components are stepped within a communication step.
-        #[arg(long, value_enum, default_value = "jacobi")]
-        algorithm: Algorithm,
-        /// Results CSV: `time` then one column per recorded variable, as fmpy writes it.
-        #[arg(long, short, value_name = "FILE")]
-        output: Option<PathBuf>,
-        /// PNG plot of the recorded variables.
-        #[arg(long, value_name = "FILE")]
-        plot: Option<PathBuf>,
-        /// Variables to record as Component.variable [default: every output].
-        #[arg(long, value_name = "VAR", num_args = 1..)]
-        record: Vec<String>,
-        /// Set a parameter or input start value before initialization: Component.var=VALUE.
-        #[arg(long, value_name = "Component.var=VALUE")]
-        param: Vec<String>,
-        /// Threads for Jacobi: 0 decides from measured doStep costs, 1 is sequential.
-        #[arg(long, default_value_t = 0)]
-        threads: usize,
-        /// Pass loggingOn=true to the FMUs.
-        #[arg(long)]
-        fmu_logging: bool,
-        /// Print no summary and no progress bar.
-        #[arg(long, short)]
-        quiet: bool,
-    },
+    /// Simulate a system (or a single FMU) with a fixed communication step and write the
+    /// results.
+    Run(Box<RunArgs>),
     /// Show an FMU's variables, or a system's components, connections and parameters.
     Inspect {
         /// An .fmu, .ssp or .ssd file.
         file: PathBuf,
     },
-    /// Check a system's connections (types, causality, units) and parameters without running it.
+    /// Check a system's connections (types, causality, units) and parameters, or a single
+    /// FMU's description and binary, without running it.
     Check {
-        /// The system: an .ssp archive or an .ssd file.
+        /// The system: an .ssp archive, an .ssd file or a single .fmu.
         system: PathBuf,
     },
     /// Write an FMU of this project's for a model of your own.
@@ -96,96 +118,114 @@ enum ExportCommand {
     },
 }
 
-fn parse_overrides(params: &[String]) -> Result<Vec<(String, String)>> {
-    params
-        .iter()
-        .map(|p| match p.split_once('=') {
-            Some((name, value)) if !name.is_empty() => Ok((name.to_string(), value.to_string())),
-            _ => Err(cosim::err!(
-                "--param {p}: expected Component.variable=VALUE"
-            )),
+fn parse_overrides(args: &RunArgs) -> Result<Vec<Override>> {
+    let flagged = (args.param.iter().map(|p| ("--param", p)))
+        .chain(args.start_value.iter().map(|p| ("--start-value", p)));
+    flagged
+        .map(|(flag, p)| match p.split_once('=') {
+            Some((name, value)) if !name.is_empty() => Ok(Override {
+                flag: flag.to_string(),
+                name: name.to_string(),
+                value: value.to_string(),
+            }),
+            _ => Err(cosim::err!("{flag} {p}: expected NAME=VALUE")),
         })
         .collect()
 }
 
-#[allow(clippy::too_many_arguments)]
-fn run(
-    path: &Path,
-    stop_time: Option<f64>,
-    start_time: Option<f64>,
-    step: Option<f64>,
-    algorithm: Algorithm,
-    output: Option<PathBuf>,
-    plot: Option<PathBuf>,
-    record: Vec<String>,
-    params: Vec<String>,
-    threads: usize,
-    fmu_logging: bool,
-    quiet: bool,
-) -> Result<()> {
+/// fmpy's default output interval for a run of `duration` seconds (`fmpy.util.auto_interval`).
+fn auto_interval(duration: f64) -> f64 {
+    10f64.powf(duration.log10().round() - 3.0)
+}
+
+fn run(args: RunArgs) -> Result<()> {
+    let path = args.system.as_path();
     let structure = ssp::load(path)?;
-    let overrides = parse_overrides(&params)?;
+    let overrides = parse_overrides(&args)?;
     let system = system::resolve(&structure, &overrides)?;
     for w in &system.warnings {
         eprintln!("cosim: warning: {w}");
     }
-    if algorithm == Algorithm::GaussSeidel {
+    if args.algorithm == Algorithm::GaussSeidel {
         for w in &system.gauss_seidel_cycles {
             eprintln!("cosim: note: {w}");
         }
     }
     let models = || system.components.iter().map(|c| c.model());
-    let start_time = start_time.or(system.start_time).unwrap_or(0.0);
-    let stop_time = match stop_time.or(system.stop_time) {
+    let single_fmu_start = system
+        .single_fmu
+        .then(|| models().find_map(|m| m.default_start_time))
+        .flatten();
+    let start_time = args
+        .start_time
+        .or(system.start_time)
+        .or(single_fmu_start)
+        .unwrap_or(0.0);
+    let stop_time = match args.stop_time.or(system.stop_time) {
         Some(t) => t,
         None => match models()
             .filter_map(|m| m.default_stop_time)
             .reduce(f64::min)
         {
             Some(t) => t,
+            None if system.single_fmu => cosim::bail!(
+                "{}: no stop time: pass --stop-time (the FMU has no DefaultExperiment stopTime)",
+                path.display()
+            ),
             None => cosim::bail!(
                 "{}: no stop time: pass --stop-time or add <ssd:DefaultExperiment stopTime=...>",
                 path.display()
             ),
         },
     };
-    let step_size = match step {
+    let step_size = match args.step {
         Some(h) => h,
         None => match models()
             .filter_map(|m| m.default_step_size)
             .reduce(f64::min)
         {
             Some(h) => h,
-            None => cosim::bail!(
-                "{}: no step size: pass --step (no FMU has a DefaultExperiment stepSize)",
-                path.display()
-            ),
+            None => {
+                let h = auto_interval(stop_time - start_time);
+                if !args.quiet {
+                    eprintln!(
+                        "cosim: note: no --step and no FMU DefaultExperiment stepSize: stepping {h} s (fmpy's default for {} s)",
+                        stop_time - start_time
+                    );
+                }
+                h
+            }
         },
+    };
+    let input_file = match &args.input_file {
+        Some(p) => Some(Arc::new(InputFile::read(p)?)),
+        None => None,
     };
     let options = RunOptions {
         start_time,
         stop_time,
         step_size,
-        algorithm,
-        record,
-        output: output.clone(),
-        keep_results: plot.is_some(),
-        threads,
-        fmu_logging,
-        progress: !quiet,
+        algorithm: args.algorithm,
+        record: args.record,
+        input_file,
+        output: args.output.clone(),
+        keep_results: args.plot.is_some(),
+        threads: args.threads,
+        fmu_logging: args.fmu_logging,
+        progress: !args.quiet,
     };
     let summary = master::run(&system, &options)?;
-    if let Some(plot_path) = &plot {
+    if let Some(plot_path) = &args.plot {
         let title = format!(
             "{} ({})",
             path.file_name().unwrap_or_default().to_string_lossy(),
-            algorithm.name()
+            args.algorithm.name()
         );
         cosim::plot::plot(plot_path, &title, &summary.columns, &summary.results)?;
     }
-    if !quiet {
-        summary.print(output.as_deref());
-        if let Some(p) = &plot {
+    if !args.quiet {
+        summary.print(args.output.as_deref());
+        if let Some(p) = &args.plot {
             let _ = writeln!(std::io::stdout(), "plot: {}", p.display());
         }
     }
@@ -319,44 +359,12 @@ fn main() -> ExitCode {
     }
     let cli = Cli::parse();
     let result = match cli.command {
-        Command::Run {
-            system,
-            stop_time,
-            start_time,
-            step,
-            algorithm,
-            output,
-            plot,
-            record,
-            param,
-            threads,
-            fmu_logging,
-            quiet,
-        } => run(
-            &system,
-            stop_time,
-            start_time,
-            step,
-            algorithm,
-            output,
-            plot,
-            record,
-            param,
-            threads,
-            fmu_logging,
-            quiet,
-        ),
-        Command::Inspect { file } => {
-            let is_fmu = file
-                .extension()
-                .map(|e| e.eq_ignore_ascii_case("fmu"))
-                .unwrap_or(false);
-            if is_fmu {
-                inspect_fmu(&file)
-            } else {
-                inspect_system(&file)
-            }
-        }
+        Command::Run(args) => run(*args),
+        Command::Inspect { file } => match cosim::source::detect(&file) {
+            Ok(cosim::source::Kind::Fmu) => inspect_fmu(&file),
+            Ok(_) => inspect_system(&file),
+            Err(e) => Err(e),
+        },
         Command::Check { system } => check(&system),
         Command::Export {
             what:

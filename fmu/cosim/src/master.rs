@@ -7,6 +7,7 @@
 //! fmi2SetX. All tables are built before the first step, so the step loop does not allocate.
 use crate::error::{Error, Result};
 use crate::import::{CallError, Instance};
+use crate::input_file::{ComponentInputs, InputFile};
 use crate::model_description::{Causality, VarType};
 use crate::ssp::Literal;
 use crate::system::System;
@@ -14,7 +15,7 @@ use std::io::Write;
 use std::ops::Range;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::{Condvar, Mutex};
+use std::sync::{Arc, Condvar, Mutex};
 use std::time::{Duration, Instant};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -39,8 +40,10 @@ pub struct RunOptions {
     pub stop_time: f64,
     pub step_size: f64,
     pub algorithm: Algorithm,
-    /// `Component.variable` names; empty records every output.
+    /// `Component.variable` names (a single FMU's own names); empty records every output.
     pub record: Vec<String>,
+    /// Time-varying inputs (see [`crate::input_file`]).
+    pub input_file: Option<Arc<InputFile>>,
     pub output: Option<PathBuf>,
     /// Keep recorded values in memory (for plotting).
     pub keep_results: bool,
@@ -68,7 +71,20 @@ pub struct Summary {
     pub columns: Vec<String>,
     /// Column-major recorded values (only with `keep_results`), time first.
     pub results: Vec<Vec<f64>>,
+    /// The last recorded row: time, then each column (NaN for a String column).
     pub last_row: Vec<f64>,
+    /// Each column's last value as the CSV writes it (Strings as their text).
+    pub last_text: Vec<String>,
+    /// A component that ended the simulation early (fmi2Discard with fmi2Terminated), and when.
+    pub terminated: Option<(String, f64)>,
+}
+
+/// The component that asked to end the simulation, and the time it reached.
+fn termination(runtimes: &[Runtime]) -> Option<(usize, f64)> {
+    runtimes
+        .iter()
+        .enumerate()
+        .find_map(|(i, r)| r.terminated_at.map(|t| (i, t)))
 }
 
 /// A recorded column: where its value comes from in the store.
@@ -79,6 +95,8 @@ enum Column {
     Derived(usize, f64, f64),
     Integer(usize),
     Boolean(usize),
+    /// A slot of the string store.
+    Str(usize),
 }
 
 struct Runtime {
@@ -99,8 +117,16 @@ struct Runtime {
     bool_set_vrs: Vec<u32>,
     bool_set_from: Vec<usize>,
     bool_set_buf: Vec<i32>,
+    /// Recorded String outputs and their slots in the string store (never connected).
+    string_get_vrs: Vec<u32>,
+    string_range: Range<usize>,
+    /// Inputs that follow the input file.
+    file_inputs: Option<ComponentInputs>,
     /// Ticks of [`StepClock`] spent in fmi2DoStep.
     step_ticks: u64,
+    /// Set when the FMU answered a doStep with fmi2Discard and asked to end the simulation
+    /// (fmi2Terminated): the time it reached.
+    terminated_at: Option<f64>,
 }
 
 /// The clock for per-component doStep times: read twice per component and step, so it must be
@@ -152,8 +178,19 @@ impl StepClock {
 }
 
 impl Runtime {
+    /// Sets the connected inputs from the store and the inputs of the input file at `time`
+    /// (`after_event`: their values after an event at `time`; see [`crate::input_file`]).
     #[inline]
-    fn set_inputs(&mut self, reals: &[f64], ints: &[i32]) -> std::result::Result<(), CallError> {
+    fn set_inputs(
+        &mut self,
+        reals: &[f64],
+        ints: &[i32],
+        time: f64,
+        after_event: bool,
+    ) -> std::result::Result<(), CallError> {
+        if self.file_inputs.is_some() {
+            self.set_file_inputs(time, after_event)?;
+        }
         for (dst, &(slot, scale, offset)) in self.real_set_buf.iter_mut().zip(&self.real_set_from) {
             *dst = scale * reals[slot] + offset;
         }
@@ -171,19 +208,49 @@ impl Runtime {
             .set_boolean(&self.bool_set_vrs, &self.bool_set_buf)
     }
 
+    #[cold]
+    fn set_file_inputs(
+        &mut self,
+        time: f64,
+        after_event: bool,
+    ) -> std::result::Result<(), CallError> {
+        let Some(inputs) = &mut self.file_inputs else {
+            return Ok(());
+        };
+        let row = inputs.evaluate(time, after_event);
+        self.instance.set_real(&inputs.real_vrs, &inputs.real_buf)?;
+        self.instance
+            .set_integer(&inputs.int_vrs, &inputs.int_buf)?;
+        self.instance
+            .set_boolean(&inputs.bool_vrs, &inputs.bool_buf)?;
+        for (vr, values) in &inputs.strings {
+            self.instance.set_string(*vr, &values[row])?;
+        }
+        Ok(())
+    }
+
     /// Reads the outputs into the component's own ranges of the store.
     #[inline]
     fn get_outputs(
         &mut self,
         reals: &mut [f64],
         ints: &mut [i32],
+        strings: &mut [String],
     ) -> std::result::Result<(), CallError> {
         self.instance
             .get_real(&self.real_get_vrs, &mut reals[self.real_range.clone()])?;
         self.instance
             .get_integer(&self.int_get_vrs, &mut ints[self.int_range.clone()])?;
         self.instance
-            .get_boolean(&self.bool_get_vrs, &mut ints[self.bool_range.clone()])
+            .get_boolean(&self.bool_get_vrs, &mut ints[self.bool_range.clone()])?;
+        for (&vr, slot) in self
+            .string_get_vrs
+            .iter()
+            .zip(&mut strings[self.string_range.clone()])
+        {
+            *slot = self.instance.get_string(vr)?;
+        }
+        Ok(())
     }
 
     /// Reads this component's outputs into exactly its own ranges of the store.
@@ -210,7 +277,23 @@ impl Runtime {
         self.step_ticks = self
             .step_ticks
             .wrapping_add(clock.ticks().wrapping_sub(begin));
-        result
+        match result {
+            Err(e) if e.status == fmu::ffi::fmi2Discard => self.discarded(e, time + step),
+            other => other,
+        }
+    }
+
+    /// An fmi2Discard from fmi2DoStep ends the run without an error when the FMU asks to
+    /// terminate (as fmpy does); otherwise it is the step's failure.
+    #[cold]
+    fn discarded(&mut self, error: CallError, step_end: f64) -> std::result::Result<(), CallError> {
+        match self.instance.terminated_at(step_end) {
+            Some(time) => {
+                self.terminated_at = Some(time);
+                Ok(())
+            }
+            None => Err(error),
+        }
     }
 }
 
@@ -238,10 +321,26 @@ impl Recorder {
             Column::Real(s) => reals[s],
             Column::Derived(s, scale, offset) => scale * reals[s] + offset,
             Column::Integer(s) | Column::Boolean(s) => ints[s] as f64,
+            Column::Str(_) => f64::NAN,
         }
     }
 
-    fn record(&mut self, time: f64, reals: &[f64], ints: &[i32]) -> Result<()> {
+    /// Each column's value as the CSV writes it.
+    fn texts(&self, reals: &[f64], ints: &[i32], strings: &[String]) -> Vec<String> {
+        self.columns
+            .iter()
+            .map(|&c| match c {
+                Column::Str(s) => strings[s].clone(),
+                Column::Boolean(s) => if ints[s] != 0 { "1" } else { "0" }.to_string(),
+                Column::Integer(s) => ints[s].to_string(),
+                _ => ryu::Buffer::new()
+                    .format(self.value(c, reals, ints))
+                    .to_string(),
+            })
+            .collect()
+    }
+
+    fn record(&mut self, time: f64, reals: &[f64], ints: &[i32], strings: &[String]) -> Result<()> {
         use std::fmt::Write as _;
         self.last_row[0] = time;
         for i in 0..self.columns.len() {
@@ -274,6 +373,7 @@ impl Recorder {
                         let _ = write!(self.field, "{}", ints[s]);
                         writer.write_field(&self.field)
                     }
+                    Column::Str(s) => writer.write_field(&strings[s]),
                     _ => writer.write_field(number.format(self.last_row[i + 1])),
                 }
                 .map_err(io)?;
@@ -299,22 +399,70 @@ impl Recorder {
     }
 }
 
-/// Number of steps from start to stop; refuses a stop time that is not on the step grid.
-pub fn step_count(start: f64, stop: f64, step: f64) -> Result<u64> {
-    if step.is_nan() || step <= 0.0 || !step.is_finite() {
-        bail!("step size {step} must be a positive number");
+/// The communication points: t_k = t0 + k h, as fmpy computes them, each doStep from t_k to
+/// t_(k+1) (so the step passed is t_(k+1) - t_k, which can differ from h in its last bits).
+/// A stop time off the grid ends with a shorter last step when every FMU can handle a variable
+/// communication step size.
+#[derive(Debug, Clone, Copy)]
+pub struct Grid {
+    t0: f64,
+    h: f64,
+    stop: f64,
+    pub steps: u64,
+    /// Whether the last step ends at `stop` rather than on the grid.
+    shortened_last: bool,
+}
+
+impl Grid {
+    /// `fixed_step_fmu` names an FMU that cannot handle a variable step, if any.
+    pub fn new(start: f64, stop: f64, step: f64, fixed_step_fmu: Option<&str>) -> Result<Grid> {
+        if step.is_nan() || step <= 0.0 || !step.is_finite() {
+            bail!("step size {step} must be a positive number");
+        }
+        if !start.is_finite() || stop.is_nan() || stop <= start || !stop.is_finite() {
+            bail!("stop time {stop} must be a finite time after start time {start}");
+        }
+        let ratio = (stop - start) / step;
+        let n = ratio.round();
+        if (ratio - n).abs() <= 1e-6 * n.max(1.0) {
+            return Ok(Grid {
+                t0: start,
+                h: step,
+                stop,
+                steps: n as u64,
+                shortened_last: false,
+            });
+        }
+        if let Some(fmu) = fixed_step_fmu {
+            bail!(
+                "stop time {stop} is not a whole number of steps of {step} from start time {start} ({ratio} steps), and {fmu} cannot shorten its last step (canHandleVariableCommunicationStepSize is false)"
+            );
+        }
+        Ok(Grid {
+            t0: start,
+            h: step,
+            stop,
+            steps: ratio.ceil() as u64,
+            shortened_last: true,
+        })
     }
-    if stop.is_nan() || stop <= start {
-        bail!("stop time {stop} must be after start time {start}");
+
+    /// The communication point k (0 ..= steps).
+    #[inline]
+    pub fn time(&self, k: u64) -> f64 {
+        if self.shortened_last && k == self.steps {
+            self.stop
+        } else {
+            self.t0 + k as f64 * self.h
+        }
     }
-    let ratio = (stop - start) / step;
-    let n = ratio.round();
-    if (ratio - n).abs() > 1e-6 * n.max(1.0) {
-        bail!(
-            "stop time {stop} is not a whole number of steps of {step} from start time {start} ({ratio} steps)"
-        );
+
+    /// Step k: its start time and its size.
+    #[inline]
+    pub fn step(&self, k: u64) -> (f64, f64) {
+        let t = self.time(k);
+        (t, self.time(k + 1) - t)
     }
-    Ok(n as u64)
 }
 
 fn describe_failure(system: &System, runtimes: &[Runtime], f: &Failure) -> String {
@@ -329,8 +477,9 @@ fn describe_failure(system: &System, runtimes: &[Runtime], f: &Failure) -> Strin
 }
 
 /// Builds the store layout and the per-component tables, and instantiates every component.
-/// What `build` sets up: runtimes, store sizes (reals, ints), recorded columns and names.
-type Built = (Vec<Runtime>, usize, usize, Vec<Column>, Vec<String>);
+/// What `build` sets up: runtimes, store sizes (reals, ints, strings), recorded columns and
+/// names.
+type Built = (Vec<Runtime>, [usize; 3], Vec<Column>, Vec<String>);
 
 fn build(system: &System, options: &RunOptions) -> Result<Built> {
     let n = system.components.len();
@@ -338,6 +487,7 @@ fn build(system: &System, options: &RunOptions) -> Result<Built> {
     let mut real_reads: Vec<Vec<u32>> = vec![Vec::new(); n];
     let mut int_reads: Vec<Vec<u32>> = vec![Vec::new(); n];
     let mut bool_reads: Vec<Vec<u32>> = vec![Vec::new(); n];
+    let mut string_reads: Vec<Vec<u32>> = vec![Vec::new(); n];
     let add = |list: &mut Vec<u32>, vr: u32| {
         if !list.contains(&vr) {
             list.push(vr);
@@ -356,7 +506,7 @@ fn build(system: &System, options: &RunOptions) -> Result<Built> {
     if options.record.is_empty() {
         for (i, c) in system.components.iter().enumerate() {
             for v in &c.model().variables {
-                if v.causality == Causality::Output && v.var_type != VarType::String {
+                if v.causality == Causality::Output {
                     recorded.push((i, v.clone()));
                 }
             }
@@ -366,9 +516,6 @@ fn build(system: &System, options: &RunOptions) -> Result<Built> {
             let (i, v) = system
                 .find_variable(path)
                 .map_err(|e| crate::err!("--record {}", e.0))?;
-            if v.var_type == VarType::String {
-                bail!("--record {path}: String variables cannot be recorded");
-            }
             recorded.push((i, v));
         }
     }
@@ -387,16 +534,20 @@ fn build(system: &System, options: &RunOptions) -> Result<Built> {
             VarType::Real => add(&mut real_reads[*i], v.value_reference),
             VarType::Integer => add(&mut int_reads[*i], v.value_reference),
             VarType::Boolean => add(&mut bool_reads[*i], v.value_reference),
-            VarType::String => {}
+            VarType::String => add(&mut string_reads[*i], v.value_reference),
         }
     }
     // Store layout: contiguous ranges per component.
     let mut real_base = vec![0; n + 1];
     let mut int_base = vec![0; n + 1];
     let mut bool_base = vec![0; n + 1];
+    let mut string_base = vec![0; n + 1];
     let mut cursor_real = 0;
     let mut cursor_int = 0;
+    let mut cursor_string = 0;
     for i in 0..n {
+        string_base[i] = cursor_string;
+        cursor_string += string_reads[i].len();
         real_base[i] = cursor_real;
         cursor_real += real_reads[i].len();
         int_base[i] = cursor_int;
@@ -408,7 +559,8 @@ fn build(system: &System, options: &RunOptions) -> Result<Built> {
         let (list, base) = match t {
             VarType::Real => (&real_reads[i], real_base[i]),
             VarType::Integer => (&int_reads[i], int_base[i]),
-            _ => (&bool_reads[i], bool_base[i]),
+            VarType::Boolean => (&bool_reads[i], bool_base[i]),
+            VarType::String => (&string_reads[i], string_base[i]),
         };
         base + list
             .iter()
@@ -418,14 +570,15 @@ fn build(system: &System, options: &RunOptions) -> Result<Built> {
     let mut columns = Vec::new();
     let mut names = Vec::new();
     for (i, v) in &recorded {
-        names.push(format!("{}.{}", system.components[*i].name, v.name));
+        names.push(system.variable_name(*i, &v.name));
         let column = match (v.causality, link_into(*i, v.value_reference, v.var_type)) {
             (Causality::Input, Some(l)) => {
                 let s = slot_of(l.from_component, l.from.value_reference, l.from.var_type);
                 match v.var_type {
                     VarType::Real => Column::Derived(s, l.transform.scale, l.transform.offset),
                     VarType::Integer => Column::Integer(s),
-                    _ => Column::Boolean(s),
+                    VarType::Boolean => Column::Boolean(s),
+                    VarType::String => unreachable!("String links are refused in resolve"),
                 }
             }
             _ => {
@@ -433,13 +586,15 @@ fn build(system: &System, options: &RunOptions) -> Result<Built> {
                 match v.var_type {
                     VarType::Real => Column::Real(s),
                     VarType::Integer => Column::Integer(s),
-                    _ => Column::Boolean(s),
+                    VarType::Boolean => Column::Boolean(s),
+                    VarType::String => Column::Str(s),
                 }
             }
         };
         columns.push(column);
     }
 
+    let mut file_inputs = bind_input_file(system, options)?;
     let mut runtimes = Vec::with_capacity(n);
     for (i, c) in system.components.iter().enumerate() {
         let instance = Instance::new(c.fmu.clone(), &c.name, options.fmu_logging)?;
@@ -467,7 +622,11 @@ fn build(system: &System, options: &RunOptions) -> Result<Built> {
             bool_set_vrs: Vec::new(),
             bool_set_from: Vec::new(),
             bool_set_buf: Vec::new(),
+            string_range: string_base[i]..string_base[i] + string_reads[i].len(),
+            string_get_vrs: string_reads[i].clone(),
+            file_inputs: file_inputs[i].take(),
             step_ticks: 0,
+            terminated_at: None,
         };
         for l in system.links.iter().filter(|l| l.to_component == i) {
             let s = slot_of(l.from_component, l.from.value_reference, l.from.var_type);
@@ -492,7 +651,42 @@ fn build(system: &System, options: &RunOptions) -> Result<Built> {
         rt.bool_set_buf = vec![0; rt.bool_set_vrs.len()];
         runtimes.push(rt);
     }
-    Ok((runtimes, cursor_real, cursor_int, columns, names))
+    Ok((
+        runtimes,
+        [cursor_real, cursor_int, cursor_string],
+        columns,
+        names,
+    ))
+}
+
+/// Binds each column of the input file to the input it names, per component.
+fn bind_input_file(system: &System, options: &RunOptions) -> Result<Vec<Option<ComponentInputs>>> {
+    let mut bound: Vec<Option<ComponentInputs>> =
+        (0..system.components.len()).map(|_| None).collect();
+    let Some(file) = &options.input_file else {
+        return Ok(bound);
+    };
+    for (column, (name, _)) in file.columns.iter().enumerate() {
+        let (i, v) = system
+            .find_variable(name)
+            .map_err(|e| crate::err!("--input-file {}: column {}", file.shown, e.0))?;
+        if let Some(l) = system.links.iter().find(|l| {
+            l.to_component == i
+                && l.to.value_reference == v.value_reference
+                && l.to.var_type == v.var_type
+        }) {
+            bail!(
+                "--input-file {}: column '{name}' names an input that connection {} already sets",
+                file.shown,
+                l.description
+            );
+        }
+        let signal = file.signal(column, i, &v)?;
+        bound[i]
+            .get_or_insert_with(|| ComponentInputs::new(file.clone()))
+            .add(signal);
+    }
+    Ok(bound)
 }
 
 fn set_parameter(
@@ -576,11 +770,23 @@ const PROBE_STEPS: u64 = 20;
 
 pub fn run(system: &System, options: &RunOptions) -> Result<Summary> {
     let wall_begin = Instant::now();
-    let steps = step_count(options.start_time, options.stop_time, options.step_size)?;
+    let fixed_step_fmu = system
+        .components
+        .iter()
+        .find(|c| !c.model().can_handle_variable_step)
+        .map(|c| format!("component '{}'", c.name));
+    let grid = Grid::new(
+        options.start_time,
+        options.stop_time,
+        options.step_size,
+        fixed_step_fmu.as_deref(),
+    )?;
+    let steps = grid.steps;
     let (t0, h) = (options.start_time, options.step_size);
-    let (mut runtimes, n_reals, n_ints, columns, names) = build(system, options)?;
+    let (mut runtimes, [n_reals, n_ints, n_strings], columns, names) = build(system, options)?;
     let mut reals = vec![0.0f64; n_reals];
     let mut ints = vec![0i32; n_ints];
+    let mut strings = vec![String::new(); n_strings];
 
     let writer = match &options.output {
         None => None,
@@ -669,7 +875,7 @@ pub fn run(system: &System, options: &RunOptions) -> Result<Summary> {
             i,
             t0,
             "initialization",
-            runtimes[i].get_outputs(&mut reals, &mut ints)
+            runtimes[i].get_outputs(&mut reals, &mut ints, &mut strings)
         );
     }
     for _ in 0..runtimes.len() {
@@ -678,13 +884,13 @@ pub fn run(system: &System, options: &RunOptions) -> Result<Summary> {
                 i,
                 t0,
                 "initialization",
-                runtimes[i].set_inputs(&reals, &ints)
+                runtimes[i].set_inputs(&reals, &ints, t0, false)
             );
             try_call!(
                 i,
                 t0,
                 "initialization",
-                runtimes[i].get_outputs(&mut reals, &mut ints)
+                runtimes[i].get_outputs(&mut reals, &mut ints, &mut strings)
             );
         }
     }
@@ -702,17 +908,17 @@ pub fn run(system: &System, options: &RunOptions) -> Result<Summary> {
                 i,
                 t0,
                 "initialization",
-                runtimes[i].set_inputs(&reals, &ints)
+                runtimes[i].set_inputs(&reals, &ints, t0, false)
             );
         }
         try_call!(
             i,
             t0,
             "initialization",
-            runtimes[i].get_outputs(&mut reals, &mut ints)
+            runtimes[i].get_outputs(&mut reals, &mut ints, &mut strings)
         );
     }
-    recorder.record(t0, &reals, &ints)?;
+    recorder.record(t0, &reals, &ints, &strings)?;
 
     let progress = indicatif::ProgressBar::with_draw_target(
         Some(steps),
@@ -727,14 +933,22 @@ pub fn run(system: &System, options: &RunOptions) -> Result<Summary> {
         .map(|n| n.get())
         .unwrap_or(1);
     let mut threads_used = 1;
+    // String outputs are read only by the sequential loops.
     let wants_parallel = options.algorithm == Algorithm::Jacobi
         && runtimes.len() > 1
+        && strings.is_empty()
         && (options.threads > 1 || (options.threads == 0 && available > 1));
 
+    // A component that asks to end the run gives the last row at the time it reached.
     macro_rules! after_step {
         ($k:expr) => {
-            recorder.record(t0 + ($k + 1) as f64 * h, &reals, &ints)?;
+            let end = termination(&runtimes);
+            let time = end.map_or_else(|| grid.time($k + 1), |(_, t)| t);
+            recorder.record(time, &reals, &ints, &strings)?;
             completed = $k + 1;
+            if end.is_some() {
+                break;
+            }
             if completed & 1023 == 0 && options.progress {
                 if !progress_shown && loop_begin.elapsed() > Duration::from_secs(1) {
                     progress.set_draw_target(indicatif::ProgressDrawTarget::stderr());
@@ -753,7 +967,7 @@ pub fn run(system: &System, options: &RunOptions) -> Result<Summary> {
         steps
     };
     for k in 0..sequential_until {
-        let t = t0 + k as f64 * h;
+        let (t, dt) = grid.step(k);
         match options.algorithm {
             Algorithm::Jacobi => {
                 for i in 0..runtimes.len() {
@@ -761,16 +975,16 @@ pub fn run(system: &System, options: &RunOptions) -> Result<Summary> {
                         i,
                         t,
                         "setting inputs",
-                        runtimes[i].set_inputs(&reals, &ints)
+                        runtimes[i].set_inputs(&reals, &ints, t, true)
                     );
                 }
                 for i in 0..runtimes.len() {
-                    try_call!(i, t, "fmi2DoStep", runtimes[i].timed_step(clock, t, h));
+                    try_call!(i, t, "fmi2DoStep", runtimes[i].timed_step(clock, t, dt));
                     try_call!(
                         i,
-                        t + h,
+                        t + dt,
                         "reading outputs",
-                        runtimes[i].get_outputs(&mut reals, &mut ints)
+                        runtimes[i].get_outputs(&mut reals, &mut ints, &mut strings)
                     );
                 }
             }
@@ -780,14 +994,14 @@ pub fn run(system: &System, options: &RunOptions) -> Result<Summary> {
                         i,
                         t,
                         "setting inputs",
-                        runtimes[i].set_inputs(&reals, &ints)
+                        runtimes[i].set_inputs(&reals, &ints, t, true)
                     );
-                    try_call!(i, t, "fmi2DoStep", runtimes[i].timed_step(clock, t, h));
+                    try_call!(i, t, "fmi2DoStep", runtimes[i].timed_step(clock, t, dt));
                     try_call!(
                         i,
-                        t + h,
+                        t + dt,
                         "reading outputs",
-                        runtimes[i].get_outputs(&mut reals, &mut ints)
+                        runtimes[i].get_outputs(&mut reals, &mut ints, &mut strings)
                     );
                 }
             }
@@ -795,7 +1009,7 @@ pub fn run(system: &System, options: &RunOptions) -> Result<Summary> {
         after_step!(k);
     }
 
-    if completed < steps {
+    if completed < steps && termination(&runtimes).is_none() {
         // Parallel Jacobi for the remaining steps, if it pays (or was asked for).
         let threads = if options.threads > 1 {
             options.threads.min(runtimes.len())
@@ -851,12 +1065,12 @@ pub fn run(system: &System, options: &RunOptions) -> Result<Summary> {
             let work = |group: &mut Vec<&mut Runtime>, idx: &[usize], k: u64| -> bool {
                 // A panic below must not leave the other threads waiting at a barrier forever.
                 let _poison = PoisonOnPanic(&barrier);
-                let t = t0 + k as f64 * h;
+                let (t, dt) = grid.step(k);
                 // SAFETY: phase 1, every thread only reads the store.
                 let (r, n) = unsafe { store.read() };
                 let mut failed: Option<Failure> = None;
                 for (rt, &i) in group.iter_mut().zip(idx) {
-                    if let Err(error) = rt.set_inputs(r, n) {
+                    if let Err(error) = rt.set_inputs(r, n, t, true) {
                         failed = Some(Failure {
                             component: i,
                             time: t,
@@ -871,7 +1085,7 @@ pub fn run(system: &System, options: &RunOptions) -> Result<Summary> {
                 }
                 if failed.is_none() && !stop.load(Ordering::Acquire) {
                     for (rt, &i) in group.iter_mut().zip(idx) {
-                        if let Err(error) = rt.timed_step(clock, t, h) {
+                        if let Err(error) = rt.timed_step(clock, t, dt) {
                             failed = Some(Failure {
                                 component: i,
                                 time: t,
@@ -885,11 +1099,14 @@ pub fn run(system: &System, options: &RunOptions) -> Result<Summary> {
                         if let Err(error) = unsafe { store.write_outputs(rt) } {
                             failed = Some(Failure {
                                 component: i,
-                                time: t + h,
+                                time: t + dt,
                                 phase: "reading outputs",
                                 error,
                             });
                             break;
+                        }
+                        if rt.terminated_at.is_some() {
+                            stop.store(true, Ordering::Release);
                         }
                     }
                 }
@@ -922,7 +1139,7 @@ pub fn run(system: &System, options: &RunOptions) -> Result<Summary> {
                         // SAFETY: between the second barrier and the next step's first barrier
                         // other threads only read the store.
                         let (r, n) = unsafe { store.read() };
-                        let result = recorder.record(t0 + (k + 1) as f64 * h, r, n);
+                        let result = recorder.record(grid.time(k + 1), r, n, &strings);
                         completed = k + 1;
                         if let Err(e) = result {
                             record_error = Some(e);
@@ -953,7 +1170,7 @@ pub fn run(system: &System, options: &RunOptions) -> Result<Summary> {
                 return Err(Error(format!(
                     "internal error in cosim's parallel stepping after t = {} s ({what}); the \
                      {completed} completed steps are in the results",
-                    t0 + completed as f64 * h
+                    grid.time(completed)
                 )));
             }
             if let Some(e) = record_error {
@@ -964,24 +1181,29 @@ pub fn run(system: &System, options: &RunOptions) -> Result<Summary> {
                 recorder.finish()?;
                 return Err(fail(&runtimes, f));
             }
+            if let Some((_, time)) = termination(&runtimes) {
+                // The step that ended was read into the store but not yet recorded.
+                recorder.record(time, &reals, &ints, &strings)?;
+                completed += 1;
+            }
         } else {
             for k in first..steps {
-                let t = t0 + k as f64 * h;
+                let (t, dt) = grid.step(k);
                 for i in 0..runtimes.len() {
                     try_call!(
                         i,
                         t,
                         "setting inputs",
-                        runtimes[i].set_inputs(&reals, &ints)
+                        runtimes[i].set_inputs(&reals, &ints, t, true)
                     );
                 }
                 for i in 0..runtimes.len() {
-                    try_call!(i, t, "fmi2DoStep", runtimes[i].timed_step(clock, t, h));
+                    try_call!(i, t, "fmi2DoStep", runtimes[i].timed_step(clock, t, dt));
                     try_call!(
                         i,
-                        t + h,
+                        t + dt,
                         "reading outputs",
-                        runtimes[i].get_outputs(&mut reals, &mut ints)
+                        runtimes[i].get_outputs(&mut reals, &mut ints, &mut strings)
                     );
                 }
                 after_step!(k);
@@ -999,11 +1221,13 @@ pub fn run(system: &System, options: &RunOptions) -> Result<Summary> {
             do_step: Duration::from_secs_f64(r.step_ticks as f64 * seconds_per_tick),
         })
         .collect();
+    let terminated = termination(&runtimes).map(|(i, t)| (system.components[i].name.clone(), t));
     drop(runtimes);
+    let last_text = recorder.texts(&reals, &ints, &strings);
     Ok(Summary {
         steps: completed,
         start_time: t0,
-        stop_time: options.stop_time,
+        stop_time: terminated.as_ref().map_or(options.stop_time, |&(_, t)| t),
         step_size: h,
         algorithm: options.algorithm,
         threads: threads_used,
@@ -1013,6 +1237,8 @@ pub fn run(system: &System, options: &RunOptions) -> Result<Summary> {
         columns: recorder.names.clone(),
         results: recorder.kept.take().unwrap_or_default(),
         last_row: recorder.last_row.clone(),
+        last_text,
+        terminated,
     })
 }
 
@@ -1039,6 +1265,12 @@ impl Summary {
             self.wall.as_secs_f64(),
             per_step * 1e6
         );
+        if let Some((component, time)) = &self.terminated {
+            let _ = writeln!(
+                s,
+                "  component '{component}' asked to end the simulation at t={time} (fmi2Discard with fmi2Terminated)"
+            );
+        }
         let total_fmu: Duration = self.components.iter().map(|c| c.do_step).sum();
         for c in &self.components {
             let _ = writeln!(
@@ -1067,7 +1299,7 @@ impl Summary {
             }
             None => {
                 let _ = writeln!(s, "final values at t={}:", self.last_row[0]);
-                for (name, v) in self.columns.iter().zip(&self.last_row[1..]) {
+                for (name, v) in self.columns.iter().zip(&self.last_text) {
                     let _ = writeln!(s, "  {name} = {v}");
                 }
             }
@@ -1138,6 +1370,31 @@ impl Drop for PoisonOnPanic<'_> {
         if std::thread::panicking() {
             self.0.poison();
         }
+    }
+}
+
+#[cfg(test)]
+mod grid_tests {
+    use super::*;
+
+    #[test]
+    fn points_are_fmpys_and_an_off_grid_stop_shortens_the_last_step() {
+        let g = Grid::new(0.0, 3.0, 0.1, None).unwrap();
+        assert_eq!(g.steps, 30);
+        assert_eq!(g.time(30), 30.0 * 0.1);
+        let (t, dt) = g.step(2);
+        assert_eq!((t, dt), (2.0 * 0.1, 3.0 * 0.1 - 2.0 * 0.1));
+        let g = Grid::new(0.0, 1.0, 0.3, None).unwrap();
+        assert_eq!(g.steps, 4);
+        assert_eq!(g.step(3), (3.0 * 0.3, 1.0 - 3.0 * 0.3));
+        let e = Grid::new(0.0, 1.0, 0.3, Some("component 'a'")).unwrap_err();
+        assert!(
+            e.0.contains("component 'a' cannot shorten its last step"),
+            "{e}"
+        );
+        assert!(Grid::new(0.0, 1.0, 0.0, None).is_err());
+        assert!(Grid::new(1.0, 1.0, 0.1, None).is_err());
+        assert!(Grid::new(0.0, f64::INFINITY, 0.1, None).is_err());
     }
 }
 

@@ -17,9 +17,70 @@ pub struct Variable {
     pub variability: String,
     pub unit: Option<String>,
     pub start: Option<String>,
+    /// The `initial` attribute, or FMI 2.0's default for the causality and variability.
+    pub initial: Initial,
+    /// For an Enumeration (which travels as fmi2Integer): its items as (name, value).
+    pub enumeration: Option<Vec<(String, i64)>>,
     pub description: Option<String>,
     /// 1-based index in ModelVariables (ModelStructure refers to variables by it).
     pub index: usize,
+}
+
+/// FMI 2.0's `initial` attribute.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Initial {
+    Exact,
+    Approx,
+    Calculated,
+    /// Inputs and independent variables have no `initial`.
+    None,
+}
+
+impl Initial {
+    /// The attribute's value, or FMI 2.0's default (section 2.2.7, the table of causality and
+    /// variability): parameters and constants are exact, calculated parameters, outputs and
+    /// locals calculated.
+    fn parse(text: Option<&str>, causality: Causality, variability: &str) -> Option<Initial> {
+        Some(match text {
+            Some("exact") => Initial::Exact,
+            Some("approx") => Initial::Approx,
+            Some("calculated") => Initial::Calculated,
+            Some(_) => return None,
+            None => match causality {
+                Causality::Input | Causality::Independent => Initial::None,
+                Causality::Parameter => Initial::Exact,
+                _ if variability == "constant" => Initial::Exact,
+                _ => Initial::Calculated,
+            },
+        })
+    }
+}
+
+impl Variable {
+    /// Whether fmi2SetXXX may set the variable before initialization (FMI 2.0 section 4.2.4,
+    /// "Instantiated" and "Initialization Mode"): inputs, and non-constant variables whose start
+    /// is exact or approx. The condition fmpy's `settable_in_instantiated` applies.
+    pub fn settable_before_initialization(&self) -> std::result::Result<(), String> {
+        if self.causality == Causality::Input {
+            return Ok(());
+        }
+        if self.variability == "constant" {
+            return Err(format!("'{}' is a constant", self.name));
+        }
+        match self.initial {
+            Initial::Exact | Initial::Approx => Ok(()),
+            _ => Err(format!(
+                "'{}' has causality {} and a calculated start; only parameters, inputs and variables whose start is exact or approx can be set",
+                self.name,
+                self.causality.name()
+            )),
+        }
+    }
+
+    /// Whether the variable is an Enumeration (an fmi2Integer with named items).
+    pub fn is_enumeration(&self) -> bool {
+        self.enumeration.is_some()
+    }
 }
 
 #[derive(Debug, Clone)]
@@ -143,14 +204,27 @@ pub fn parse(file: &Path) -> Result<ModelDescription> {
         cs.attr("canHandleVariableCommunicationStepSize") == Some("true");
     let units = parse_units(root.child("UnitDefinitions"), file)?;
 
-    // Units of declared types, used when a variable names a declaredType without its own unit.
+    // Units of declared types, used when a variable names a declaredType without its own unit,
+    // and the items of declared enumerations.
     let mut type_units: HashMap<String, String> = HashMap::new();
+    let mut enumerations: HashMap<String, Vec<(String, i64)>> = HashMap::new();
     if let Some(defs) = root.child("TypeDefinitions") {
         for simple in defs.children_named("SimpleType") {
-            if let (Some(name), Some(real)) = (simple.attr("name"), simple.child("Real")) {
-                if let Some(unit) = real.attr("unit") {
-                    type_units.insert(name.to_string(), unit.to_string());
-                }
+            let Some(name) = simple.attr("name") else {
+                continue;
+            };
+            if let Some(unit) = simple.child("Real").and_then(|r| r.attr("unit")) {
+                type_units.insert(name.to_string(), unit.to_string());
+            }
+            if let Some(enumeration) = simple.child("Enumeration") {
+                let items = enumeration
+                    .children_named("Item")
+                    .filter_map(|item| {
+                        let value = item.attr("value")?.trim().parse().ok()?;
+                        Some((item.attr("name")?.to_string(), value))
+                    })
+                    .collect();
+                enumerations.insert(name.to_string(), items);
             }
         }
     }
@@ -206,12 +280,29 @@ pub fn parse(file: &Path) -> Result<ModelDescription> {
                     .attr("declaredType")
                     .and_then(|t| type_units.get(t).cloned())
             });
+            let variability = sv.attr("variability").unwrap_or("continuous").to_string();
+            let initial_text = sv.attr("initial");
+            let Some(initial) = Initial::parse(initial_text, causality, &variability) else {
+                bail!(
+                    "{}: variable '{name}': initial=\"{}\" is not exact, approx or calculated",
+                    where_(sv),
+                    initial_text.unwrap_or("")
+                );
+            };
+            let enumeration = (typed.name == "Enumeration").then(|| {
+                typed
+                    .attr("declaredType")
+                    .and_then(|t| enumerations.get(t).cloned())
+                    .unwrap_or_default()
+            });
             variables.push(Variable {
                 name: name.to_string(),
                 value_reference,
                 var_type,
                 causality,
-                variability: sv.attr("variability").unwrap_or("continuous").to_string(),
+                variability,
+                initial,
+                enumeration,
                 unit: if var_type == VarType::Real {
                     unit
                 } else {

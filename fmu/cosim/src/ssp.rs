@@ -105,10 +105,46 @@ pub struct SystemStructure {
     pub units: UnitTable,
     pub start_time: Option<f64>,
     pub stop_time: Option<f64>,
+    /// A single FMU run as a system of one component: its variables are named without the
+    /// component's name (`h`, not `BouncingBall.h`), as fmpy names them.
+    pub single_fmu: bool,
     _unzipped: Option<TempDir>,
 }
 
 impl SystemStructure {
+    /// One FMU as a system of one component named after the file (`BouncingBall.fmu` gives
+    /// `BouncingBall`), with no connections and no parameters.
+    pub fn single_fmu(path: &Path) -> SystemStructure {
+        let name = path
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_else(|| "fmu".into());
+        let source = path
+            .file_name()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        SystemStructure {
+            file: path.to_path_buf(),
+            shown: path.display().to_string(),
+            ssd_path: path.to_path_buf(),
+            name: name.clone(),
+            components: vec![Component {
+                name,
+                source,
+                fmu_path: path.to_path_buf(),
+                connectors: Vec::new(),
+                parameters: Vec::new(),
+                line: 0,
+            }],
+            connections: Vec::new(),
+            units: UnitTable::default(),
+            start_time: None,
+            stop_time: None,
+            single_fmu: true,
+            _unzipped: None,
+        }
+    }
+
     pub fn component(&self, name: &str) -> Option<&Component> {
         self.components.iter().find(|c| c.name == name)
     }
@@ -280,15 +316,17 @@ fn read_bindings(ctx: &Ctx, owner: &Element) -> Result<Vec<Parameter>> {
     Ok(all)
 }
 
-/// Reads an `.ssp` archive or an `.ssd` file.
+/// Reads an `.ssp` archive or an `.ssd` file, or an FMU as a system of that one component;
+/// what the file is comes from its content ([`crate::source::detect`]), not its name.
 pub fn load(path: &Path) -> Result<SystemStructure> {
     if !path.exists() {
         bail!("{}: file not found", path.display());
     }
-    let is_archive = path
-        .extension()
-        .map(|e| e.eq_ignore_ascii_case("ssp"))
-        .unwrap_or(false);
+    let is_archive = match crate::source::detect(path)? {
+        crate::source::Kind::Fmu => return Ok(SystemStructure::single_fmu(path)),
+        crate::source::Kind::Ssp => true,
+        crate::source::Kind::Ssd => false,
+    };
     let (ssd_path, unzipped, shown) = if is_archive {
         let dir = unzip(path, "SSP")?;
         let ssd = dir.path.join("SystemStructure.ssd");
@@ -510,6 +548,7 @@ pub fn load(path: &Path) -> Result<SystemStructure> {
         units,
         start_time,
         stop_time,
+        single_fmu: false,
         _unzipped: unzipped,
     })
 }

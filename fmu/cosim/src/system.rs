@@ -38,6 +38,8 @@ pub struct Link {
 pub struct System {
     pub file: PathBuf,
     pub name: String,
+    /// A single FMU: variables are named without the component's name.
+    pub single_fmu: bool,
     pub components: Vec<ResolvedComponent>,
     pub links: Vec<Link>,
     pub start_time: Option<f64>,
@@ -59,8 +61,29 @@ impl System {
         self.components.iter().position(|c| c.name == name)
     }
 
-    /// Finds `Component.variable`; the component name is the longest matching prefix.
+    /// How results and messages name a variable: `Component.variable`, or the variable's own
+    /// name for a single FMU.
+    pub fn variable_name(&self, component: usize, variable: &str) -> String {
+        if self.single_fmu {
+            variable.to_string()
+        } else {
+            format!("{}.{variable}", self.components[component].name)
+        }
+    }
+
+    /// Finds `Component.variable` (the component name is the longest matching prefix), or for
+    /// a single FMU the variable by its own name.
     pub fn find_variable(&self, path: &str) -> Result<(usize, Variable)> {
+        if self.single_fmu {
+            let component = &self.components[0];
+            return match component.model().variable(path) {
+                Some(v) => Ok((0, v.clone())),
+                None => bail!(
+                    "'{path}': {} has no variable '{path}'",
+                    component.fmu.path.display()
+                ),
+            };
+        }
         let mut best: Option<usize> = None;
         for (i, c) in self.components.iter().enumerate() {
             if path.len() > c.name.len()
@@ -132,7 +155,23 @@ pub fn parse_literal(text: &str, variable: &Variable) -> std::result::Result<Lit
     let bad = |expected: &str| format!("'{text}' is not {expected}");
     Ok(match variable.var_type {
         VarType::Real => Literal::Real(text.trim().parse().map_err(|_| bad("a Real number"))?),
-        VarType::Integer => Literal::Integer(text.trim().parse().map_err(|_| bad("an Integer"))?),
+        VarType::Integer => match (&variable.enumeration, text.trim().parse()) {
+            (_, Ok(v)) => Literal::Integer(v),
+            (Some(items), Err(_)) => match items.iter().find(|(name, _)| name == text.trim()) {
+                Some(&(_, v)) => Literal::Integer(v),
+                None => {
+                    let names: Vec<String> = items
+                        .iter()
+                        .map(|(name, v)| format!("{v} ({name})"))
+                        .collect();
+                    return Err(bad(&format!(
+                        "an item of the enumeration: {}",
+                        names.join(", ")
+                    )));
+                }
+            },
+            (None, Err(_)) => return Err(bad("an Integer")),
+        },
         VarType::Boolean => Literal::Boolean(match text.trim() {
             "true" | "1" => true,
             "false" | "0" => false,
@@ -142,22 +181,17 @@ pub fn parse_literal(text: &str, variable: &Variable) -> std::result::Result<Lit
     })
 }
 
-fn settable_before_initialization(v: &Variable) -> std::result::Result<(), String> {
-    if v.variability == "constant" {
-        return Err(format!("'{}' is a constant", v.name));
-    }
-    match v.causality {
-        Causality::Parameter | Causality::Input => Ok(()),
-        other => Err(format!(
-            "'{}' has causality {}; only parameters and inputs can be set",
-            v.name,
-            other.name()
-        )),
-    }
+/// A value to set before initialization, given on the command line (or through the API) by
+/// name: `flag` names where it came from in messages (`--param`, `--start-value`).
+#[derive(Debug, Clone)]
+pub struct Override {
+    pub flag: String,
+    pub name: String,
+    pub value: String,
 }
 
 /// Loads every FMU of the system (each file once) and checks connections and parameters.
-pub fn resolve(ssp: &SystemStructure, overrides: &[(String, String)]) -> Result<System> {
+pub fn resolve(ssp: &SystemStructure, overrides: &[Override]) -> Result<System> {
     let mut loaded: HashMap<PathBuf, Arc<Fmu>> = HashMap::new();
     let shown = ssp.shown.clone();
     let mut components = Vec::new();
@@ -213,7 +247,7 @@ pub fn resolve(ssp: &SystemStructure, overrides: &[(String, String)]) -> Result<
                     c.source
                 );
             };
-            settable_before_initialization(v).map_err(|e| {
+            v.settable_before_initialization().map_err(|e| {
                 crate::err!("{}: parameter of component '{}': {e}", p.origin, c.name)
             })?;
             let mut units = p.units.clone();
@@ -239,6 +273,7 @@ pub fn resolve(ssp: &SystemStructure, overrides: &[(String, String)]) -> Result<
     let mut system = System {
         file: ssp.file.clone(),
         name: ssp.name.clone(),
+        single_fmu: ssp.single_fmu,
         components,
         links: Vec::new(),
         start_time: ssp.start_time,
@@ -250,17 +285,17 @@ pub fn resolve(ssp: &SystemStructure, overrides: &[(String, String)]) -> Result<
         gauss_seidel_order: Vec::new(),
     };
 
-    for (path, text) in overrides {
+    for o in overrides {
+        let at = || format!("{} {}={}", o.flag, o.name, o.value);
         let (index, v) = system
-            .find_variable(path)
-            .map_err(|e| crate::err!("--param {path}={text}: {}", e.0))?;
-        settable_before_initialization(&v)
-            .map_err(|e| crate::err!("--param {path}={text}: {e}"))?;
-        let value =
-            parse_literal(text, &v).map_err(|e| crate::err!("--param {path}={text}: {e}"))?;
+            .find_variable(&o.name)
+            .map_err(|e| crate::err!("{}: {}", at(), e.0))?;
+        v.settable_before_initialization()
+            .map_err(|e| crate::err!("{}: {e}", at()))?;
+        let value = parse_literal(&o.value, &v).map_err(|e| crate::err!("{}: {e}", at()))?;
         let component = &mut system.components[index];
         component.parameters.retain(|(p, _, _)| p.name != v.name);
-        component.parameters.push((v, value, "--param".to_string()));
+        component.parameters.push((v, value, o.flag.clone()));
     }
 
     let mut input_sources: HashMap<(usize, u32, VarType), String> = HashMap::new();
@@ -367,21 +402,22 @@ pub fn resolve(ssp: &SystemStructure, overrides: &[(String, String)]) -> Result<
         });
     }
 
+    let mut unconnected = Vec::new();
     for (i, c) in system.components.iter().enumerate() {
         for v in &c.model().variables {
             if v.causality == Causality::Input
                 && !input_sources.contains_key(&(i, v.value_reference, v.var_type))
                 && !c.parameters.iter().any(|(p, _, _)| p.name == v.name)
             {
-                system.unconnected_inputs.push(format!(
-                    "input '{}.{}' is not connected; it keeps its start value {}",
-                    c.name,
-                    v.name,
+                unconnected.push(format!(
+                    "input '{}' is not connected; it keeps its start value {}",
+                    system.variable_name(i, &v.name),
                     v.start.as_deref().unwrap_or("(none given)")
                 ));
             }
         }
     }
+    system.unconnected_inputs = unconnected;
 
     system.algebraic_loops = find_algebraic_loops(&system);
     for l in &system.algebraic_loops {

@@ -92,6 +92,7 @@ fn options(algorithm: Algorithm, output: Option<PathBuf>) -> RunOptions {
         step_size: 0.01,
         algorithm,
         record: vec!["driver.y".into(), "b.y".into()],
+        input_file: None,
         output,
         keep_results: true,
         threads: 1,
