@@ -16,7 +16,8 @@ from ssp_builder import Component, write_system
 
 REFERENCE = pathlib.Path(__file__).resolve().parents[3] / "shared" / "fmus" / "reference"
 FMI2 = REFERENCE / "fmi2"
-NAMES = ["BouncingBall", "Dahlquist", "Feedthrough", "Resource", "Stair", "VanDerPol"]
+# Every FMI 2.0 Reference FMU there is; a placeholder that skips where ../shared is absent.
+NAMES = sorted(p.stem for p in FMI2.glob("*.fmu")) or ["(../shared absent)"]
 
 
 def reference_fmu(name, version="fmi2"):
@@ -62,6 +63,7 @@ def assert_equal_to_fmpy(ours_csv, expected, md):
 def test_a_single_reference_fmu_runs_as_fmpy_runs_it_bit_for_bit(tmp_path, cosim_bin, name):
     fmu = reference_fmu(name)
     md = read_model_description(str(fmu))
+    # Stair counts once per 0.2 s up to t = 9, where it asks to terminate.
     stop = 3.0 if name != "Stair" else 10.0
     step = 0.01 if name != "Stair" else 0.2
     out = tmp_path / "r.csv"

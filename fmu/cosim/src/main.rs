@@ -245,15 +245,19 @@ fn inspect_fmu(path: &Path) -> Result<()> {
         println!("  default experiment {a} .. {b} s");
     }
     println!(
-        "  {:<28} {:<20} {:<8} {:<10} {:>6} start",
+        "  {:<28} {:<20} {:<12} {:<10} {:>6} start",
         "variable", "causality", "type", "unit", "vr"
     );
     for v in &md.variables {
         println!(
-            "  {:<28} {:<20} {:<8} {:<10} {:>6} {}",
+            "  {:<28} {:<20} {:<12} {:<10} {:>6} {}",
             v.name,
             v.causality.name(),
-            v.var_type.name(),
+            if v.is_enumeration() {
+                "Enumeration"
+            } else {
+                v.var_type.name()
+            },
             v.unit.as_deref().unwrap_or("-"),
             v.value_reference,
             v.start.as_deref().unwrap_or("-")
