@@ -9,7 +9,7 @@ APT_PACKAGES := pkg-config libfontconfig1-dev libfreetype6-dev gcc fonts-dejavu-
 # Only `make bench` needs these: SUNDIALS CVODE, the reference integrator of cvode-bench.
 BENCH_APT_PACKAGES := libsundials-dev
 
-.PHONY: all deps venv build fmus test test-rust test-python demo bench bench-deps clean
+.PHONY: all deps venv build fmus python-package test test-rust test-python demo bench bench-deps clean
 
 all: fmus
 
@@ -42,12 +42,17 @@ fmus: deps
 test-rust: deps
 	$(CARGO) test --release --workspace
 
-test-python: venv fmus
+# The `cosim` Python package (fmu/cosim_py: PyO3 and maturin), built and installed into the venv.
+python-package: venv fmus
+	$(VENV)/bin/maturin build --release --quiet -m fmu/cosim_py/Cargo.toml -o target/wheels
+	$(VENV)/bin/pip install -q --force-reinstall --no-deps target/wheels/cosim-*.whl
+
+test-python: venv fmus python-package
 	$(PY) -m pytest -q tests
 
 test: test-rust test-python
 
-demo: venv fmus
+demo: venv fmus python-package
 	mkdir -p results
 	$(PY) examples/demo.py --output results
 

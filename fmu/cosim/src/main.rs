@@ -3,7 +3,8 @@ use clap::{Parser, Subcommand};
 use cosim::error::Result;
 use cosim::import::Fmu;
 use cosim::input_file::InputFile;
-use cosim::master::{self, Algorithm, RunOptions};
+use cosim::master::Algorithm;
+use cosim::runner::{self, Loaded, Request};
 use cosim::system::Override;
 use cosim::{ssp, system};
 use std::io::Write;
@@ -75,11 +76,58 @@ struct RunArgs {
     quiet: bool,
 }
 
+/// `cosim sweep`'s arguments.
+#[derive(clap::Args)]
+struct SweepArgs {
+    /// The system: an .ssp archive, an .ssd file next to its FMUs, or a single .fmu.
+    system: PathBuf,
+    /// The points: a CSV whose header names variables (as --start-value names them), one
+    /// point per row; every point is one run.
+    #[arg(long, value_name = "FILE.csv")]
+    grid: PathBuf,
+    /// The results: the grid's columns, each recorded variable's final value, `status` ("ok"
+    /// or the error) and `wall_time` (s), one row per point.
+    #[arg(long, short, value_name = "FILE.csv")]
+    output: PathBuf,
+    /// End of each run in seconds [default: as for `cosim run`].
+    #[arg(long, value_name = "T")]
+    stop_time: Option<f64>,
+    /// Start of each run in seconds [default: as for `cosim run`].
+    #[arg(long, value_name = "T")]
+    start_time: Option<f64>,
+    /// Communication step size in seconds [default: as for `cosim run`].
+    #[arg(long, value_name = "H")]
+    step: Option<f64>,
+    /// How components are stepped within a communication step.
+    #[arg(long, value_enum, default_value = "jacobi")]
+    algorithm: Algorithm,
+    /// Variables whose final values are columns [default: every output].
+    #[arg(long, value_name = "VAR", num_args = 1..)]
+    record: Vec<String>,
+    /// Values common to every point: NAME=VALUE (repeatable); the grid's override them.
+    #[arg(long, value_name = "NAME=VALUE")]
+    start_value: Vec<String>,
+    /// The same as --start-value.
+    #[arg(long, value_name = "Component.var=VALUE")]
+    param: Vec<String>,
+    /// Time-varying inputs for every run (see `cosim run --help`).
+    #[arg(long, value_name = "FILE.csv")]
+    input_file: Option<PathBuf>,
+    /// Threads, each running one point at a time: 0 is one per core.
+    #[arg(long, default_value_t = 0)]
+    threads: usize,
+    /// Print no summary.
+    #[arg(long, short)]
+    quiet: bool,
+}
+
 #[derive(Subcommand)]
 enum Command {
     /// Simulate a system (or a single FMU) with a fixed communication step and write the
     /// results.
     Run(Box<RunArgs>),
+    /// Run a system once per point of a grid of parameters, on local threads.
+    Sweep(Box<SweepArgs>),
     /// Show an FMU's variables, or a system's components, connections and parameters.
     Inspect {
         /// An .fmu, .ssp or .ssd file.
@@ -118,9 +166,9 @@ enum ExportCommand {
     },
 }
 
-fn parse_overrides(args: &RunArgs) -> Result<Vec<Override>> {
-    let flagged = (args.param.iter().map(|p| ("--param", p)))
-        .chain(args.start_value.iter().map(|p| ("--start-value", p)));
+fn parse_overrides(param: &[String], start_value: &[String]) -> Result<Vec<Override>> {
+    let flagged = (param.iter().map(|p| ("--param", p)))
+        .chain(start_value.iter().map(|p| ("--start-value", p)));
     flagged
         .map(|(flag, p)| match p.split_once('=') {
             Some((name, value)) if !name.is_empty() => Ok(Override {
@@ -133,88 +181,32 @@ fn parse_overrides(args: &RunArgs) -> Result<Vec<Override>> {
         .collect()
 }
 
-/// fmpy's default output interval for a run of `duration` seconds (`fmpy.util.auto_interval`).
-fn auto_interval(duration: f64) -> f64 {
-    10f64.powf(duration.log10().round() - 3.0)
-}
-
 fn run(args: RunArgs) -> Result<()> {
     let path = args.system.as_path();
-    let structure = ssp::load(path)?;
-    let overrides = parse_overrides(&args)?;
-    let system = system::resolve(&structure, &overrides)?;
-    for w in &system.warnings {
-        eprintln!("cosim: warning: {w}");
-    }
-    if args.algorithm == Algorithm::GaussSeidel {
-        for w in &system.gauss_seidel_cycles {
-            eprintln!("cosim: note: {w}");
-        }
-    }
-    let models = || system.components.iter().map(|c| c.model());
-    let single_fmu_start = system
-        .single_fmu
-        .then(|| models().find_map(|m| m.default_start_time))
-        .flatten();
-    let start_time = args
-        .start_time
-        .or(system.start_time)
-        .or(single_fmu_start)
-        .unwrap_or(0.0);
-    let stop_time = match args.stop_time.or(system.stop_time) {
-        Some(t) => t,
-        None => match models()
-            .filter_map(|m| m.default_stop_time)
-            .reduce(f64::min)
-        {
-            Some(t) => t,
-            None if system.single_fmu => cosim::bail!(
-                "{}: no stop time: pass --stop-time (the FMU has no DefaultExperiment stopTime)",
-                path.display()
-            ),
-            None => cosim::bail!(
-                "{}: no stop time: pass --stop-time or add <ssd:DefaultExperiment stopTime=...>",
-                path.display()
-            ),
-        },
-    };
-    let step_size = match args.step {
-        Some(h) => h,
-        None => match models()
-            .filter_map(|m| m.default_step_size)
-            .reduce(f64::min)
-        {
-            Some(h) => h,
-            None => {
-                let h = auto_interval(stop_time - start_time);
-                if !args.quiet {
-                    eprintln!(
-                        "cosim: note: no --step and no FMU DefaultExperiment stepSize: stepping {h} s (fmpy's default for {} s)",
-                        stop_time - start_time
-                    );
-                }
-                h
-            }
-        },
-    };
-    let input_file = match &args.input_file {
-        Some(p) => Some(Arc::new(InputFile::read(p)?)),
-        None => None,
-    };
-    let options = RunOptions {
-        start_time,
-        stop_time,
-        step_size,
+    let loaded = Loaded::load(path)?;
+    let request = Request {
+        start_time: args.start_time,
+        stop_time: args.stop_time,
+        step: args.step,
         algorithm: args.algorithm,
-        record: args.record,
-        input_file,
+        overrides: parse_overrides(&args.param, &args.start_value)?,
+        input_file: match &args.input_file {
+            Some(p) => Some(Arc::new(InputFile::read(p)?)),
+            None => None,
+        },
         output: args.output.clone(),
         keep_results: args.plot.is_some(),
         threads: args.threads,
         fmu_logging: args.fmu_logging,
         progress: !args.quiet,
+        record: args.record,
     };
-    let summary = master::run(&system, &options)?;
+    let quiet = args.quiet;
+    let (_, summary) = runner::run(&loaded, &request, &mut |note| {
+        if !quiet || note.starts_with("warning") {
+            eprintln!("cosim: {note}");
+        }
+    })?;
     if let Some(plot_path) = &args.plot {
         let title = format!(
             "{} ({})",
@@ -223,11 +215,46 @@ fn run(args: RunArgs) -> Result<()> {
         );
         cosim::plot::plot(plot_path, &title, &summary.columns, &summary.results)?;
     }
-    if !args.quiet {
+    if !quiet {
         summary.print(args.output.as_deref());
         if let Some(p) = &args.plot {
             let _ = writeln!(std::io::stdout(), "plot: {}", p.display());
         }
+    }
+    Ok(())
+}
+
+fn sweep(args: SweepArgs) -> Result<()> {
+    let (names, points) = cosim::sweep::read_grid(&args.grid)?;
+    let request = Request {
+        start_time: args.start_time,
+        stop_time: args.stop_time,
+        step: args.step,
+        algorithm: args.algorithm,
+        overrides: parse_overrides(&args.param, &args.start_value)?,
+        input_file: match &args.input_file {
+            Some(p) => Some(Arc::new(InputFile::read(p)?)),
+            None => None,
+        },
+        threads: 1,
+        record: args.record,
+        ..Request::default()
+    };
+    // The system is loaded once here, so that a system that cannot run fails in one line.
+    let loaded = Loaded::load(&args.system)?;
+    drop(loaded);
+    let begin = std::time::Instant::now();
+    let rows = cosim::sweep::sweep(&args.system, &points, &request, args.threads);
+    cosim::sweep::write_csv(&args.output, &names, &points, &rows)?;
+    if !args.quiet {
+        let failed = rows.iter().filter(|r| r.outcome.is_err()).count();
+        println!(
+            "{} points in {:.3} s wall ({} failed); results: {}",
+            rows.len(),
+            begin.elapsed().as_secs_f64(),
+            failed,
+            args.output.display()
+        );
     }
     Ok(())
 }
@@ -364,6 +391,7 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Run(args) => run(*args),
+        Command::Sweep(args) => sweep(*args),
         Command::Inspect { file } => match cosim::source::detect(&file) {
             Ok(cosim::source::Kind::Fmu) => inspect_fmu(&file),
             Ok(_) => inspect_system(&file),

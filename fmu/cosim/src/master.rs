@@ -69,8 +69,12 @@ pub struct Summary {
     pub loop_wall: Duration,
     pub components: Vec<ComponentTiming>,
     pub columns: Vec<String>,
-    /// Column-major recorded values (only with `keep_results`), time first.
+    /// Each column's type (Enumerations are Integer).
+    pub column_types: Vec<VarType>,
+    /// Column-major recorded values (only with `keep_results`), time first; NaN for Strings.
     pub results: Vec<Vec<f64>>,
+    /// With `keep_results`: each String column's values, by its index in `columns`.
+    pub string_results: Vec<(usize, Vec<String>)>,
     /// The last recorded row: time, then each column (NaN for a String column).
     pub last_row: Vec<f64>,
     /// Each column's last value as the CSV writes it (Strings as their text).
@@ -97,6 +101,17 @@ enum Column {
     Boolean(usize),
     /// A slot of the string store.
     Str(usize),
+}
+
+impl Column {
+    fn var_type(self) -> VarType {
+        match self {
+            Column::Real(_) | Column::Derived(..) => VarType::Real,
+            Column::Integer(_) => VarType::Integer,
+            Column::Boolean(_) => VarType::Boolean,
+            Column::Str(_) => VarType::String,
+        }
+    }
 }
 
 struct Runtime {
@@ -311,6 +326,8 @@ struct Recorder {
     writer: Option<csv::Writer<std::io::BufWriter<std::fs::File>>>,
     output: Option<PathBuf>,
     kept: Option<Vec<Vec<f64>>>,
+    /// With `kept`: the values of each String column (its index among the columns).
+    kept_strings: Vec<(usize, Vec<String>)>,
     last_row: Vec<f64>,
     field: String,
 }
@@ -349,6 +366,11 @@ impl Recorder {
         if let Some(kept) = &mut self.kept {
             for (column, &v) in kept.iter_mut().zip(&self.last_row) {
                 column.push(v);
+            }
+            for (i, values) in &mut self.kept_strings {
+                if let Column::Str(s) = self.columns[*i] {
+                    values.push(strings[s].clone());
+                }
             }
         }
         if let Some(writer) = &mut self.writer {
@@ -808,7 +830,16 @@ pub fn run(system: &System, options: &RunOptions) -> Result<Summary> {
             )
         }
     };
+    let kept_strings = match options.keep_results {
+        true => (columns.iter().enumerate())
+            .filter(|(_, c)| matches!(c, Column::Str(_)))
+            .map(|(i, _)| (i, Vec::new()))
+            .collect(),
+        false => Vec::new(),
+    };
+    let column_types = columns.iter().map(|c| c.var_type()).collect();
     let mut recorder = Recorder {
+        kept_strings,
         last_row: vec![0.0; columns.len() + 1],
         kept: options
             .keep_results
@@ -1235,7 +1266,9 @@ pub fn run(system: &System, options: &RunOptions) -> Result<Summary> {
         loop_wall,
         components,
         columns: recorder.names.clone(),
+        column_types,
         results: recorder.kept.take().unwrap_or_default(),
+        string_results: std::mem::take(&mut recorder.kept_strings),
         last_row: recorder.last_row.clone(),
         last_text,
         terminated,

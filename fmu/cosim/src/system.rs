@@ -192,9 +192,14 @@ pub struct Override {
 
 /// Loads every FMU of the system (each file once) and checks connections and parameters.
 pub fn resolve(ssp: &SystemStructure, overrides: &[Override]) -> Result<System> {
+    resolve_with(ssp, overrides, &load_fmus(ssp)?)
+}
+
+/// Loads the FMU of each component, each file once (components that name the same file share
+/// one loaded FMU).
+pub fn load_fmus(ssp: &SystemStructure) -> Result<Vec<Arc<Fmu>>> {
     let mut loaded: HashMap<PathBuf, Arc<Fmu>> = HashMap::new();
-    let shown = ssp.shown.clone();
-    let mut components = Vec::new();
+    let mut fmus = Vec::with_capacity(ssp.components.len());
     for c in &ssp.components {
         let key = c
             .fmu_path
@@ -203,14 +208,30 @@ pub fn resolve(ssp: &SystemStructure, overrides: &[Override]) -> Result<System> 
         let fmu = match loaded.get(&key) {
             Some(f) => f.clone(),
             None => {
-                let f = Arc::new(
-                    Fmu::load(&c.fmu_path)
-                        .map_err(|e| crate::err!("{shown}: component '{}': {}", c.name, e.0))?,
-                );
+                let f =
+                    Arc::new(Fmu::load(&c.fmu_path).map_err(|e| {
+                        crate::err!("{}: component '{}': {}", ssp.shown, c.name, e.0)
+                    })?);
                 loaded.insert(key, f.clone());
                 f
             }
         };
+        fmus.push(fmu);
+    }
+    Ok(fmus)
+}
+
+/// Checks connections and parameters against FMUs already loaded (one per component, in the
+/// order of `ssp.components`), so that many runs of one system load its FMUs once.
+pub fn resolve_with(
+    ssp: &SystemStructure,
+    overrides: &[Override],
+    fmus: &[Arc<Fmu>],
+) -> Result<System> {
+    let shown = ssp.shown.clone();
+    let mut components = Vec::new();
+    for (c, fmu) in ssp.components.iter().zip(fmus) {
+        let fmu = fmu.clone();
         let model = &fmu.model_description;
         for connector in &c.connectors {
             let Some(v) = model.variable(&connector.name) else {

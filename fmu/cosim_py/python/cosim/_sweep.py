@@ -1,0 +1,252 @@
+"""`cosim.sweep`: one run per point of a parameter grid, on a Dask cluster, any
+`concurrent.futures.Executor`, or a LocalCluster started for the sweep.
+
+How the system reaches the workers: by default (`upload=True`) the driver packs it into bytes
+(an .fmu or .ssp as it is; an .ssd with every FMU and .ssv it names, as an .ssp archive; the
+input file beside it), Dask broadcasts them once to every worker (`Client.scatter`), and each
+worker process writes them to a temporary directory of its own once. With `upload=False` the
+workers open the path they are given, which every worker must then see (a shared file system).
+
+Points are batched into tasks (about four per worker) so that Dask's cost per task stays small
+beside the runs; each worker thread loads the system's FMUs once and reuses them for its points.
+A point that fails becomes a row whose `status` is the error; a worker lost mid-sweep has its
+task rerun by Dask on another worker; a task that kills every worker it runs on gives rows whose
+status says so. The sweep is never lost.
+"""
+import atexit
+import concurrent.futures
+import hashlib
+import io
+import itertools
+import math
+import os
+import pathlib
+import re
+import shutil
+import sys
+import tempfile
+import time
+import zipfile
+
+from . import run
+
+_MATERIALIZED = {}
+_WORKDIR = None
+
+
+def _points(grid):
+    """The grid as a list of {name: value}: a dict of lists (full factorial), a list of dicts,
+    or a pandas DataFrame (one point per row)."""
+    if hasattr(grid, "to_dict") and hasattr(grid, "columns"):
+        return [dict(p) for p in grid.to_dict(orient="records")]
+    if isinstance(grid, dict):
+        names = list(grid)
+        values = [list(grid[n]) for n in names]
+        return [dict(zip(names, combination)) for combination in itertools.product(*values)]
+    points = [dict(p) for p in grid]
+    if not all(isinstance(p, dict) for p in grid):
+        raise TypeError("grid: expected a dict of lists, a list of dicts or a DataFrame")
+    return points
+
+
+def _ssd_as_ssp(ssd):
+    """An .ssd and the files it names (FMUs, .ssv) as the bytes of an .ssp archive."""
+    ssd = pathlib.Path(ssd)
+    text = ssd.read_text()
+    files = {}
+
+    def relocate(match):
+        source = match.group(1)
+        path = (ssd.parent / source).resolve()
+        if not path.is_file():
+            return match.group(0)  # cosim reports the missing file by name
+        if path not in files:
+            files[path] = f"resources/{len(files)}_{path.name}"
+        return f'source="{files[path]}"'
+
+    text = re.sub(r'source="([^"]*)"', relocate, text)
+    buffer = io.BytesIO()
+    with zipfile.ZipFile(buffer, "w", zipfile.ZIP_DEFLATED) as z:
+        z.writestr("SystemStructure.ssd", text)
+        for path, name in files.items():
+            z.write(path, name)
+    return buffer.getvalue()
+
+
+def _package(system, input_file, upload):
+    """What a worker needs to run the system: ("path", ...) or ("bytes", name, data, digest)."""
+    def pack(path):
+        path = pathlib.Path(path)
+        if not path.exists():
+            raise FileNotFoundError(f"{path}: file not found")
+        if not upload:
+            return ("path", str(path.resolve()))
+        if path.suffix.lower() == ".ssd":
+            data, name = _ssd_as_ssp(path), path.stem + ".ssp"
+        else:
+            data, name = path.read_bytes(), path.name
+        return ("bytes", name, data, hashlib.sha256(data).hexdigest())
+    return pack(system), None if input_file is None else pack(input_file)
+
+
+def _materialize(package):
+    """The local path of a packed file, written once per worker process."""
+    global _WORKDIR
+    if package is None:
+        return None
+    if package[0] == "path":
+        return package[1]
+    _, name, data, digest = package
+    if digest not in _MATERIALIZED:
+        if _WORKDIR is None:
+            _WORKDIR = tempfile.mkdtemp(prefix="cosim-sweep-")
+            atexit.register(shutil.rmtree, _WORKDIR, True)
+        folder = pathlib.Path(_WORKDIR) / digest[:16]
+        folder.mkdir(exist_ok=True)
+        (folder / name).write_bytes(data)
+        _MATERIALIZED[digest] = str(folder / name)
+    return _MATERIALIZED[digest]
+
+
+def run_point(system, point, options):
+    """One row: the point's values, each recorded variable's final value, the metrics' columns,
+    `status` ("ok" or the error) and `wall_time` (s)."""
+    row = dict(point)
+    begin = time.perf_counter()
+    try:
+        result = run(system, options["stop_time"], step=options["step"],
+                     algorithm=options["algorithm"], params={**options["params"], **point},
+                     record=options["record"], start_time=options["start_time"],
+                     input_file=options["input_file"], threads=1)
+        for name, values in result.items():
+            if name != "time":
+                row[name] = values[-1].item() if hasattr(values[-1], "item") else values[-1]
+        if options["metrics"] is not None:
+            extra = options["metrics"](result)
+            row.update(extra if isinstance(extra, dict) else {"metric": extra})
+        row["status"] = "ok"
+    except Exception as e:  # a failed point is a row with its error
+        row["status"] = str(e) if type(e).__name__ == "CosimError" else f"{type(e).__name__}: {e}"
+    row["wall_time"] = time.perf_counter() - begin
+    return row
+
+
+def run_batch(system_package, input_package, batch, options):
+    """Runs (index, point) pairs one after another in this worker; returns (index, row) pairs."""
+    options = dict(options, input_file=_materialize(input_package))
+    system = _materialize(system_package)
+    return [(index, run_point(system, point, options)) for index, point in batch]
+
+
+def _workers(client):
+    if hasattr(client, "scheduler_info"):
+        return max(1, len(client.scheduler_info().get("workers", {})))
+    return max(1, getattr(client, "_max_workers", None) or os.cpu_count() or 1)
+
+
+class _Progress:
+    def __init__(self, total, enabled):
+        self.total, self.done, self.enabled = total, 0, enabled and total > 0
+        self.begin = time.perf_counter()
+
+    def advance(self, n):
+        self.done += n
+        if self.enabled:
+            width = 30
+            filled = int(width * self.done / self.total)
+            sys.stderr.write(f"\rcosim.sweep [{'#' * filled}{'.' * (width - filled)}] "
+                             f"{self.done}/{self.total} points, {time.perf_counter() - self.begin:.1f} s")
+            if self.done == self.total:
+                sys.stderr.write("\n")
+            sys.stderr.flush()
+
+
+def _submit_all(client, system_package, input_package, batches, options):
+    """Submits the batches; returns (futures, as_completed, future -> batch)."""
+    try:
+        from distributed import Client
+        from distributed import as_completed as dask_as_completed
+    except ImportError:
+        Client = None
+    if Client is not None and isinstance(client, Client):
+        system_ref = client.scatter(system_package, broadcast=True)
+        input_ref = None if input_package is None else client.scatter(input_package, broadcast=True)
+        futures = [client.submit(run_batch, system_ref, input_ref, b, options, pure=False)
+                   for b in batches]
+        return futures, dask_as_completed, {f.key: b for f, b in zip(futures, batches)}
+    if isinstance(client, concurrent.futures.Executor):
+        futures = [client.submit(run_batch, system_package, input_package, b, options)
+                   for b in batches]
+        return futures, concurrent.futures.as_completed, {id(f): b for f, b in zip(futures, batches)}
+    raise TypeError(f"client: expected a dask.distributed.Client or a concurrent.futures.Executor, "
+                    f"got {type(client).__name__}")
+
+
+def sweep(system, grid, stop_time=None, *, step=None, algorithm="jacobi", params=None,
+          record=None, metrics=None, client=None, batch_size=None, upload=True, progress=True,
+          start_time=None, input_file=None):
+    """Runs `system` once per point of `grid`; returns a pandas DataFrame, one row per point in
+    the grid's order.
+
+    system      an .ssp, an .ssd (its FMUs travel with it) or a single .fmu
+    grid        {name: [values]} (full factorial), a list of {name: value}, or a DataFrame;
+                names as `cosim.run`'s params name variables
+    stop_time, step, algorithm, start_time, input_file: as for `cosim.run`
+    params      values common to every point
+    record      variables whose final values become columns [default: every output]
+    metrics     a function of `cosim.run`'s result dict returning {column: value} (or one value,
+                the column "metric"); it runs on the workers, so it must be picklable there
+    client      a dask.distributed.Client or a concurrent.futures.Executor; without one a
+                LocalCluster with one single-threaded worker process per core is started and closed
+    batch_size  points per task [default: about four tasks per worker]
+    upload      send the system to the workers (True) or let them open its path (False)
+    progress    a progress bar on stderr
+
+    Columns: the grid's names, the recorded variables' final values, the metrics' columns,
+    `status` ("ok" or the error) and `wall_time` (s, the run as its worker timed it).
+    """
+    import pandas as pd
+
+    points = _points(grid)
+    system_package, input_package = _package(system, input_file, upload)
+    options = {"stop_time": None if stop_time is None else float(stop_time),
+               "step": None if step is None else float(step), "algorithm": algorithm,
+               "params": dict(params or {}), "record": list(record or []), "metrics": metrics,
+               "start_time": start_time}
+    own = None
+    if client is None:
+        import logging
+
+        from distributed import Client, LocalCluster
+        cores = os.cpu_count() or 1
+        own = LocalCluster(n_workers=cores, threads_per_worker=1, processes=True,
+                           dashboard_address=":0", silence_logs=logging.ERROR)
+        client = Client(own)
+    try:
+        workers = _workers(client)
+        size = batch_size or max(1, math.ceil(len(points) / (4 * workers)))
+        indexed = list(enumerate(points))
+        batches = [indexed[i:i + size] for i in range(0, len(indexed), size)]
+        futures, completed, batch_of = _submit_all(client, system_package, input_package,
+                                                   batches, options)
+        bar = _Progress(len(points), progress)
+        rows = {}
+        for future in completed(futures):
+            batch = batch_of[future.key if hasattr(future, "key") else id(future)]
+            try:
+                for index, row in future.result():
+                    rows[index] = row
+            except Exception as e:  # the task itself died (e.g. every worker it ran on)
+                for index, point in batch:
+                    rows[index] = {**point, "status": f"{type(e).__name__}: {e}",
+                                   "wall_time": float("nan")}
+            bar.advance(len(batch))
+    finally:
+        if own is not None:
+            client.close()
+            own.close()
+    frame = pd.DataFrame([rows[i] for i in range(len(points))])
+    first = list(points[0]) if points else []
+    last = [c for c in ("status", "wall_time") if c in frame.columns]
+    middle = [c for c in frame.columns if c not in first and c not in last]
+    return frame[first + middle + last]

@@ -1,0 +1,161 @@
+//! `cosim._native`: the co-simulation master called in-process from Python. The Python package
+//! (`python/cosim`) wraps it: `cosim.run` turns its columns into numpy arrays, `cosim.sweep`
+//! runs many points on Dask.
+//!
+//! A run releases the GIL. Systems are loaded once per (file, modification time, thread) and
+//! kept, so the points of a sweep that one worker thread runs load their FMUs once; a thread
+//! never shares its loaded FMU binaries with another, so FMUs that keep global state are safe.
+use cosim::input_file::InputFile;
+use cosim::master::Algorithm;
+use cosim::model_description::VarType;
+use cosim::runner::{self, Loaded, Request};
+use cosim::system::Override;
+use pyo3::exceptions::PyException;
+use pyo3::prelude::*;
+use pyo3::types::{PyBytes, PyList};
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex, OnceLock};
+use std::thread::ThreadId;
+use std::time::SystemTime;
+
+pyo3::create_exception!(
+    _native,
+    CosimError,
+    PyException,
+    "A co-simulation that could not run or failed: the message names the file, component, variable and time."
+);
+
+type CacheKey = (PathBuf, Option<SystemTime>, ThreadId);
+
+fn cache() -> &'static Mutex<HashMap<CacheKey, Arc<Loaded>>> {
+    static CACHE: OnceLock<Mutex<HashMap<CacheKey, Arc<Loaded>>>> = OnceLock::new();
+    CACHE.get_or_init(|| Mutex::new(HashMap::new()))
+}
+
+/// The loaded system, from this thread's cache when the file has not changed since.
+fn loaded(path: &Path, keep: bool) -> cosim::error::Result<Arc<Loaded>> {
+    if !keep {
+        return Loaded::load(path).map(Arc::new);
+    }
+    let canonical = path.canonicalize().unwrap_or_else(|_| path.to_path_buf());
+    let modified = std::fs::metadata(&canonical)
+        .and_then(|m| m.modified())
+        .ok();
+    let key = (canonical, modified, std::thread::current().id());
+    if let Some(l) = cache().lock().unwrap_or_else(|p| p.into_inner()).get(&key) {
+        return Ok(l.clone());
+    }
+    let l = Arc::new(Loaded::load(path)?);
+    let mut map = cache().lock().unwrap_or_else(|p| p.into_inner());
+    // An older version of the same file on this thread is dropped with its temp dirs.
+    map.retain(|(p, _, t), _| !(p == &key.0 && t == &key.2));
+    map.insert(key, l.clone());
+    Ok(l)
+}
+
+fn algorithm(name: &str) -> PyResult<Algorithm> {
+    match name {
+        "jacobi" => Ok(Algorithm::Jacobi),
+        "gauss-seidel" | "gauss_seidel" => Ok(Algorithm::GaussSeidel),
+        other => Err(CosimError::new_err(format!(
+            "algorithm='{other}': expected 'jacobi' or 'gauss-seidel'"
+        ))),
+    }
+}
+
+/// One recorded column: its name, type name and values (f64 bytes, or a list of str).
+type Column = (String, &'static str, Py<PyAny>);
+
+/// Runs a system in-process; returns (columns, notes). See `cosim.run` for the arguments.
+#[pyfunction]
+#[pyo3(signature = (system, stop_time=None, step=None, algorithm_name="jacobi", start_time=None,
+                    params=Vec::new(), record=Vec::new(), input_file=None, threads=0, keep=true))]
+#[allow(clippy::too_many_arguments)]
+fn run(
+    py: Python<'_>,
+    system: PathBuf,
+    stop_time: Option<f64>,
+    step: Option<f64>,
+    algorithm_name: &str,
+    start_time: Option<f64>,
+    params: Vec<(String, String)>,
+    record: Vec<String>,
+    input_file: Option<PathBuf>,
+    threads: usize,
+    keep: bool,
+) -> PyResult<(Vec<Column>, Vec<String>)> {
+    let algorithm = algorithm(algorithm_name)?;
+    let outcome = py.detach(move || -> cosim::error::Result<_> {
+        let request = Request {
+            start_time,
+            stop_time,
+            step,
+            algorithm,
+            record,
+            overrides: params
+                .into_iter()
+                .map(|(name, value)| Override {
+                    flag: "params".into(),
+                    name,
+                    value,
+                })
+                .collect(),
+            input_file: match input_file {
+                Some(p) => Some(Arc::new(InputFile::read(&p)?)),
+                None => None,
+            },
+            keep_results: true,
+            threads,
+            ..Request::default()
+        };
+        let system = loaded(&system, keep)?;
+        let mut notes = Vec::new();
+        let (_, summary) = runner::run(&system, &request, &mut |n| notes.push(n))?;
+        Ok((summary, notes))
+    });
+    let (mut summary, notes) = outcome.map_err(|e| CosimError::new_err(e.0))?;
+    let mut columns: Vec<Column> = Vec::with_capacity(summary.columns.len() + 1);
+    let mut results = std::mem::take(&mut summary.results).into_iter();
+    let bytes = |values: Vec<f64>| {
+        let raw: Vec<u8> = values.iter().flat_map(|v| v.to_ne_bytes()).collect();
+        PyBytes::new(py, &raw).into_any().unbind()
+    };
+    columns.push((
+        "time".into(),
+        "Real",
+        bytes(results.next().unwrap_or_default()),
+    ));
+    let mut strings: HashMap<usize, Vec<String>> = summary.string_results.drain(..).collect();
+    for (i, ((name, kind), values)) in summary
+        .columns
+        .iter()
+        .zip(&summary.column_types)
+        .zip(results)
+        .enumerate()
+    {
+        let payload = match kind {
+            VarType::String => PyList::new(py, strings.remove(&i).unwrap_or_default())?
+                .into_any()
+                .unbind(),
+            _ => bytes(values),
+        };
+        columns.push((name.clone(), kind.name(), payload));
+    }
+    Ok((columns, notes))
+}
+
+/// Forgets the loaded systems of every thread (their temp dirs are removed).
+#[pyfunction]
+fn clear_cache() {
+    cache().lock().unwrap_or_else(|p| p.into_inner()).clear();
+}
+
+#[pymodule]
+fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add("CosimError", m.py().get_type::<CosimError>())?;
+    m.add_function(wrap_pyfunction!(run, m)?)?;
+    m.add_function(wrap_pyfunction!(clear_cache, m)?)?;
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    Ok(())
+}

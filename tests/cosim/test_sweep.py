@@ -1,0 +1,156 @@
+"""The `cosim` Python package: `cosim.run` in-process against `cosim run`'s CSV, and `cosim.sweep`
+on a 2-worker LocalCluster, an Executor and the command line's `cosim sweep`, with failing
+points and a worker killed mid-sweep."""
+import concurrent.futures
+import os
+import pathlib
+
+import numpy as np
+import pytest
+
+from cosim_fixtures import c_fmus, cosim_bin  # noqa: F401 (pytest fixtures)
+from cosim_helpers import FMU_DIR, ROOT, read_results, run_cosim
+from ssp_builder import Component, write_system
+
+cosim = pytest.importorskip("cosim", reason="the cosim Python package: `make python-package`")
+distributed = pytest.importorskip("distributed")
+pd = pytest.importorskip("pandas")
+
+ELBOW = FMU_DIR / "ElbowPlant.fmu"
+GRID = {"u_f": [0.1, 0.25, 0.4, 0.55], "u_e": [0.0, 0.05, 0.2]}
+
+
+def elbow():
+    if not ELBOW.exists():
+        pytest.fail(f"{ELBOW} is missing: run `make fmus` first")
+    return ELBOW
+
+
+@pytest.fixture(scope="module")
+def client():
+    cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                       dashboard_address=":0")
+    c = distributed.Client(cluster)
+    yield c
+    c.close()
+    cluster.close()
+
+
+def test_run_equals_the_command_lines_csv(tmp_path, cosim_bin):
+    out = tmp_path / "r.csv"
+    run_cosim("run", elbow(), "--stop-time", 0.5, "--step", 1e-3, "--start-value", "u_f=0.3",
+              "-o", out)
+    expected = read_results(out)
+    ours = cosim.run(elbow(), 0.5, step=1e-3, params={"u_f": 0.3})
+    assert list(ours) == list(expected.dtype.names)
+    for name in expected.dtype.names:
+        assert np.array_equal(ours[name].astype(float), expected[name]), name
+    # A system, its variables named Component.variable.
+    ssd = ROOT / "examples" / "elbow" / "tracking_piecewise_linear.ssd"
+    out = tmp_path / "s.csv"
+    run_cosim("run", ssd, "--algorithm", "gauss-seidel", "--step", 1e-3, "-o", out,
+              "--record", "plant.alpha", "controller.u_f", "--param", "plant.m=1.7")
+    expected = read_results(out)
+    ours = cosim.run(ssd, algorithm="gauss-seidel", step=1e-3, params={"plant.m": 1.7},
+                     record=["plant.alpha", "controller.u_f"])
+    for name in expected.dtype.names:
+        assert np.array_equal(ours[name], expected[name]), name
+
+
+def test_run_returns_every_type_and_raises_with_the_component_variable_and_time(tmp_path, c_fmus):
+    r = cosim.run(elbow(), 0.01, step=1e-3, params={"integrator": 0, "alpha_start": 1.0})
+    assert r["alpha"].dtype == np.float64 and len(r["time"]) == 11
+    with pytest.raises(cosim.CosimError, match="'u_f' = 2 is outside its range"):
+        cosim.run(elbow(), 0.01, step=1e-3, params={"u_f": 2.0})
+    with pytest.raises(cosim.CosimError, match="has no variable 'nope'"):
+        cosim.run(elbow(), 0.01, step=1e-3, record=["nope"])
+    ssd = failing_system(tmp_path, c_fmus)
+    with pytest.raises(cosim.CosimError, match=r"component 'b'.*t=0\.5.*fmi2DoStep"):
+        cosim.run(ssd, 1.0, step=0.1, params={"b.fail_time": 0.5})
+
+
+def failing_system(tmp_path, c_fmus):
+    io = [("u", "input", "Real", "m"), ("y", "output", "Real", "m")]
+    components = [Component("driver", "resources/driver.fmu", [("y", "output", "Real", "m")]),
+                  Component("b", "resources/c.fmu", io)]
+    return write_system(tmp_path / "sys", components, [("driver", "y", "b", "u")],
+                        {"resources/driver.fmu": c_fmus["driver"],
+                         "resources/c.fmu": c_fmus["plain"]}, stop_time=1.0)
+
+
+def serial(system, points, stop_time, **kwargs):
+    rows = []
+    for p in points:
+        r = cosim.run(system, stop_time, params=p, threads=1, **kwargs)
+        rows.append({name: values[-1] for name, values in r.items() if name != "time"})
+    return rows
+
+
+def test_a_two_worker_sweep_equals_the_points_run_serially(client):
+    df = cosim.sweep(elbow(), GRID, 0.5, step=1e-3, record=["alpha", "F_f"], client=client,
+                     progress=False)
+    assert list(df.columns) == ["u_f", "u_e", "alpha", "F_f", "status", "wall_time"]
+    assert len(df) == 12 and (df["status"] == "ok").all()
+    points = df[["u_f", "u_e"]].to_dict(orient="records")
+    assert points[1] == {"u_f": 0.1, "u_e": 0.05}  # the grid's order, u_e fastest
+    for row, expected in zip(df.to_dict(orient="records"), serial(elbow(), points, 0.5,
+                                                                  step=1e-3, record=["alpha", "F_f"])):
+        assert row["alpha"] == expected["alpha"] and row["F_f"] == expected["F_f"]
+    assert len(set(df["alpha"])) == 12
+    # The same points as a list of dicts and as a DataFrame give the same rows.
+    again = cosim.sweep(elbow(), pd.DataFrame(points), 0.5, step=1e-3, record=["alpha", "F_f"],
+                        client=client, batch_size=5, progress=False)
+    assert again.drop(columns="wall_time").equals(df.drop(columns="wall_time"))
+
+
+def test_a_failing_point_is_a_row_with_its_error_and_the_others_complete(tmp_path, c_fmus, client):
+    ssd = failing_system(tmp_path, c_fmus)
+    grid = [{"b.fail_time": 10.0}, {"b.fail_time": 0.5}, {"b.fail_time": 20.0}, {"b.k": "abc"}]
+    df = cosim.sweep(ssd, grid, 1.0, step=0.1, record=["b.y"], client=client, progress=False)
+    assert list(df["status"][[0, 2]]) == ["ok", "ok"]
+    assert "component 'b'" in df["status"][1] and "t=0.5" in df["status"][1]
+    assert "not a Real number" in df["status"][3]
+    assert df["b.y"][0] == df["b.y"][2] != 0 and np.isnan(df["b.y"][1])
+
+
+def test_a_killed_worker_still_gives_every_row(tmp_path, client):
+    marker = str(tmp_path / "killed-once")
+
+    def kill_the_first_worker(result):
+        if not os.path.exists(marker):
+            open(marker, "w").close()
+            os._exit(1)  # the worker process dies mid-task; its nanny restarts it
+        return {"alpha_min": float(np.min(result["alpha"]))}
+
+    df = cosim.sweep(elbow(), GRID, 0.2, step=1e-3, record=["alpha"], client=client,
+                     metrics=kill_the_first_worker, batch_size=3, progress=False)
+    assert os.path.exists(marker)
+    assert len(df) == 12 and (df["status"] == "ok").all(), df["status"].tolist()
+    assert (df["alpha_min"] <= df["alpha"]).all()
+
+
+def test_an_executor_and_the_command_line_give_the_same_rows(tmp_path, cosim_bin):
+    with concurrent.futures.ThreadPoolExecutor(2) as pool:
+        df = cosim.sweep(elbow(), GRID, 0.3, step=1e-3, record=["alpha"], client=pool,
+                         metrics=lambda r: {"alpha_max": float(np.max(r["alpha"]))},
+                         progress=False)
+    assert (df["status"] == "ok").all() and (df["alpha_max"] >= df["alpha"]).all()
+    grid = tmp_path / "grid.csv"
+    df[["u_f", "u_e"]].to_csv(grid, index=False)
+    out = tmp_path / "rows.csv"
+    run_cosim("sweep", elbow(), "--grid", grid, "-o", out, "--stop-time", 0.3, "--step", 1e-3,
+              "--record", "alpha")
+    cli = pd.read_csv(out)
+    assert list(cli.columns) == ["u_f", "u_e", "alpha", "status", "wall_time"]
+    assert cli.drop(columns="wall_time").equals(df.drop(columns=["wall_time", "alpha_max"]))
+
+
+def test_without_a_client_a_local_cluster_runs_an_uploaded_ssd(tmp_path):
+    ssd = ROOT / "examples" / "elbow" / "tracking_piecewise_linear.ssd"
+    grid = {"controller.c0": [3e5, 5e5]}
+    df = cosim.sweep(ssd, grid, 0.5, step=1e-3, algorithm="gauss-seidel",
+                     record=["plant.alpha"], progress=False)
+    assert (df["status"] == "ok").all(), df["status"].tolist()
+    assert df["plant.alpha"].tolist() == [row["plant.alpha"] for row in serial(
+        ssd, [{"controller.c0": v} for v in grid["controller.c0"]], 0.5, step=1e-3,
+        algorithm="gauss-seidel", record=["plant.alpha"])]
