@@ -65,13 +65,14 @@ bench-deps:
 	  $$SUDO apt-get update -qq && DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq $$missing; \
 	fi
 
-bench: venv fmus bench-deps
+bench: venv fmus python-package bench-deps
 	$(CARGO) bench --workspace
 	$(CARGO) run --release -p cvode-bench
 	$(PY) tests/bench/elbow_scipy.py --no-cargo
 	$(PY) tests/bench/bench_chain.py
 	$(PY) tests/bench/elbow_loop.py --no-cargo
 	$(PY) tests/bench/allocation_vs_opensim.py --no-cargo
+	$(PY) tests/bench/sweep_vs_fmpy.py
 
 clean:
 	$(CARGO) clean

@@ -5,7 +5,10 @@
 - Fig. 4: output tracking of a piecewise-linear reference (slopes 0, 1, 0, -1, 0 rad/s);
 - the activation dynamics of one muscle under a pulse train (Activation.fmu, through fmpy);
 - the exoskeleton paper's elbow flexion/extension (examples/exo/run.py): the three-step muscle force
-  control with brachialis and brachioradialis x 0.5 (Fig. 8), x 0 and x 2 (Tables I and II).
+  control with brachialis and brachioradialis x 0.5 (Fig. 8), x 0 and x 2 (Tables I and II);
+- parameter sweeps on Dask with the cosim Python package (examples/sweeps/run.py): the exoskeleton
+  assist ratio against the actuators' pressure limit, and the output tracking gains against the
+  tracking error, as heat maps.
 
 Every system is an SSP file under examples/; cosim writes the CSV (fmpy's layout) and this script
 draws the figures and prints the 2-norms of tracking error and input (the paper's Table 1).
@@ -113,6 +116,9 @@ def main():
     written += activation_step_response(out)
     # The exoskeleton paper's elbow flexion (Figs. 7 and 8, Tables I and II).
     subprocess.run([sys.executable, str(ROOT / "examples" / "exo" / "run.py"), "--output", str(out)],
+                   cwd=ROOT, check=True)
+    # Sweeps over the exoskeleton's assist and the tracking controller's gains.
+    subprocess.run([sys.executable, str(ROOT / "examples" / "sweeps" / "run.py"), "--output", str(out)],
                    cwd=ROOT, check=True)
     for path in written:
         print(f"wrote {path}")

@@ -67,7 +67,12 @@ fn algorithm(name: &str) -> PyResult<Algorithm> {
 /// One recorded column: its name, type name and values (f64 bytes, or a list of str).
 type Column = (String, &'static str, Py<PyAny>);
 
-/// Runs a system in-process; returns (columns, notes). See `cosim.run` for the arguments.
+/// Seconds spent: (what, seconds) for each component's fmi2DoStep (timed around the call),
+/// then "loop" (the step loop) and "wall" (the whole run, instantiation to the end).
+type Timings = Vec<(String, f64)>;
+
+/// Runs a system in-process; returns (columns, notes, timings). See `cosim.run` for the
+/// arguments.
 #[pyfunction]
 #[pyo3(signature = (system, stop_time=None, step=None, algorithm_name="jacobi", start_time=None,
                     params=Vec::new(), record=Vec::new(), input_file=None, threads=0, keep=true))]
@@ -84,7 +89,7 @@ fn run(
     input_file: Option<PathBuf>,
     threads: usize,
     keep: bool,
-) -> PyResult<(Vec<Column>, Vec<String>)> {
+) -> PyResult<(Vec<Column>, Vec<String>, Timings)> {
     let algorithm = algorithm(algorithm_name)?;
     let outcome = py.detach(move || -> cosim::error::Result<_> {
         let request = Request {
@@ -115,6 +120,13 @@ fn run(
         Ok((summary, notes))
     });
     let (mut summary, notes) = outcome.map_err(|e| CosimError::new_err(e.0))?;
+    let timings: Timings = (summary.components.iter())
+        .map(|c| (c.name.clone(), c.do_step.as_secs_f64()))
+        .chain([
+            ("loop".to_string(), summary.loop_wall.as_secs_f64()),
+            ("wall".to_string(), summary.wall.as_secs_f64()),
+        ])
+        .collect();
     let mut columns: Vec<Column> = Vec::with_capacity(summary.columns.len() + 1);
     let mut results = std::mem::take(&mut summary.results).into_iter();
     let bytes = |values: Vec<f64>| {
@@ -142,7 +154,7 @@ fn run(
         };
         columns.push((name.clone(), kind.name(), payload));
     }
-    Ok((columns, notes))
+    Ok((columns, notes, timings))
 }
 
 /// Forgets the loaded systems of every thread (their temp dirs are removed).

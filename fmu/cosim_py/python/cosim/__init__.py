@@ -34,7 +34,7 @@ def _text(name, value):
 
 
 def run(system, stop_time=None, step=None, algorithm="jacobi", params=None, record=None,
-        start_time=None, input_file=None, threads=0):
+        start_time=None, input_file=None, threads=0, timings=None):
     """Runs a system in this process and returns its results.
 
     system      an .ssp archive, an .ssd file next to its FMUs, or a single .fmu
@@ -48,17 +48,21 @@ def run(system, stop_time=None, step=None, algorithm="jacobi", params=None, reco
     start_time  start time in s [default: the DefaultExperiment's, else 0]
     input_file  a CSV of time-varying inputs in fmpy's layout (see the README)
     threads     Jacobi threads: 0 decides from the measured step costs, 1 is sequential
+    timings     a dict to fill with seconds: each component's fmi2DoStep (timed around the
+                call, from outside the FMU), "loop" (the step loop), "wall" (the whole run)
 
     Returns a dict of numpy arrays: "time" and one per recorded variable (float64 for Real,
     int32 for Integer and Enumeration, bool for Boolean, object (str) for String). Errors raise
     CosimError with the component, variable and time in the message.
     """
     params = [(name, _text(name, value)) for name, value in (params or {}).items()]
-    columns, _notes = _run(str(system), None if stop_time is None else float(stop_time),
+    columns, _notes, spent = _run(str(system), None if stop_time is None else float(stop_time),
                            None if step is None else float(step), algorithm,
                            None if start_time is None else float(start_time), params,
                            [str(r) for r in (record or [])],
                            None if input_file is None else str(input_file), int(threads))
+    if timings is not None:
+        timings.update(spent)
     out = {}
     for name, kind, payload in columns:
         if kind == "String":
