@@ -1,6 +1,6 @@
 //! Benchmark of the three-step muscle force control algorithm (Steps 1-3, one frame each),
-//! median and 99th percentile per frame, with the dual Newton fast path (clarabel fallback)
-//! and with clarabel alone:
+//! median and 99th percentile per frame, with the dual Newton fast path (active-set and
+//! clarabel fallbacks) and with clarabel alone:
 //!
 //! - arm26's size (6 muscles, 2 coordinates), on the OpenSim reference frames of the arm26
 //!   motion when ../shared is present, with a 4-actuator exoskeleton (two antagonists per
@@ -334,7 +334,9 @@ fn run(case: &Case, solver: SolverChoice, passes: usize) -> Timing {
                 Ok(sol) if pass > 0 => {
                     fallbacks += [&sol.nominal, &sol.actuation, &sol.controlled]
                         .iter()
-                        .filter(|s| s.method == SolveMethod::Clarabel)
+                        .filter(|s| {
+                            !matches!(s.method, SolveMethod::DualNewton | SolveMethod::BoxMinimum)
+                        })
                         .count();
                 }
                 Err(AllocationError::Infeasible { .. }) if pass > 0 => infeasible += 1,
@@ -363,28 +365,28 @@ fn report(case: &Case, goal_us: f64) -> String {
     for (key, label, solver, passes) in [
         (
             "dual_newton",
-            "dual Newton + clarabel fallback",
-            SolverChoice::DualNewtonWithClarabelFallback,
+            "dual Newton + fallbacks",
+            SolverChoice::DualNewtonWithFallback,
             21,
         ),
         ("clarabel", "clarabel only", SolverChoice::ClarabelOnly, 3),
     ] {
         let t = run(case, solver, passes);
         println!(
-            "  {label:<32} median {:>8.2} us  p99 {:>8.2} us per frame  ({} frames, {} infeasible, {} programs on clarabel){}",
+            "  {label:<32} median {:>8.2} us  p99 {:>8.2} us per frame  ({} frames, {} infeasible, {} programs off the fast path){}",
             t.median_us,
             t.p99_us,
             t.frames,
             t.infeasible,
             t.fallbacks,
-            if solver == SolverChoice::DualNewtonWithClarabelFallback {
+            if solver == SolverChoice::DualNewtonWithFallback {
                 format!("  goal <= {goal_us} us: {}", if t.median_us <= goal_us { "met" } else { "MISSED" })
             } else {
                 String::new()
             }
         );
         solvers.push(format!(
-            "\"{key}\": {{\"median_us\": {:.4}, \"p99_us\": {:.4}, \"timed_frames\": {}, \"infeasible\": {}, \"clarabel_programs\": {}}}",
+            "\"{key}\": {{\"median_us\": {:.4}, \"p99_us\": {:.4}, \"timed_frames\": {}, \"infeasible\": {}, \"fallback_programs\": {}}}",
             t.median_us, t.p99_us, t.frames, t.infeasible, t.fallbacks
         ));
     }

@@ -211,10 +211,10 @@ fn check_kkt(alloc: &Allocator, a: &DMatrix<f64>, tau: &DVector<f64>, sol: &BoxQ
         .fold(0.0, f64::max);
     let f_scale = program.upper.amax();
     let tau_scale = tau.amax().max(1.0);
-    // Tolerances: relative 1e-9 for the exact fast path, 1e-7 for clarabel's interior point.
+    // Tolerances: relative 1e-9 for the exact methods, 1e-7 for clarabel's interior point.
     let rel = match sol.method {
-        SolveMethod::DualNewton => 1e-9,
-        SolveMethod::Clarabel => 1e-7,
+        SolveMethod::BoxMinimum | SolveMethod::DualNewton | SolveMethod::ActiveSet => 1e-9,
+        SolveMethod::Clarabel | SolveMethod::ProjectedGradient => 1e-7,
     };
     assert!(
         r.stationarity <= rel * q_scale,
@@ -243,12 +243,13 @@ fn check_kkt(alloc: &Allocator, a: &DMatrix<f64>, tau: &DVector<f64>, sol: &BoxQ
 
 #[test]
 fn kkt_conditions_hold_at_step_one() {
-    let mut worst = [0.0_f64; 2];
+    let mut worst = [0.0_f64; 3];
     for (l, m, seed) in [(2, 6, 1), (4, 20, 2), (4, 50, 3)] {
         let model = synthetic(l, m, seed);
         let mut rng = Rng(seed * 77 + 5);
         for (k, solver) in [
-            SolverChoice::DualNewtonWithClarabelFallback,
+            SolverChoice::DualNewtonWithFallback,
+            SolverChoice::ActiveSetOnly,
             SolverChoice::ClarabelOnly,
         ]
         .into_iter()
@@ -267,8 +268,8 @@ fn kkt_conditions_hold_at_step_one() {
         }
     }
     println!(
-        "max stationarity residual / max force: dual Newton {:.2e}, clarabel {:.2e}",
-        worst[0], worst[1]
+        "max stationarity residual / max force: dual Newton {:.2e}, active set {:.2e}, clarabel {:.2e}",
+        worst[0], worst[1], worst[2]
     );
 }
 
@@ -285,7 +286,8 @@ fn kkt_conditions_hold_with_active_upper_bounds() {
     }
     let tau = &model.a * (f * 0.97);
     for solver in [
-        SolverChoice::DualNewtonWithClarabelFallback,
+        SolverChoice::DualNewtonWithFallback,
+        SolverChoice::ActiveSetOnly,
         SolverChoice::ClarabelOnly,
     ] {
         let mut alloc = allocator(&model, solver);
@@ -308,7 +310,7 @@ fn dual_newton_matches_clarabel_to_one_micronewton() {
     for (l, m, seed) in [(2, 6, 21), (4, 12, 22), (4, 50, 23)] {
         let model = synthetic(l, m, seed);
         let mut rng = Rng(seed);
-        let mut fast = allocator(&model, SolverChoice::DualNewtonWithClarabelFallback);
+        let mut fast = allocator(&model, SolverChoice::DualNewtonWithFallback);
         let mut exact = allocator(&model, SolverChoice::ClarabelOnly);
         let ratios = DVector::from_fn(m, |j, _| if j % 4 == 0 { 0.6 } else { 1.0 });
         for _ in 0..25 {
@@ -332,8 +334,14 @@ fn dual_newton_matches_clarabel_to_one_micronewton() {
             .into_iter()
             .enumerate()
             {
-                assert_eq!(y.method, SolveMethod::Clarabel);
-                if x.method == SolveMethod::Clarabel {
+                // Clarabel, or no solver at all where the box's cheapest point already meets
+                // the torques (Step 2 with alpha = 1 for most muscles).
+                assert!(
+                    matches!(y.method, SolveMethod::Clarabel | SolveMethod::BoxMinimum),
+                    "{:?}",
+                    y.method
+                );
+                if x.method != SolveMethod::DualNewton {
                     fallbacks += 1;
                 }
                 let d = (&x.x - &y.x).amax();
@@ -366,7 +374,7 @@ fn unreachable_torque_is_infeasible_with_its_residual() {
     let a = DMatrix::from_row_slice(1, 3, &[0.02, 0.05, 0.035]);
     let max_torque = (&a * muscles.max_force())[0];
     for solver in [
-        SolverChoice::DualNewtonWithClarabelFallback,
+        SolverChoice::DualNewtonWithFallback,
         SolverChoice::ClarabelOnly,
     ] {
         let mut alloc = Allocator::new(
@@ -392,6 +400,7 @@ fn unreachable_torque_is_infeasible_with_its_residual() {
                     step,
                     residual,
                     least_violating,
+                    ..
                 }) => {
                     assert_eq!(step, AllocationStep::NominalForces);
                     assert!(residual.is_finite());
@@ -399,7 +408,7 @@ fn unreachable_torque_is_infeasible_with_its_residual() {
                         (residual - expected).abs() <= 1e-6 * expected,
                         "residual {residual}, expected {expected}"
                     );
-                    assert!((least_violating - &least).amax() <= 1e-5 * least.amax().max(1.0));
+                    assert!((&least_violating.x - &least).amax() <= 1e-5 * least.amax().max(1.0));
                     let message = alloc
                         .nominal_forces(&a, &DVector::from_element(1, tau))
                         .unwrap_err();
@@ -420,7 +429,7 @@ fn unreachable_torque_is_infeasible_with_its_residual() {
 fn actuator_limits_make_step_two_infeasible() {
     // Asking a strong flexor to triple its force needs more than 2 x 60 N of extension assist.
     let model = synthetic(2, 6, 31);
-    let mut alloc = allocator(&model, SolverChoice::DualNewtonWithClarabelFallback);
+    let mut alloc = allocator(&model, SolverChoice::DualNewtonWithFallback);
     let tau = &model.a * model.muscles.max_force().map(|f| 0.3 * f);
     let frame = Frame {
         muscle_moment_arms: &model.a,
@@ -433,14 +442,15 @@ fn actuator_limits_make_step_two_infeasible() {
             step: AllocationStep::ActuatorForces,
             residual,
             least_violating,
+            ..
         }) => {
             assert!(residual.is_finite() && residual > 0.0);
             // The least-violating p saturates the bounds and is itself finite.
-            assert!(least_violating.iter().all(|p| (0.0..=60.0).contains(p)));
+            assert!(least_violating.x.iter().all(|p| (0.0..=60.0).contains(p)));
             // Its residual is what it claims.
             let f0 = alloc.nominal_forces(&model.a, &tau).unwrap().x;
             let target = &tau - &model.a * f0.component_mul(&ratios);
-            let r = (&model.e * &least_violating - target).norm();
+            let r = (&model.e * &least_violating.x - target).norm();
             assert!((r - residual).abs() <= 1e-6 * residual.max(1.0));
         }
         other => panic!("expected Step 2 infeasible, got {other:?}"),
@@ -461,7 +471,7 @@ fn step_three_lands_near_the_requested_ratio() {
     // only two ratios are free (rank A_u ≤ l), so a raw request is met approximately; the
     // nearest feasible request (section IV) is met exactly.
     let model = elbow_model();
-    let mut alloc = allocator(&model, SolverChoice::DualNewtonWithClarabelFallback);
+    let mut alloc = allocator(&model, SolverChoice::DualNewtonWithFallback);
     let mut rng = Rng(42);
     // Muscles 0 and 4 both flex coordinate 0 (synergists, like the paper's brachialis and
     // brachioradialis).
@@ -511,7 +521,7 @@ fn step_three_lands_near_the_requested_ratio() {
 #[test]
 fn feasible_set_and_assist_torque() {
     let model = synthetic(4, 16, 51);
-    let mut alloc = allocator(&model, SolverChoice::DualNewtonWithClarabelFallback);
+    let mut alloc = allocator(&model, SolverChoice::DualNewtonWithFallback);
     let mut rng = Rng(52);
     let tau = reachable_torque(&model, &mut rng);
     let nominal = alloc.nominal_forces(&model.a, &tau).unwrap();
@@ -592,7 +602,7 @@ fn feasible_set_and_assist_torque() {
 #[test]
 fn time_varying_ratios_follow_the_schedule() {
     let model = elbow_model();
-    let mut alloc = allocator(&model, SolverChoice::DualNewtonWithClarabelFallback);
+    let mut alloc = allocator(&model, SolverChoice::DualNewtonWithFallback);
     let schedule = PiecewiseLinearRatios::new(
         vec![0.0, 1.0],
         vec![DVector::from_element(6, 1.0), DVector::from_element(6, 0.8)],
@@ -633,7 +643,7 @@ fn time_varying_ratios_follow_the_schedule() {
 #[test]
 fn errors_name_what_is_wrong() {
     let model = elbow_model();
-    let mut alloc = allocator(&model, SolverChoice::DualNewtonWithClarabelFallback);
+    let mut alloc = allocator(&model, SolverChoice::DualNewtonWithFallback);
     let tau = DVector::from_element(2, 1.0);
     let wrong = DMatrix::zeros(3, 6);
     let e = alloc.nominal_forces(&wrong, &tau).unwrap_err();
@@ -704,7 +714,7 @@ fn step_one_against_opensim_static_optimization_arm26() {
     let f0 = reference.muscles.max_force().clone();
     let cost = |f: &DVector<f64>| f.component_div(&f0).norm_squared();
     for solver in [
-        SolverChoice::DualNewtonWithClarabelFallback,
+        SolverChoice::DualNewtonWithFallback,
         SolverChoice::ClarabelOnly,
     ] {
         let worst = compare_step_one(&reference, solver);
@@ -760,7 +770,7 @@ fn step_one_matches_crowninshield_reference_mobl() {
     let Some(dir) = reference_dir() else { return };
     let reference = load_reference(&dir, "mobl");
     for solver in [
-        SolverChoice::DualNewtonWithClarabelFallback,
+        SolverChoice::DualNewtonWithFallback,
         SolverChoice::ClarabelOnly,
     ] {
         let worst = compare_step_one(&reference, solver);

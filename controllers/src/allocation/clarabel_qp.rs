@@ -1,8 +1,8 @@
-//! The box QP of [`super::qp`] solved by clarabel 0.11, with its problem structure built once.
+//! The box QP of [`super::qp`] solved by clarabel 0.11, built afresh for every frame.
 //!
 //! clarabel solves min ½ yᵀ P y + qᵀ y subject to M y + s = c, s ∈ K. The box QP goes in
-//! scaled variables y_i = x_i / s_i (s_i = ub_i, so every y lies in [lb_i/ub_i, 1]), with the
-//! cost divided by κ = max_i w_i s_i² and each equality row divided by its norm ρ_k:
+//! scaled variables y_i = x_i / s_i (s_i = max(|lb_i|, |ub_i|), so every y lies in [−1, 1]), with
+//! the cost divided by κ = max_i w_i s_i² and each equality row divided by its norm ρ_k:
 //!
 //! ```text
 //!     P = diag(2 w_i s_i² / κ),  q = 0,
@@ -10,11 +10,13 @@
 //!     K = {0}^l × R₊^n × R₊^n.
 //! ```
 //!
-//! Every entry of G is stored, zeros included, so the sparsity pattern never changes and each
-//! frame only overwrites M's values and c (`update_A`, `update_b`; presolve is off so
-//! `is_data_update_allowed` holds). clarabel's duals z = (z_eq, z_up, z_lo) satisfy
-//! P y + Mᵀ z = 0, which maps back to the multipliers of [`super::qp`] as
-//! μ_k = −κ z_eq,k / ρ_k,  ν_i = κ z_up,i / s_i,  λ_i = κ z_lo,i / s_i.
+//! clarabel then equilibrates the scaled data itself. Its equilibration is computed when a
+//! solver is set up and reused by its data updates, so a solver kept across frames would solve
+//! each frame with the scaling of the first one (and its answers would depend on the frames
+//! before): the solver is set up for each frame (it is the fallback, not the fast path).
+//! clarabel's duals z = (z_eq, z_up, z_lo) satisfy P y + Mᵀ z = 0, which maps back to the
+//! multipliers of [`super::qp`] as μ_k = −κ z_eq,k / ρ_k,  ν_i = κ z_up,i / s_i,
+//! λ_i = κ z_lo,i / s_i.
 //!
 //! # Polishing
 //!
@@ -26,10 +28,8 @@
 //! (D = diag(1/(2w))), and the result is kept only if it passes the KKT conditions (free
 //! variables inside their bounds, active-bound multipliers ≥ 0, |G x − b| ≤ 1e-10 of the
 //! largest torque the variables can produce); otherwise clarabel's own point is returned.
-//!
-//! When clarabel certifies primal infeasibility, a relaxed problem finds the least-violating
-//! point: minimise ||G x − b||² + δ Σ w_i x_i² (δ = 1e-9 relative, so the point is unique)
-//! over lb ≤ x ≤ ub, as variables (y, e) with G diag(s) y − e = b.
+//! The caller ([`super::qp::BoxQp`]) accepts either only if it passes its KKT check, whatever
+//! status clarabel stopped with (Solved, AlmostSolved, InsufficientProgress, MaxIterations...).
 
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
@@ -37,13 +37,11 @@ use clarabel::solver::{
 };
 use nalgebra::{DMatrix, DVector};
 
-use super::error::{AllocationError, AllocationStep};
+use super::error::AllocationStep;
 use super::qp::{BoxQpData, BoxQpSolution, SolveMethod};
 
-/// Weight of the cost in the relaxed (least-violation) problem, relative to the residual.
-const RELAXED_COST_WEIGHT: f64 = 1e-9;
-
-/// clarabel settings: tight tolerances, no presolve (so data updates are allowed), quiet.
+/// clarabel settings: tight tolerances, no presolve (the variables and rows map one to one onto
+/// the problem's, which the multipliers and polishing rely on), quiet.
 ///
 /// An interior-point solution stops short of the bounds: with tolerances of 1e-11 a muscle at
 /// its lower bound came out up to 3e-5 N above it, with 1e-13 up to 3e-7 N (1e-15 is beyond
@@ -66,17 +64,15 @@ fn settings() -> DefaultSettings<f64> {
         .expect("the clarabel settings are valid")
 }
 
-/// A box QP held as a clarabel problem, plus its relaxed twin for infeasible frames.
+/// A box QP solved by clarabel, with its per-frame buffers.
 pub struct ClarabelBoxQp {
     step: AllocationStep,
     rows: usize,
     n: usize,
-    /// s_i: column scale (ub_i).
+    /// s_i: column scale (max(|lb_i|, |ub_i|)).
     scale: Vec<f64>,
     /// κ: cost scale.
     cost_scale: f64,
-    solver: Option<DefaultSolver<f64>>,
-    relaxed: Option<DefaultSolver<f64>>,
     /// Per-frame buffers: M's values, c, row norms ρ.
     values: Vec<f64>,
     rhs: Vec<f64>,
@@ -89,7 +85,6 @@ impl std::fmt::Debug for ClarabelBoxQp {
             .field("step", &self.step)
             .field("rows", &self.rows)
             .field("variables", &self.n)
-            .field("built", &self.solver.is_some())
             .finish()
     }
 }
@@ -97,7 +92,9 @@ impl std::fmt::Debug for ClarabelBoxQp {
 impl ClarabelBoxQp {
     pub(crate) fn new(step: AllocationStep, data: &BoxQpData, rows: usize) -> Self {
         let n = data.len();
-        let scale: Vec<f64> = data.upper.iter().map(|&u| u.abs().max(1e-300)).collect();
+        let scale: Vec<f64> = (0..n)
+            .map(|i| data.upper[i].abs().max(data.lower[i].abs()).max(1e-300))
+            .collect();
         let cost_scale = (0..n)
             .map(|i| data.weights[i] * scale[i] * scale[i])
             .fold(0.0, f64::max)
@@ -108,21 +105,17 @@ impl ClarabelBoxQp {
             n,
             scale,
             cost_scale,
-            solver: None,
-            relaxed: None,
             values: Vec::with_capacity(n * (rows + 2)),
             rhs: Vec::with_capacity(rows + 2 * n),
             row_norms: vec![1.0; rows],
         }
     }
 
-    /// The constraint matrix [G_scaled; I; −I] (or [G_scaled, −I; I, 0; −I, 0] for the relaxed
-    /// problem) as CSC with every entry of G stored.
-    fn constraint_matrix(&self, values: &[f64], relaxed: bool) -> CscMatrix<f64> {
+    /// The constraint matrix [G_scaled; I; −I] as CSC with every entry of G stored.
+    fn constraint_matrix(&self) -> CscMatrix<f64> {
         let (l, n) = (self.rows, self.n);
-        let extra = if relaxed { l } else { 0 };
-        let mut colptr = Vec::with_capacity(n + extra + 1);
-        let mut rowval = Vec::with_capacity(values.len());
+        let mut colptr = Vec::with_capacity(n + 1);
+        let mut rowval = Vec::with_capacity(self.values.len());
         colptr.push(0);
         for i in 0..n {
             rowval.extend(0..l);
@@ -130,11 +123,7 @@ impl ClarabelBoxQp {
             rowval.push(l + n + i);
             colptr.push(rowval.len());
         }
-        for k in 0..extra {
-            rowval.push(k);
-            colptr.push(rowval.len());
-        }
-        CscMatrix::new(l + 2 * n, n + extra, colptr, rowval, values.to_vec())
+        CscMatrix::new(l + 2 * n, n, colptr, rowval, self.values.clone())
     }
 
     fn cones(&self) -> [SupportedConeT<f64>; 2] {
@@ -144,18 +133,14 @@ impl ClarabelBoxQp {
         ]
     }
 
-    /// Fills `values` and `rhs` for G x = b; with `row_scaling`, rows are divided by their norms.
-    fn fill(&mut self, data: &BoxQpData, g: &DMatrix<f64>, b: &DVector<f64>, row_scaling: bool) {
+    /// Fills `values` and `rhs` for G x = b, rows divided by their norms.
+    fn fill(&mut self, data: &BoxQpData, g: &DMatrix<f64>, b: &DVector<f64>) {
         let (l, n) = (self.rows, self.n);
         for k in 0..l {
-            let norm = if row_scaling {
-                (0..n)
-                    .map(|i| (g[(k, i)] * self.scale[i]).powi(2))
-                    .sum::<f64>()
-                    .sqrt()
-            } else {
-                0.0
-            };
+            let norm = (0..n)
+                .map(|i| (g[(k, i)] * self.scale[i]).powi(2))
+                .sum::<f64>()
+                .sqrt();
             self.row_norms[k] = if norm > 0.0 { norm } else { 1.0 };
         }
         self.values.clear();
@@ -175,186 +160,62 @@ impl ClarabelBoxQp {
             .extend((0..n).map(|i| -data.lower[i] / self.scale[i]));
     }
 
-    fn solver_error(&self, status: SolverStatus) -> AllocationError {
-        AllocationError::Solver {
-            step: self.step,
-            status: format!("{status:?}"),
-        }
-    }
-
-    /// Solves G x = b, lb ≤ x ≤ ub; infeasible problems come back as
-    /// [`AllocationError::Infeasible`] with the least violation.
+    /// Solves G x = b, lb ≤ x ≤ ub with a solver set up for this frame. Returns clarabel's
+    /// (polished) point with its multipliers whatever status it stopped with, unless it
+    /// certified infeasibility, failed to set up or returned non-finite values (`None`). The
+    /// caller checks the KKT conditions.
     pub(crate) fn solve(
         &mut self,
         data: &BoxQpData,
         g: &DMatrix<f64>,
         b: &DVector<f64>,
-    ) -> Result<BoxQpSolution, AllocationError> {
-        self.fill(data, g, b, true);
+    ) -> Option<BoxQpSolution> {
+        self.fill(data, g, b);
         let (l, n) = (self.rows, self.n);
-        match self.solver.as_mut() {
-            Some(solver) if solver.is_data_update_allowed() => {
-                solver
-                    .update_A(&self.values)
-                    .and_then(|_| solver.update_b(&self.rhs))
-                    .map_err(|e| AllocationError::Solver {
-                        step: self.step,
-                        status: format!("data update refused: {e}"),
-                    })?;
-            }
-            _ => {
-                let p_diag: Vec<f64> = (0..n)
-                    .map(|i| 2.0 * data.weights[i] * self.scale[i].powi(2) / self.cost_scale)
-                    .collect();
-                let p = CscMatrix::new(n, n, (0..=n).collect(), (0..n).collect(), p_diag);
-                let m = self.constraint_matrix(&self.values, false);
-                let solver =
-                    DefaultSolver::new(&p, &vec![0.0; n], &m, &self.rhs, &self.cones(), settings())
-                        .map_err(|e| AllocationError::Solver {
-                            step: self.step,
-                            status: format!("setup failed: {e}"),
-                        })?;
-                self.solver = Some(solver);
-            }
-        }
-        let solver = self.solver.as_mut().expect("built above");
+        let p_diag: Vec<f64> = (0..n)
+            .map(|i| 2.0 * data.weights[i] * self.scale[i].powi(2) / self.cost_scale)
+            .collect();
+        let p = CscMatrix::new(n, n, (0..=n).collect(), (0..n).collect(), p_diag);
+        let m = self.constraint_matrix();
+        let mut solver =
+            DefaultSolver::new(&p, &vec![0.0; n], &m, &self.rhs, &self.cones(), settings()).ok()?;
         solver.solve();
         let sol = &solver.solution;
-        match sol.status {
-            SolverStatus::Solved | SolverStatus::AlmostSolved => {
-                let x = DVector::from_fn(n, |i, _| {
-                    (sol.x[i] * self.scale[i]).clamp(data.lower[i], data.upper[i])
-                });
-                let kappa = self.cost_scale;
-                let mu = DVector::from_fn(l, |k, _| -kappa * sol.z[k] / self.row_norms[k]);
-                let nu = DVector::from_fn(n, |i, _| kappa * sol.z[l + i] / self.scale[i]);
-                let lam = DVector::from_fn(n, |i, _| kappa * sol.z[l + n + i] / self.scale[i]);
-                let bound: Vec<Bound> = (0..n)
-                    .map(|i| {
-                        if sol.z[l + n + i] > sol.s[l + n + i] {
-                            Bound::Lower
-                        } else if sol.z[l + i] > sol.s[l + i] {
-                            Bound::Upper
-                        } else {
-                            Bound::Free
-                        }
-                    })
-                    .collect();
-                let raw = BoxQpSolution {
-                    x,
-                    equality_multipliers: mu,
-                    lower_bound_multipliers: lam,
-                    upper_bound_multipliers: nu,
-                    method: SolveMethod::Clarabel,
-                    iterations: sol.iterations,
-                };
-                Ok(polish(data, g, b, &bound, &raw).unwrap_or(raw))
-            }
-            SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => {
-                let least_violating = self.least_violating(data, g, b)?;
-                let residual = (g * &least_violating - b).norm();
-                Err(AllocationError::Infeasible {
-                    step: self.step,
-                    residual,
-                    least_violating,
-                })
-            }
-            status => Err(self.solver_error(status)),
+        if matches!(
+            sol.status,
+            SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible
+        ) || sol.x.iter().chain(sol.z.iter()).any(|v| !v.is_finite())
+        {
+            return None;
         }
+        let x = DVector::from_fn(n, |i, _| {
+            (sol.x[i] * self.scale[i]).clamp(data.lower[i], data.upper[i])
+        });
+        let kappa = self.cost_scale;
+        let mu = DVector::from_fn(l, |k, _| -kappa * sol.z[k] / self.row_norms[k]);
+        let nu = DVector::from_fn(n, |i, _| kappa * sol.z[l + i] / self.scale[i]);
+        let lam = DVector::from_fn(n, |i, _| kappa * sol.z[l + n + i] / self.scale[i]);
+        let bound: Vec<Bound> = (0..n)
+            .map(|i| {
+                if sol.z[l + n + i] > sol.s[l + n + i] {
+                    Bound::Lower
+                } else if sol.z[l + i] > sol.s[l + i] {
+                    Bound::Upper
+                } else {
+                    Bound::Free
+                }
+            })
+            .collect();
+        let raw = BoxQpSolution {
+            x,
+            equality_multipliers: mu,
+            lower_bound_multipliers: lam,
+            upper_bound_multipliers: nu,
+            method: SolveMethod::Clarabel,
+            iterations: sol.iterations,
+        };
+        Some(polish(data, g, b, &bound, &raw).unwrap_or(raw))
     }
-
-    /// The point of the box closest (in ||G x − b||) to satisfying G x = b.
-    fn least_violating(
-        &mut self,
-        data: &BoxQpData,
-        g: &DMatrix<f64>,
-        b: &DVector<f64>,
-    ) -> Result<DVector<f64>, AllocationError> {
-        let (l, n) = (self.rows, self.n);
-        self.fill(data, g, b, false);
-        // Append the −I block of the residual variables e.
-        self.values.extend(std::iter::repeat_n(-1.0, l));
-        match self.relaxed.as_mut() {
-            Some(solver) if solver.is_data_update_allowed() => {
-                solver
-                    .update_A(&self.values)
-                    .and_then(|_| solver.update_b(&self.rhs))
-                    .map_err(|e| AllocationError::Solver {
-                        step: self.step,
-                        status: format!("data update refused: {e}"),
-                    })?;
-            }
-            _ => {
-                let p_diag: Vec<f64> = (0..n)
-                    .map(|i| {
-                        2.0 * RELAXED_COST_WEIGHT * data.weights[i] * self.scale[i].powi(2)
-                            / self.cost_scale
-                    })
-                    .chain(std::iter::repeat_n(2.0, l))
-                    .collect();
-                let p = CscMatrix::new(
-                    n + l,
-                    n + l,
-                    (0..=n + l).collect(),
-                    (0..n + l).collect(),
-                    p_diag,
-                );
-                let m = self.constraint_matrix(&self.values, true);
-                let solver = DefaultSolver::new(
-                    &p,
-                    &vec![0.0; n + l],
-                    &m,
-                    &self.rhs,
-                    &self.cones(),
-                    settings(),
-                )
-                .map_err(|e| AllocationError::Solver {
-                    step: self.step,
-                    status: format!("setup of the relaxed problem failed: {e}"),
-                })?;
-                self.relaxed = Some(solver);
-            }
-        }
-        let solver = self.relaxed.as_mut().expect("built above");
-        solver.solve();
-        let sol = &solver.solution;
-        match sol.status {
-            SolverStatus::Solved | SolverStatus::AlmostSolved => Ok(DVector::from_fn(n, |i, _| {
-                (sol.x[i] * self.scale[i]).clamp(data.lower[i], data.upper[i])
-            })),
-            // The relaxed problem is always feasible; when the interior-point method still
-            // stalls (far-out torques make it badly scaled), projected gradient gets the point.
-            _ => Ok(bounded_least_squares(g, b, &data.lower, &data.upper)),
-        }
-    }
-}
-
-/// argmin ||G x − b|| over lower <= x <= upper, by projected gradient with step 1/||G||_F².
-fn bounded_least_squares(
-    g: &DMatrix<f64>,
-    b: &DVector<f64>,
-    lower: &DVector<f64>,
-    upper: &DVector<f64>,
-) -> DVector<f64> {
-    let lipschitz = g.norm_squared().max(f64::MIN_POSITIVE);
-    let project = |x: &mut DVector<f64>| {
-        for i in 0..x.len() {
-            x[i] = x[i].clamp(lower[i], upper[i]);
-        }
-    };
-    let mut x = DVector::from_fn(g.ncols(), |i, _| 0.5 * (lower[i] + upper[i]));
-    project(&mut x);
-    for _ in 0..20_000 {
-        let gradient = g.transpose() * (g * &x - b);
-        let mut next = &x - gradient / lipschitz;
-        project(&mut next);
-        let change = (&next - &x).amax();
-        x = next;
-        if change <= 1e-12 * (1.0 + x.amax()) {
-            break;
-        }
-    }
-    x
 }
 
 /// Where clarabel's solution puts a variable.

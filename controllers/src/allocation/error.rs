@@ -4,7 +4,7 @@
 
 use std::fmt;
 
-use nalgebra::DVector;
+use super::qp::BoxQpSolution;
 
 /// One of the quadratic programs of the three-step algorithm (section III.B), or the small
 /// program of section IV.
@@ -51,14 +51,20 @@ pub enum AllocationError {
         expected: String,
     },
     /// No point satisfies the equality and the bounds: the requested torque is unreachable.
-    /// `residual` is ||G x - b|| (N m) of the least-violating point x within the bounds, and
-    /// `least_violating` is that point (N).
+    /// `least_violating` is the nearest admissible answer ([`super::qp`]): its `x` (N) lies
+    /// within the bounds and minimises ||G x - b|| (regularised by `regularisation` times the
+    /// cost), its multipliers are those of that least-squares problem; `residual` is its
+    /// ||G x - b|| (N m).
     Infeasible {
         step: AllocationStep,
         residual: f64,
-        least_violating: DVector<f64>,
+        least_violating: Box<BoxQpSolution>,
+        /// δ of the least-squares problem min ||G x − b||² + δ Σ w x².
+        regularisation: f64,
     },
-    /// The interior-point solver stopped without a solution or an infeasibility certificate.
+    /// A solver could not be set up or stopped without an answer (not returned by
+    /// [`super::qp::BoxQp::solve`], which always ends in a solution or the nearest admissible
+    /// answer; section IV's small program can return it).
     Solver {
         step: AllocationStep,
         status: String,

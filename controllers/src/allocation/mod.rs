@@ -11,13 +11,16 @@
 //! - [`feasibility`]: section IV, the feasible set (19), the assist torque (20), whether a
 //!   requested α is feasible and the nearest feasible one;
 //! - [`qp`]: the diagonal-weighted box QP behind all three steps, with its KKT multipliers
-//!   (μ0 and λ0 of eq. 16 for Step 1);
-//! - [`dual_newton`]: the specialised fast solver; [`clarabel_qp`]: the clarabel solver it
-//!   falls back to, which also certifies infeasibility and gives the least violation.
+//!   (μ0 and λ0 of eq. 16 for Step 1), its KKT check and the order of its solvers;
+//! - [`dual_newton`]: the specialised fast solver; [`active_set`]: the exact dual active-set
+//!   method it falls back to (degenerate and boundary frames, infeasibility certificates, the
+//!   nearest admissible answer); [`clarabel_qp`]: the interior-point solver after that.
 //!
-//! An unreachable torque is reported as [`AllocationError::Infeasible`] with the residual of
-//! the least-violating solution; no result contains NaN.
+//! An unreachable torque is reported as [`AllocationError::Infeasible`] with the nearest
+//! admissible answer (the least-squares torque residual within the bounds) and its residual;
+//! no result contains NaN.
 
+pub mod active_set;
 pub mod clarabel_qp;
 pub mod cost;
 pub mod dual_newton;
@@ -30,6 +33,8 @@ pub mod three_step;
 pub use cost::{crowninshield_cost, Actuators, Muscles};
 pub use error::{AllocationError, AllocationStep};
 pub use feasibility::{assist_torque, FeasibleSet, RatioFeasibility};
-pub use qp::{BoxQp, BoxQpData, BoxQpSolution, KktResiduals, SolveMethod, SolverChoice};
+pub use qp::{
+    BoxQp, BoxQpData, BoxQpSolution, KktResiduals, SolveMethod, SolverChoice, KKT_ACCEPTANCE,
+};
 pub use schedule::{ConstantRatios, ForceRatioSchedule, PiecewiseLinearRatios};
 pub use three_step::{Allocator, AllocatorSettings, Frame, ThreeStepSolution};

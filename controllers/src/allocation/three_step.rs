@@ -11,8 +11,9 @@
 //! Step 4 (driving the hardware) is outside this crate. Remark 2's time-varying α(t) is
 //! [`Allocator::allocate_at`] with a [`super::schedule::ForceRatioSchedule`].
 //!
-//! An [`Allocator`] holds the three programs (their clarabel structures and warm starts), so a
-//! frame costs only the solves.
+//! An [`Allocator`] holds the three programs and their warm starts, so a frame costs only the
+//! solves; [`Allocator::warm_starts`] and [`Allocator::set_warm_starts`] save and restore the
+//! warm starts, the only state that carries from one frame to the next.
 
 use nalgebra::{DMatrix, DVector};
 
@@ -36,7 +37,8 @@ pub struct Frame<'a> {
 /// Solver settings of an [`Allocator`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct AllocatorSettings {
-    /// Dual Newton with clarabel fallback, or clarabel only.
+    /// Dual Newton with the active-set and clarabel fallbacks, the active-set method, or
+    /// clarabel only.
     pub solver: SolverChoice,
     /// Limits of the dual Newton method.
     pub dual_newton: DualNewtonSettings,
@@ -45,7 +47,7 @@ pub struct AllocatorSettings {
 impl Default for AllocatorSettings {
     fn default() -> Self {
         Self {
-            solver: SolverChoice::DualNewtonWithClarabelFallback,
+            solver: SolverChoice::DualNewtonWithFallback,
             dual_newton: DualNewtonSettings::default(),
         }
     }
@@ -176,6 +178,26 @@ impl Allocator {
         self.nominal.reset_warm_start();
         self.actuation.reset_warm_start();
         self.controlled.reset_warm_start();
+    }
+
+    /// The warm starts of Steps 1, 2 and 3 ([`BoxQp::warm_start`]).
+    pub fn warm_starts(&self) -> [Option<DVector<f64>>; 3] {
+        [
+            self.nominal.warm_start().cloned(),
+            self.actuation.warm_start().cloned(),
+            self.controlled.warm_start().cloned(),
+        ]
+    }
+
+    /// Restores warm starts saved by [`Self::warm_starts`].
+    pub fn set_warm_starts(
+        &mut self,
+        warm_starts: [Option<DVector<f64>>; 3],
+    ) -> Result<(), AllocationError> {
+        let [nominal, actuation, controlled] = warm_starts;
+        self.nominal.set_warm_start(nominal)?;
+        self.actuation.set_warm_start(actuation)?;
+        self.controlled.set_warm_start(controlled)
     }
 
     /// Checks A (l x m) and its entries.

@@ -116,14 +116,16 @@ impl Kinematics {
         }
     }
 
-    /// (name, range, default) of the free coordinates.
-    fn free_coordinates(&self) -> Vec<(String, [f64; 2], f64)> {
+    /// (name, range, default, whether the range bounds the coordinate) of the free
+    /// coordinates: the project's models always bound them, OpenSim models where the
+    /// coordinate is `clamped` (an unclamped OpenSim range is a hint).
+    fn free_coordinates(&self) -> Vec<(String, [f64; 2], f64, bool)> {
         match self {
             Kinematics::Arm(m) => m
                 .coordinate_names()
                 .iter()
                 .zip(m.coordinate_ranges())
-                .map(|(n, r)| (n.to_string(), r, 0.0f64.clamp(r[0], r[1])))
+                .map(|(n, r)| (n.to_string(), r, 0.0f64.clamp(r[0], r[1]), true))
                 .collect(),
             Kinematics::OpenSim {
                 model,
@@ -133,7 +135,12 @@ impl Kinematics {
                 .iter()
                 .map(|&i| {
                     let c = model.independent_coordinates()[i];
-                    (c.name.clone(), [c.range.0, c.range.1], posture[i])
+                    (
+                        c.name.clone(),
+                        [c.range.0, c.range.1],
+                        posture[i],
+                        c.clamped,
+                    )
                 })
                 .collect(),
         }
@@ -241,12 +248,19 @@ Crowninshield's cost with r = 2; f_max = 0.7e6 N/m^2 PCSA for the project's mode
 OpenSim models (PCSA = F0 / sigma), f_min = f_min_ratio f_max (0 by default; OpenSim's static
 optimization uses 0.01). tau0 is the input tau_<coordinate>, plus, when inverse_dynamics is true
 (project models only), M(q) qdd + C(q, qd) qd + G(q) from the inputs q_, qd_, qdd_.
-The QPs are solved by a dual Newton method on the box-constrained problem, checked against and
-falling back to clarabel (interior point). With no actuators only Step 1 runs (f = fd = f0 with
-alpha applied to fd). Outputs are computed from the inputs at once (feedthrough) and at each step.
+Each QP is solved by a dual Newton method warm-started from the previous frame's multipliers;
+where that gives up (degenerate frames: zero torque, a single admissible point, active bounds)
+by an exact dual active-set method (Goldfarb-Idnani, rows and columns equilibrated, finite);
+and should that break down numerically, by clarabel (interior point), each answer accepted only
+if it passes a KKT check (relative residuals <= 1e-9). With no actuators only Step 1 runs
+(f = fd = f0 with alpha applied to fd). Outputs are computed from the inputs at once
+(feedthrough) and at each step.
 
-An unreachable request is not an error: feasible becomes false, residual is ||A f - b|| of the
-least-violating forces within the bounds (N m), and those forces are the outputs.
+An unreachable request is not an error: feasible becomes false, residual is ||A f - b|| (N m)
+of the nearest admissible forces: within the bounds, least squares in the torque residual
+(regularised by 1e-6 of the cost), and those forces are the outputs (Steps 2 and 3 go on from
+them). The warm starts are part of the FMU state, so a restored or deserialized state
+continues bit for bit.
 Moment arms r_<coordinate>_<muscle> are outputs too, OpenSim's sign (-dl/dq).";
 
 impl MuscleAllocator {
@@ -349,7 +363,7 @@ impl MuscleAllocator {
                         ..
                     }) => {
                         residual = residual.max(res);
-                        Ok(least_violating)
+                        Ok(least_violating.x)
                     }
                     Err(other) => Err(ModelError::Error(other.to_string())),
                 }
@@ -415,16 +429,21 @@ impl MuscleAllocator {
         let coordinates: Vec<CoordinateVars> = kinematics
             .free_coordinates()
             .into_iter()
-            .map(|(name, range, default)| {
-                let angle: Real = d
+            .map(|(name, range, default, bounded)| {
+                let mut angle = d
                     .real(
                         &format!("q_{name}"),
                         &format!("Coordinate {name} (range {} to {})", range[0], range[1]),
                     )
                     .input()
                     .unit("rad")
-                    .start(default)
-                    .into();
+                    .start(default);
+                // The declared range refuses postures outside it in fmi2SetReal; it holds the
+                // default even where a model's default lies outside its own range.
+                if bounded && range[0] <= range[1] {
+                    angle = angle.range(range[0].min(default), range[1].max(default));
+                }
+                let angle: Real = angle.into();
                 let torque: Real = d
                     .real(
                         &format!("tau_{name}"),
@@ -469,7 +488,7 @@ impl MuscleAllocator {
                 }
             })
             .collect();
-        let names: Vec<(String, [f64; 2], f64)> = kinematics.free_coordinates();
+        let names = kinematics.free_coordinates();
         let muscle_names = kinematics.muscle_names();
         let ratios: Vec<Real> = muscle_names
             .iter()
@@ -517,7 +536,7 @@ impl MuscleAllocator {
                 ),
                 moment_arms: names
                     .iter()
-                    .map(|(c, _, _)| {
+                    .map(|(c, _, _, _)| {
                         out(
                             format!("r_{c}_{m}"),
                             "m",
@@ -566,8 +585,13 @@ impl MuscleAllocator {
     }
 }
 
+/// The warm starts of the solver's programs (one for static optimization, three for Steps 1-3),
+/// `None` before the solver is built.
+type WarmStarts = Option<Vec<Option<Vec<f64>>>>;
+
 impl Model for MuscleAllocator {
-    type Snapshot = ();
+    /// The warm starts: the only state that carries from one frame to the next.
+    type Snapshot = WarmStarts;
 
     fn info() -> ModelInfo {
         ModelInfo {
@@ -607,13 +631,37 @@ impl Model for MuscleAllocator {
         self.compute(v)
     }
 
-    fn snapshot(&self) {}
+    fn snapshot(&self) -> WarmStarts {
+        let saved = |w: Option<&DVector<f64>>| w.map(|v| v.as_slice().to_vec());
+        self.solver.as_ref().map(|solver| match solver {
+            Solver::StaticOptimization(qp) => vec![saved(qp.warm_start())],
+            Solver::ThreeStep(a) => a.warm_starts().iter().map(|w| saved(w.as_ref())).collect(),
+        })
+    }
 
-    fn restore(&mut self, _: &Values, _: &()) -> Result<(), ModelError> {
-        // The solvers' warm starts only speed up convergence to the unique optimum.
-        if let Some(Solver::ThreeStep(a)) = &mut self.solver {
-            a.reset_warm_starts();
+    fn restore(&mut self, v: &Values, snapshot: &WarmStarts) -> Result<(), ModelError> {
+        // The warm starts decide the dual Newton iterates and so the last bits of the result:
+        // the solver is rebuilt from the restored parameters with the saved ones.
+        let Some(saved) = snapshot else {
+            self.solver = None;
+            return Ok(());
+        };
+        let error = |e: AllocationError| ModelError::Error(format!("saved warm start: {e}"));
+        let vector = |w: &Option<Vec<f64>>| w.as_ref().map(|v| DVector::from_vec(v.clone()));
+        let mut solver = self.build_solver(v)?;
+        match (&mut solver, saved.as_slice()) {
+            (Solver::StaticOptimization(qp), [w]) => qp.set_warm_start(vector(w)).map_err(error)?,
+            (Solver::ThreeStep(a), [w1, w2, w3]) => a
+                .set_warm_starts([vector(w1), vector(w2), vector(w3)])
+                .map_err(error)?,
+            _ => {
+                return Err(ModelError::Error(format!(
+                    "the saved state has {} warm starts, this allocator's solver another number",
+                    saved.len()
+                )))
+            }
         }
+        self.solver = Some(solver);
         Ok(())
     }
 }
