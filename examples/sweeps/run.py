@@ -95,8 +95,7 @@ def plot(df, png, x, y, panels, xlabel, ylabel, suptitle, fmt_x, fmt_y):
         ax.set_ylabel(ylabel)
         fig.colorbar(image, ax=ax)
     fig.suptitle(suptitle)
-    fig.tight_layout()
-    fig.savefig(png, dpi=110)
+    fig.savefig(png, dpi=110, bbox_inches="tight")
     plt.close(fig)
 
 

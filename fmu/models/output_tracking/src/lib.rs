@@ -62,6 +62,9 @@ exp(s_i h), s_i the roots of s^3 + c2 s^2 + c1 s + c0; it tends to (c0, c1, c2) 
 sample_and_hold = false applies (c0, c1, c2) unchanged (the continuous law).
 At initialization u is computed from the inputs if they form an admissible state, else it is
 0 (inputs not yet propagated); doStep refuses an inadmissible state with fmi2Error.
+fmi2SetReal refuses, naming it, a measured state outside the plant's admissible range
+(activations q_f, q_e in [0, 1], 0 <= alpha < pi, tendon lengths l_T_f, l_T_e > 0), a
+reference alpha_ref outside [0, pi) and internal-model parameters of the wrong sign.
 The internal model's parameters (Table 2 names, as in ElbowPlant) should match the plant's.";
 
 fn error(e: impl std::fmt::Display) -> ModelError {
@@ -77,13 +80,16 @@ impl OutputTracking {
         }
     }
 
+    /// Builds the controller for this step, or keeps the one built for an equal step.
     fn controller_for(
         &mut self,
         v: &Values,
         h: f64,
     ) -> Result<&OutputTrackingController, ModelError> {
         let discretization = if v[self.sample_and_hold] {
-            TrackingDiscretization::SampleAndHold { interval: h }
+            TrackingDiscretization::SampleAndHold {
+                interval: sampling_interval(h),
+            }
         } else {
             TrackingDiscretization::Continuous
         };
@@ -167,9 +173,16 @@ impl Model for OutputTracking {
                 0.0,
             ),
         ];
+        // The reference angle lies in the joint's range [0, pi); its derivatives are free.
         let reference: [Real; 4] = std::array::from_fn(|i| {
             let (name, unit, what, start) = spec[i];
-            d.real(name, what).input().unit(unit).start(start).into()
+            let b = d.real(name, what).input().unit(unit);
+            let b = if i == 0 {
+                b.min(0.0).below(std::f64::consts::PI)
+            } else {
+                b
+            };
+            b.start(start).into()
         });
         let measured = MeasuredState::declare(d, start_state);
         let defaults = TrackingGains::default();
@@ -263,4 +276,32 @@ impl Model for OutputTracking {
     }
 }
 
+/// The step the sampled-data gains are computed for: h rounded to 12 significant digits. A
+/// master's steps t_(k+1) - t_k differ from its nominal step in their last bits; rounded, they
+/// share one set of gains (rebuilding them costs a Schur decomposition), and the gains still
+/// depend on the step alone, so a restored FMU state continues bit-identically.
+fn sampling_interval(h: f64) -> f64 {
+    if !(h.is_finite() && h > 0.0) {
+        return h;
+    }
+    let scale = 10f64.powi(11 - h.log10().floor() as i32);
+    (h * scale).round() / scale
+}
+
 fmu::export_fmu!(OutputTracking);
+
+#[cfg(test)]
+mod tests {
+    use super::sampling_interval;
+
+    #[test]
+    fn steps_that_differ_in_their_last_bits_share_their_gains() {
+        let h = 1e-3;
+        let grid_step = (9.0 * h) - (8.0 * h);
+        assert_ne!(grid_step, h);
+        assert_eq!(sampling_interval(grid_step), h);
+        assert_eq!(sampling_interval(h), h);
+        assert_eq!(sampling_interval(2.5e-3), 2.5e-3);
+        assert_ne!(sampling_interval(1.0001e-3), h);
+    }
+}
