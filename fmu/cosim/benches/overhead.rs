@@ -7,7 +7,7 @@
 //! the direct loop and cosim ask the FMUs for the same work; cosim also reads and records every
 //! output to a CSV, as a real run does.
 use cosim::import::{Fmu, Instance};
-use cosim::master::{self, Algorithm, RunOptions};
+use cosim::master::{self, RunOptions, Settings};
 use cosim::{ssp, system};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -149,14 +149,12 @@ fn main() {
                 start_time: 0.0,
                 stop_time: steps as f64 * h,
                 step_size: h,
-                algorithm: Algorithm::Jacobi,
-                record: recorded.iter().map(|v| format!("m0.{}", v.name)).collect(),
-                input_file: None,
-                output: Some(dir.join("results.csv")),
-                keep_results: false,
-                threads: 1,
-                fmu_logging: false,
-                progress: false,
+                settings: Settings {
+                    record: recorded.iter().map(|v| format!("m0.{}", v.name)).collect(),
+                    output: Some(dir.join("results.csv")),
+                    threads: 1,
+                    ..Settings::default()
+                },
             };
             let cosim = median(
                 (0..3)

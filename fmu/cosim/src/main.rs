@@ -3,7 +3,7 @@ use clap::{Parser, Subcommand};
 use cosim::error::Result;
 use cosim::import::Fmu;
 use cosim::input_file::InputFile;
-use cosim::master::Algorithm;
+use cosim::master::{Algorithm, Settings};
 use cosim::runner::{self, Loaded, Request};
 use cosim::system::Override;
 use cosim::{ssp, system};
@@ -23,9 +23,10 @@ struct Cli {
     command: Command,
 }
 
-/// `cosim run`'s arguments.
+/// What `cosim run` and `cosim sweep` share: the system, the experiment, what to record and
+/// what to set.
 #[derive(clap::Args)]
-struct RunArgs {
+struct ExperimentArgs {
     /// The system: an .ssp archive, an .ssd file next to its FMUs, or a single .fmu.
     system: PathBuf,
     /// End of the simulation in seconds [default: the SSD's or FMUs' DefaultExperiment].
@@ -42,12 +43,6 @@ struct RunArgs {
     /// How components are stepped within a communication step.
     #[arg(long, value_enum, default_value = "jacobi")]
     algorithm: Algorithm,
-    /// Results CSV: `time` then one column per recorded variable, as fmpy writes it.
-    #[arg(long, short, value_name = "FILE")]
-    output: Option<PathBuf>,
-    /// PNG plot of the recorded variables.
-    #[arg(long, value_name = "FILE")]
-    plot: Option<PathBuf>,
     /// Variables to record, as Component.variable (a single FMU: its variable names)
     /// [default: every output].
     #[arg(long, value_name = "VAR", num_args = 1..)]
@@ -65,6 +60,40 @@ struct RunArgs {
     /// held (see the README).
     #[arg(long, value_name = "FILE.csv")]
     input_file: Option<PathBuf>,
+}
+
+impl ExperimentArgs {
+    /// The request these arguments make, with `settings` for how to run.
+    fn request(&self, settings: Settings) -> Result<Request> {
+        Ok(Request {
+            start_time: self.start_time,
+            stop_time: self.stop_time,
+            step: self.step,
+            overrides: parse_overrides(&self.param, &self.start_value)?,
+            settings: Settings {
+                algorithm: self.algorithm,
+                record: self.record.clone(),
+                input_file: match &self.input_file {
+                    Some(p) => Some(Arc::new(InputFile::read(p)?)),
+                    None => None,
+                },
+                ..settings
+            },
+        })
+    }
+}
+
+/// `cosim run`'s arguments.
+#[derive(clap::Args)]
+struct RunArgs {
+    #[command(flatten)]
+    experiment: ExperimentArgs,
+    /// Results CSV: `time` then one column per recorded variable, as fmpy writes it.
+    #[arg(long, short, value_name = "FILE")]
+    output: Option<PathBuf>,
+    /// PNG plot of the recorded variables.
+    #[arg(long, value_name = "FILE")]
+    plot: Option<PathBuf>,
     /// Threads for Jacobi: 0 decides from measured doStep costs, 1 is sequential.
     #[arg(long, default_value_t = 0)]
     threads: usize,
@@ -79,40 +108,16 @@ struct RunArgs {
 /// `cosim sweep`'s arguments.
 #[derive(clap::Args)]
 struct SweepArgs {
-    /// The system: an .ssp archive, an .ssd file next to its FMUs, or a single .fmu.
-    system: PathBuf,
+    #[command(flatten)]
+    experiment: ExperimentArgs,
     /// The points: a CSV whose header names variables (as --start-value names them), one
-    /// point per row; every point is one run.
+    /// point per row; every point is one run, the grid's values over --start-value's.
     #[arg(long, value_name = "FILE.csv")]
     grid: PathBuf,
     /// The results: the grid's columns, each recorded variable's final value, `status` ("ok"
     /// or the error) and `wall_time` (s), one row per point.
     #[arg(long, short, value_name = "FILE.csv")]
     output: PathBuf,
-    /// End of each run in seconds [default: as for `cosim run`].
-    #[arg(long, value_name = "T")]
-    stop_time: Option<f64>,
-    /// Start of each run in seconds [default: as for `cosim run`].
-    #[arg(long, value_name = "T")]
-    start_time: Option<f64>,
-    /// Communication step size in seconds [default: as for `cosim run`].
-    #[arg(long, value_name = "H")]
-    step: Option<f64>,
-    /// How components are stepped within a communication step.
-    #[arg(long, value_enum, default_value = "jacobi")]
-    algorithm: Algorithm,
-    /// Variables whose final values are columns [default: every output].
-    #[arg(long, value_name = "VAR", num_args = 1..)]
-    record: Vec<String>,
-    /// Values common to every point: NAME=VALUE (repeatable); the grid's override them.
-    #[arg(long, value_name = "NAME=VALUE")]
-    start_value: Vec<String>,
-    /// The same as --start-value.
-    #[arg(long, value_name = "Component.var=VALUE")]
-    param: Vec<String>,
-    /// Time-varying inputs for every run (see `cosim run --help`).
-    #[arg(long, value_name = "FILE.csv")]
-    input_file: Option<PathBuf>,
     /// Threads, each running one point at a time: 0 is one per core.
     #[arg(long, default_value_t = 0)]
     threads: usize,
@@ -182,25 +187,16 @@ fn parse_overrides(param: &[String], start_value: &[String]) -> Result<Vec<Overr
 }
 
 fn run(args: RunArgs) -> Result<()> {
-    let path = args.system.as_path();
+    let path = args.experiment.system.as_path();
     let loaded = Loaded::load(path)?;
-    let request = Request {
-        start_time: args.start_time,
-        stop_time: args.stop_time,
-        step: args.step,
-        algorithm: args.algorithm,
-        overrides: parse_overrides(&args.param, &args.start_value)?,
-        input_file: match &args.input_file {
-            Some(p) => Some(Arc::new(InputFile::read(p)?)),
-            None => None,
-        },
+    let request = args.experiment.request(Settings {
         output: args.output.clone(),
         keep_results: args.plot.is_some(),
         threads: args.threads,
         fmu_logging: args.fmu_logging,
         progress: !args.quiet,
-        record: args.record,
-    };
+        ..Settings::default()
+    })?;
     let quiet = args.quiet;
     let (_, summary) = runner::run(&loaded, &request, &mut |note| {
         if !quiet || note.starts_with("warning") {
@@ -211,7 +207,7 @@ fn run(args: RunArgs) -> Result<()> {
         let title = format!(
             "{} ({})",
             path.file_name().unwrap_or_default().to_string_lossy(),
-            args.algorithm.name()
+            args.experiment.algorithm.name()
         );
         cosim::plot::plot(plot_path, &title, &summary.columns, &summary.results)?;
     }
@@ -226,25 +222,15 @@ fn run(args: RunArgs) -> Result<()> {
 
 fn sweep(args: SweepArgs) -> Result<()> {
     let (names, points) = cosim::sweep::read_grid(&args.grid)?;
-    let request = Request {
-        start_time: args.start_time,
-        stop_time: args.stop_time,
-        step: args.step,
-        algorithm: args.algorithm,
-        overrides: parse_overrides(&args.param, &args.start_value)?,
-        input_file: match &args.input_file {
-            Some(p) => Some(Arc::new(InputFile::read(p)?)),
-            None => None,
-        },
+    let request = args.experiment.request(Settings {
         threads: 1,
-        record: args.record,
-        ..Request::default()
-    };
+        ..Settings::default()
+    })?;
     // The system is loaded once here, so that a system that cannot run fails in one line.
-    let loaded = Loaded::load(&args.system)?;
-    drop(loaded);
+    let system = &args.experiment.system;
+    drop(Loaded::load(system)?);
     let begin = std::time::Instant::now();
-    let rows = cosim::sweep::sweep(&args.system, &points, &request, args.threads);
+    let rows = cosim::sweep::sweep(system, &points, &request, args.threads);
     cosim::sweep::write_csv(&args.output, &names, &points, &rows)?;
     if !args.quiet {
         let failed = rows.iter().filter(|r| r.outcome.is_err()).count();

@@ -3,47 +3,21 @@
 //! file, and FMUs loaded once for many runs.
 use crate::error::Result;
 use crate::import::Fmu;
-use crate::input_file::InputFile;
-use crate::master::{self, Algorithm, RunOptions, Summary};
+use crate::master::{self, Algorithm, RunOptions, Settings, Summary};
 use crate::ssp::{self, SystemStructure};
 use crate::system::{self, Override, System};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::sync::Arc;
 
-/// What to run, with the options a user may leave unset.
-#[derive(Debug, Clone)]
+/// What to run: the experiment's times, which a user may leave unset, the values to set
+/// before initialization, and how to run.
+#[derive(Debug, Clone, Default)]
 pub struct Request {
     pub start_time: Option<f64>,
     pub stop_time: Option<f64>,
     pub step: Option<f64>,
-    pub algorithm: Algorithm,
-    pub record: Vec<String>,
     pub overrides: Vec<Override>,
-    pub input_file: Option<Arc<InputFile>>,
-    pub output: Option<PathBuf>,
-    pub keep_results: bool,
-    pub threads: usize,
-    pub fmu_logging: bool,
-    pub progress: bool,
-}
-
-impl Default for Request {
-    fn default() -> Self {
-        Request {
-            start_time: None,
-            stop_time: None,
-            step: None,
-            algorithm: Algorithm::Jacobi,
-            record: Vec::new(),
-            overrides: Vec::new(),
-            input_file: None,
-            output: None,
-            keep_results: false,
-            threads: 0,
-            fmu_logging: false,
-            progress: false,
-        }
-    }
+    pub settings: Settings,
 }
 
 /// A system read and its FMUs loaded, ready for any number of runs.
@@ -134,7 +108,7 @@ pub fn run(
     for w in &system.warnings {
         note(format!("warning: {w}"));
     }
-    if request.algorithm == Algorithm::GaussSeidel {
+    if request.settings.algorithm == Algorithm::GaussSeidel {
         for w in &system.gauss_seidel_cycles {
             note(format!("note: {w}"));
         }
@@ -144,14 +118,7 @@ pub fn run(
         start_time,
         stop_time,
         step_size,
-        algorithm: request.algorithm,
-        record: request.record.clone(),
-        input_file: request.input_file.clone(),
-        output: request.output.clone(),
-        keep_results: request.keep_results,
-        threads: request.threads,
-        fmu_logging: request.fmu_logging,
-        progress: request.progress,
+        settings: request.settings.clone(),
     };
     let summary = master::run(&system, &options)?;
     Ok((system, summary))

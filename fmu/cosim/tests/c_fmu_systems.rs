@@ -1,5 +1,5 @@
 //! End-to-end runs of the library on the C test FMU (tests/c_fmu), compiled here with gcc.
-use cosim::master::{self, Algorithm, RunOptions};
+use cosim::master::{self, Algorithm, RunOptions, Settings};
 use cosim::{ssp, system};
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -90,14 +90,14 @@ fn options(algorithm: Algorithm, output: Option<PathBuf>) -> RunOptions {
         start_time: 0.0,
         stop_time: 1.0,
         step_size: 0.01,
-        algorithm,
-        record: vec!["driver.y".into(), "b.y".into()],
-        input_file: None,
-        output,
-        keep_results: true,
-        threads: 1,
-        fmu_logging: false,
-        progress: false,
+        settings: Settings {
+            algorithm,
+            record: vec!["driver.y".into(), "b.y".into()],
+            output,
+            keep_results: true,
+            threads: 1,
+            ..Settings::default()
+        },
     }
 }
 

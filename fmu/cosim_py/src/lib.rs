@@ -6,7 +6,7 @@
 //! kept, so the points of a sweep that one worker thread runs load their FMUs once; a thread
 //! never shares its loaded FMU binaries with another, so FMUs that keep global state are safe.
 use cosim::input_file::InputFile;
-use cosim::master::Algorithm;
+use cosim::master::{Algorithm, Settings};
 use cosim::model_description::VarType;
 use cosim::runner::{self, Loaded, Request};
 use cosim::system::Override;
@@ -96,8 +96,6 @@ fn run(
             start_time,
             stop_time,
             step,
-            algorithm,
-            record,
             overrides: params
                 .into_iter()
                 .map(|(name, value)| Override {
@@ -106,13 +104,17 @@ fn run(
                     value,
                 })
                 .collect(),
-            input_file: match input_file {
-                Some(p) => Some(Arc::new(InputFile::read(&p)?)),
-                None => None,
+            settings: Settings {
+                algorithm,
+                record,
+                input_file: match input_file {
+                    Some(p) => Some(Arc::new(InputFile::read(&p)?)),
+                    None => None,
+                },
+                keep_results: true,
+                threads,
+                ..Settings::default()
             },
-            keep_results: true,
-            threads,
-            ..Request::default()
         };
         let system = loaded(&system, keep)?;
         let mut notes = Vec::new();
