@@ -1,10 +1,12 @@
-"""Shared fixtures of the fmpy-driven tests: the FMUs written by `make fmus`."""
+"""Shared fixtures of the fmpy-driven tests: the FMUs written by `make fmus` (or, with
+FMU_DIR=<folder> in the environment, the FMUs in that folder)."""
+import os
 import pathlib
 
 import pytest
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
-FMU_DIR = ROOT / "target" / "fmu"
+FMU_DIR = pathlib.Path(os.environ.get("FMU_DIR", ROOT / "target" / "fmu"))
 SHARED = ROOT.parent / "shared"
 
 

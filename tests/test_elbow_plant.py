@@ -149,13 +149,24 @@ def test_excitation_outside_its_range_is_refused(plant, value):
 
 
 def test_bad_parameters_are_reported_at_initialization(plant):
+    # A value outside its declared range (a mass must be > 0): fmi2SetReal refuses it by name.
     s = LoggedSlave(plant, "badparam")
     try:
         s.slave.setupExperiment(startTime=0.0)
-        s.set(m=-1.0)
+        with pytest.raises(FMICallException):
+            s.set(m=-1.0)
+        assert "'m' = -1 is outside its range (0, inf)" in s.log_text(), s.log_text()
+    finally:
+        s.close()
+    # Values each in range that only the plant can judge together (the stops in the wrong
+    # order): initialization fails, naming the parameter.
+    s = LoggedSlave(plant, "badcombination")
+    try:
+        s.slave.setupExperiment(startTime=0.0)
+        s.set(alpha_min=2.0, alpha_max=1.0)
         s.slave.enterInitializationMode()
         with pytest.raises(FMICallException):
             s.slave.exitInitializationMode()
-        assert "initialization failed" in s.log_text() and "mass" in s.log_text()
+        assert "initialization failed" in s.log_text() and "lower_angle" in s.log_text()
     finally:
         s.close()

@@ -481,11 +481,10 @@ impl<M: Model> Instance<M> {
     ) -> CallResult {
         if v.min.is_some_and(|lo| x < lo) || v.max.is_some_and(|hi| x > hi) {
             return Err(Failure::error(format!(
-                "{function}: '{}' = {} is outside its range [{}, {}]",
+                "{function}: '{}' = {} is outside its range {}",
                 v.name,
                 shown(),
-                v.min.map_or("-inf".into(), |x| x.to_string()),
-                v.max.map_or("inf".into(), |x| x.to_string()),
+                range_text(v.min, v.max),
             )));
         }
         Ok(())
@@ -907,4 +906,20 @@ impl<M: Model> Drop for Instance<M> {
             drop(unsafe { Box::from_raw(address as *mut SavedState<M::Snapshot>) });
         }
     }
+}
+
+/// A declared range as a person reads it: `[lo, hi]`, with the exclusive bounds that
+/// [`crate::variable::VariableBuilder::positive`] and `negative` declare shown as `(0` and `0)`.
+fn range_text(min: Option<f64>, max: Option<f64>) -> String {
+    let lower = match min {
+        None => "(-inf".to_string(),
+        Some(lo) if lo == crate::variable::POSITIVE_MIN => "(0".to_string(),
+        Some(lo) => format!("[{lo}"),
+    };
+    let upper = match max {
+        None => "inf)".to_string(),
+        Some(hi) if hi == -crate::variable::POSITIVE_MIN => "0)".to_string(),
+        Some(hi) => format!("{hi}]"),
+    };
+    format!("{lower}, {upper}")
 }

@@ -561,3 +561,91 @@ fn a_state_saved_between_a_set_and_a_get_restores_outputs_that_follow_its_inputs
     assert_eq!(read(&mut i, "sum"), 4.0);
     i.free_state(saved).unwrap();
 }
+
+/// A model with exclusive bounds: `l` > 0, `c` < 0, `a` in [0, π).
+struct Bounded {
+    _l: Real,
+    _c: Real,
+    _a: Real,
+}
+
+impl Model for Bounded {
+    type Snapshot = ();
+    fn info() -> ModelInfo {
+        test_info("Bounded", "exclusive bounds", "none")
+    }
+    fn declare(d: &mut Declaration) -> Self {
+        Bounded {
+            _l: d
+                .real("l", "a length")
+                .input()
+                .unit("m")
+                .positive()
+                .start(1.0)
+                .into(),
+            _c: d
+                .real("c", "a curvature")
+                .input()
+                .negative()
+                .start(-1.0)
+                .into(),
+            _a: d
+                .real("a", "an angle")
+                .input()
+                .unit("rad")
+                .min(0.0)
+                .below(std::f64::consts::PI)
+                .start(0.5)
+                .into(),
+        }
+    }
+    fn initialize(&mut self, _: &mut Values, _: &Context) -> Result<(), ModelError> {
+        Ok(())
+    }
+    fn do_step(&mut self, _: &mut Values, _: f64, _: f64, _: &Context) -> Result<(), ModelError> {
+        Ok(())
+    }
+    fn snapshot(&self) {}
+    fn restore(&mut self, _: &Values, _: &()) -> Result<(), ModelError> {
+        Ok(())
+    }
+}
+
+#[test]
+fn exclusive_bounds_refuse_the_bound_itself_and_name_the_variable() {
+    let mut i = initialized_of::<Bounded>(1.0);
+    // l > 0: 0 and negatives refused, the tiniest positive length accepted.
+    for bad in [0.0, -0.002] {
+        let e = i.set_real(&[0], &[bad]).unwrap_err();
+        assert!(
+            e.message
+                .contains(&format!("'l' = {bad} is outside its range (0, inf)")),
+            "{}",
+            e.message
+        );
+    }
+    let mut i = initialized_of::<Bounded>(1.0);
+    i.set_real(&[0], &[1e-300]).unwrap();
+    // c < 0.
+    let e = i.set_real(&[1], &[0.0]).unwrap_err();
+    assert!(
+        e.message.contains("'c' = 0 is outside its range (-inf, 0)"),
+        "{}",
+        e.message
+    );
+    i.set_real(&[1], &[-1e-300]).unwrap();
+    // a < π: π refused, the double below it accepted.
+    let mut i = initialized_of::<Bounded>(1.0);
+    let e = i.set_real(&[2], &[std::f64::consts::PI]).unwrap_err();
+    assert!(e.message.contains("'a' = 3.14"), "{}", e.message);
+    i = initialized_of::<Bounded>(1.0);
+    i.set_real(&[2], &[std::f64::consts::PI.next_down()])
+        .unwrap();
+    // The description carries the bounds exactly.
+    let xml = model_description_of(&Bounded::info(), &declaration_of::<Bounded>()).unwrap();
+    assert!(
+        xml.contains(&format!("min=\"{:?}\"", f64::MIN_POSITIVE)),
+        "{xml}"
+    );
+    assert!(xml.contains(&format!("max=\"{:?}\"", std::f64::consts::PI.next_down())));
+}

@@ -6,6 +6,22 @@ use serde::{Deserialize, Serialize};
 use std::marker::PhantomData;
 use std::ops::{Index, IndexMut};
 
+/// The `min` of a quantity that must be > 0 (see [`VariableBuilder::positive`]).
+pub const POSITIVE_MIN: f64 = f64::MIN_POSITIVE;
+
+/// The sign a physical quantity must have ([`VariableBuilder::sign`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Sign {
+    /// > 0: lengths, masses, stiffnesses, time constants.
+    Positive,
+    /// >= 0: dampings, ratios that may vanish.
+    NonNegative,
+    /// < 0.
+    Negative,
+    /// No bound (a signed acceleration, say).
+    Any,
+}
+
 /// FMI 2.0 causality.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Causality {
@@ -509,6 +525,30 @@ impl<H> VariableBuilder<'_, H> {
     }
     pub fn range(self, min: f64, max: f64) -> Self {
         self.min(min).max(max)
+    }
+    /// A quantity that must be > 0 (a length, a mass, a time constant). FMI 2.0 bounds are
+    /// inclusive, so the exclusive bound is declared as `min` = [`POSITIVE_MIN`], the smallest
+    /// positive normal double: fmi2SetReal refuses 0 and every negative value.
+    pub fn positive(self) -> Self {
+        self.min(POSITIVE_MIN)
+    }
+    /// A quantity that must be < 0: `max` = −[`POSITIVE_MIN`].
+    pub fn negative(self) -> Self {
+        self.max(-POSITIVE_MIN)
+    }
+    /// The bound a [`Sign`] implies (none for [`Sign::Any`]).
+    pub fn sign(self, sign: Sign) -> Self {
+        match sign {
+            Sign::Positive => self.positive(),
+            Sign::NonNegative => self.min(0.0),
+            Sign::Negative => self.negative(),
+            Sign::Any => self,
+        }
+    }
+    /// A quantity that must stay below `bound` (an angle below π): `max` = the largest double
+    /// below it.
+    pub fn below(self, bound: f64) -> Self {
+        self.max(bound.next_down())
     }
     /// Inputs whose values reach this output without a doStep.
     pub fn feedthrough(self, inputs: &[usize]) -> Self {

@@ -2,6 +2,7 @@
 //! Fazekas, Szederkényi and Hangos (eqs. (1)-(8), Table 2), integrated with diffsol's BDF inside
 //! each doStep. The physics and the choices for the paper's gaps are in [`plant::elbow`].
 
+use fmu::variable::Sign;
 use fmu::{
     Context, Declaration, DefaultExperiment, Integer, Model, ModelError, ModelInfo, Real, Values,
 };
@@ -36,10 +37,18 @@ impl MuscleParameters {
             JointSide::Extensor => ("e", "extensor"),
         };
         let m = MuscleTendonParameters::table_2(side);
+        // The sign each parameter must have (plant::muscle_tendon validates the same), so that
+        // fmi2SetReal refuses a bad one by name.
+        let sign = |symbol: &str| match symbol {
+            "c" => Sign::Negative,
+            "F_PE_max" | "s_T" | "l_fixed" => Sign::NonNegative,
+            _ => Sign::Positive,
+        };
         let mut p = |symbol: &str, unit: &str, start: f64, what: &str| -> Real {
             d.real(&format!("{symbol}_{s}"), &format!("{what} of the {name}"))
                 .parameter()
                 .unit(unit)
+                .sign(sign(symbol))
                 .start(start)
                 .into()
         };
@@ -327,7 +336,9 @@ fmi2SetFMUstate restarts the integrator from the saved state and step size, so r
 twice gives bit-identical results; with ESDIRK34, with BDF policy 2, or with BDF policy 1 when
 the inputs change at the saved time, also bit-identical to the run that was never rolled back.
 
-Inputs outside [0, 1] (or NaN) are refused by fmi2SetReal with fmi2Error: nothing is written,
+Every parameter declares the range the plant accepts (lengths, masses, stiffnesses and time
+constants > 0, dampings >= 0, c < 0, angles in [0, pi)); values outside it, and inputs outside
+[0, 1] (or NaN), are refused by fmi2SetReal with fmi2Error naming them: nothing is written,
 the values stay readable, and the instance enters the error phase (fmi2SetFMUstate or fmi2Reset
 go on from there). A failed BDF step returns fmi2Discard with the solver's message.";
 
@@ -362,12 +373,18 @@ impl Model for ElbowPlant {
         let flexor = MuscleParameters::declare(d, JointSide::Flexor);
         let extensor = MuscleParameters::declare(d, JointSide::Extensor);
         let j = ElbowParameters::default().joint;
+        // As plant::single_joint validates: m, K_limit, w_limit > 0; l_com, Theta, D_limit >= 0;
+        // the stops inside [0, pi) (that alpha_min < alpha_max is checked at initialization).
         let mut p = |name: &str, unit: &str, start: f64, what: &str| -> Real {
-            d.real(name, what)
-                .parameter()
-                .unit(unit)
-                .start(start)
-                .into()
+            let b = d.real(name, what).parameter().unit(unit);
+            let b = match name {
+                "m" | "K_limit" | "w_limit" => b.positive(),
+                "l_com" | "Theta" | "D_limit" => b.min(0.0),
+                "alpha_min" => b.min(0.0).below(std::f64::consts::PI),
+                "alpha_max" => b.positive().below(std::f64::consts::PI),
+                _ => b,
+            };
+            b.start(start).into()
         };
         let joint = JointParameters {
             segment_mass: p("m", "kg", j.segment_mass, "Mass m of the forearm (eq. 1)"),
@@ -424,7 +441,8 @@ impl Model for ElbowPlant {
             .real("alpha_start", "Joint angle at the start; the muscles start relaxed with tendons in static equilibrium")
             .parameter()
             .unit("rad")
-            .range(0.0, std::f64::consts::PI)
+            .min(0.0)
+            .below(std::f64::consts::PI)
             .start(std::f64::consts::FRAC_PI_2)
             .into();
         let relative_tolerance: Real = d

@@ -102,6 +102,9 @@ impl Model for Motion {
                     .range(range[0], range[1])
                     .start(0.0f64.clamp(range[0], range[1]))
                     .into();
+                // q0 + amplitude must lie in the range (checked at initialization), so the
+                // excursion is at most the range's width either way.
+                let width = range[1] - range[0];
                 let amplitude: Real = d
                     .real(
                         &format!("amplitude_{name}"),
@@ -109,6 +112,7 @@ impl Model for Motion {
                     )
                     .parameter()
                     .unit("rad")
+                    .range(-width, width)
                     .start(default_amplitude)
                     .into();
                 let angle: Real = d

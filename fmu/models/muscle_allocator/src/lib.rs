@@ -261,7 +261,9 @@ of the nearest admissible forces: within the bounds, least squares in the torque
 (regularised by 1e-6 of the cost), and those forces are the outputs (Steps 2 and 3 go on from
 them). The warm starts are part of the FMU state, so a restored or deserialized state
 continues bit for bit.
-Moment arms r_<coordinate>_<muscle> are outputs too, OpenSim's sign (-dl/dq).";
+Moment arms r_<coordinate>_<muscle> are outputs too, OpenSim's sign (-dl/dq).
+fmi2SetReal refuses a posture q_ outside its coordinate's range (for OpenSim models, the
+ranges of clamped coordinates) and alpha_ outside [0, 100].";
 
 impl MuscleAllocator {
     fn q(&self, v: &Values) -> Vec<f64> {

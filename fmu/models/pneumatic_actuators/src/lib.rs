@@ -68,6 +68,8 @@ contraction 20 % (source key [McKibben] of the model file; the paper gives no br
 the longest length over the coordinate ranges ([EXO]). tau_p = 0.05 s is an ASSUMPTION: the
 paper gives no valve or line data (electromagnetic valves, Fig. 4b); set it for a real device.
 start_settled = true starts P at the command for the start inputs (else at 0 Pa, vented).
+Parameters are refused by fmi2SetReal outside their ranges: C, L0, P_max > 0, alpha0 in
+(0, 54.7 deg), tau_p >= 1e-6 s.
 Inputs: pd_ >= 0 (an actuator only pulls), l_ >= 0; their start values are no force and the
 model's lengths at q = 0. A length at or below l_eq (0 included, as a master may pass before the
 exoskeleton's first output in a cycle) cannot pull: F = 0, and a nonzero pd saturates.";
@@ -187,14 +189,20 @@ impl Model for PneumaticActuators {
                 .min(0.0)
                 .start(lengths_at_zero[j])
                 .into();
+            // C, L0 and P_max > 0; a braid angle in (0, 54.7 deg), where the actuator contracts.
             let param =
                 |d: &mut Declaration, n: &str, what: &str, unit: &str, start: f64| -> Real {
-                    d.real(&format!("{n}_{name}"), &format!("{what} of {name}"))
+                    let b = d
+                        .real(&format!("{n}_{name}"), &format!("{what} of {name}"))
                         .parameter()
                         .unit(unit)
-                        .min(0.0)
-                        .start(start)
-                        .into()
+                        .positive();
+                    let b = if n == "alpha0" {
+                        b.below(NEUTRAL_BRAID_ANGLE)
+                    } else {
+                        b
+                    };
+                    b.start(start).into()
                 };
             let cross_section_area = param(
                 d,

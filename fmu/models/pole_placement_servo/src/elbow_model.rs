@@ -2,6 +2,7 @@
 //! ElbowPlant.fmu's outputs, and the controller's internal plant model as parameters, named like
 //! ElbowPlant.fmu's parameters (Table 2). Included by both controller crates (`#[path]`).
 
+use fmu::variable::Sign;
 use fmu::{Declaration, Real, Values};
 use plant::elbow::ElbowParameters;
 use plant::geometry::JointSide;
@@ -31,6 +32,12 @@ impl MuscleModel {
             JointSide::Extensor => ("e", "extensor"),
         };
         let m = MuscleTendonParameters::table_2(side);
+        // The signs plant::muscle_tendon validates, so that fmi2SetReal refuses a bad value.
+        let sign = |symbol: &str| match symbol {
+            "c" => Sign::Negative,
+            "F_PE_max" | "s_T" | "l_fixed" => Sign::NonNegative,
+            _ => Sign::Positive,
+        };
         let mut p = |symbol: &str, unit: &str, start: f64, what: &str| -> Real {
             d.real(
                 &format!("{symbol}_{s}"),
@@ -38,6 +45,7 @@ impl MuscleModel {
             )
             .parameter()
             .unit(unit)
+            .sign(sign(symbol))
             .start(start)
             .into()
         };
@@ -143,10 +151,17 @@ impl ElbowModel {
         let flexor = MuscleModel::declare(d, JointSide::Flexor);
         let extensor = MuscleModel::declare(d, JointSide::Extensor);
         let j = ElbowParameters::default().joint;
+        // m > 0, l_com and Theta >= 0 (plant::single_joint), g of either sign.
         let mut p = |name: &str, unit: &str, start: f64, what: &str| -> Real {
+            let sign = match name {
+                "m" => Sign::Positive,
+                "l_com" | "Theta" => Sign::NonNegative,
+                _ => Sign::Any,
+            };
             d.real(name, &format!("{what} (controller's internal model)"))
                 .parameter()
                 .unit(unit)
+                .sign(sign)
                 .start(start)
                 .into()
         };
@@ -215,9 +230,18 @@ impl MeasuredState {
                 "Measured tendon elongation velocity of the extensor",
             ),
         ];
+        // The admissible states (plant::single_joint::check_state): activations in [0, 1],
+        // 0 <= alpha < pi, tendon lengths > 0; fmi2SetReal refuses others by name.
         let states = std::array::from_fn(|i| {
             let (name, unit, what) = spec[i];
-            d.real(name, what).input().unit(unit).start(start[i]).into()
+            let b = d.real(name, what).input().unit(unit);
+            let b = match name {
+                "q_f" | "q_e" => b.range(0.0, 1.0),
+                "alpha" => b.min(0.0).below(std::f64::consts::PI),
+                "l_T_f" | "l_T_e" => b.positive(),
+                _ => b,
+            };
+            b.start(start[i]).into()
         });
         Self { states }
     }

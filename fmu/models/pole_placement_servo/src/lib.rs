@@ -59,7 +59,10 @@ Switching: the holding muscle's part (normally the flexor) is applied if its mu 
 muscle's sign; otherwise the other part's mu if it has the other sign; otherwise both rest.
 Excitations are clipped to [0, 1]. At initialization u is computed from the inputs if
 they form an admissible state, else it is 0 (inputs not yet propagated); doStep refuses an
-inadmissible state or reference with fmi2Error naming the value. z integrates the error held over each step and is frozen
+inadmissible state or reference with fmi2Error naming the value; fmi2SetReal already refuses,
+naming it, a measured state outside the plant's admissible range (activations q_f, q_e in
+[0, 1], 0 <= alpha < pi, tendon lengths l_T_f, l_T_e > 0), a reference outside (0, pi) and
+internal-model parameters of the wrong sign. z integrates the error held over each step and is frozen
 while the command is clipped (anti-windup); on a redesign z is rescaled so that K_z z stays
 continuous. The internal model's parameters (Table 2 names, as in ElbowPlant) should match
 the plant's.";
@@ -84,9 +87,14 @@ impl PolePlacementServo {
     }
 }
 
+/// What a servo carries from one step to the next: z and the reference angle of its current
+/// design (`None` before the first command). The design itself is recomputed on restore (it is a
+/// function of the parameters and the angle), so that the next redesign rescales z by the same
+/// gains as in the run that was never rolled back.
+type ServoState = (f64, Option<f64>);
+
 impl Model for PolePlacementServo {
-    /// z, the integral state; the design is recomputed from the parameters on restore.
-    type Snapshot = f64;
+    type Snapshot = ServoState;
 
     fn info() -> ModelInfo {
         ModelInfo {
@@ -107,10 +115,13 @@ impl Model for PolePlacementServo {
         let start_state = controllers::operating_point::holding_point(&start_plant, START_ANGLE)
             .expect("the default elbow holds 0.5 rad")
             .state;
+        // The servo linearises at the reference: an angle strictly inside (0, pi).
         let reference: Real = d
             .real("alpha_ref", "Reference joint angle y_R")
             .input()
             .unit("rad")
+            .positive()
+            .below(std::f64::consts::PI)
             .start(START_ANGLE)
             .into();
         let measured = MeasuredState::declare(d, start_state);
@@ -188,14 +199,28 @@ impl Model for PolePlacementServo {
         Ok(())
     }
 
-    fn snapshot(&self) -> f64 {
-        self.servo.as_ref().map_or(0.0, |s| s.integral())
+    fn snapshot(&self) -> ServoState {
+        (
+            self.servo.as_ref().map_or(0.0, |s| s.integral()),
+            self.servo
+                .as_ref()
+                .and_then(|s| s.design())
+                .map(|d| d.operating_point.angle),
+        )
     }
 
-    fn restore(&mut self, v: &Values, z: &f64) -> Result<(), ModelError> {
+    fn restore(
+        &mut self,
+        v: &Values,
+        &(integral, design_angle): &ServoState,
+    ) -> Result<(), ModelError> {
         let plant = ElbowPlant::new(self.model.read(v)).map_err(error)?;
         let mut servo = Servo::new(plant, self.rule(v)).map_err(error)?;
-        servo.set_integral(*z);
+        if let Some(angle) = design_angle {
+            // A first design: no rescaling of z, which is set afterwards.
+            servo.update_design(angle).map_err(error)?;
+        }
+        servo.set_integral(integral);
         self.servo = Some(servo);
         Ok(())
     }

@@ -36,7 +36,8 @@ initialization for the start time and after each doStep for its end.
 Defaults (shape 0): 0.5 rad, a step to 1.5 rad at 0.25 s and to 1.0 rad at 2.25 s (the paper
 gives Fig. 2 but not its numbers). Fig. 4 (shape 1): alpha_start = 0.5, t = 0, 0.25, 1.25, 1.5,
 2.25 s, slopes 0, 1, 0, -1, 0 rad/s. Times, levels and slopes of segments beyond 'segments'
-are ignored; bad ones (non-increasing times, NaN) are refused at initialization by name.";
+are ignored; bad ones (non-increasing times, NaN) are refused at initialization by name.
+Levels and alpha_start are elbow angles: fmi2SetReal refuses them outside [0, pi).";
 
 fn error(e: impl std::fmt::Display) -> ModelError {
     ModelError::Error(e.to_string())
@@ -108,6 +109,7 @@ impl Model for ReferenceSignal {
             .range(1.0, MAX_SEGMENTS as f64)
             .start(3)
             .into();
+        // Levels are elbow angles: within the joint's range [0, pi).
         let start_value: Real = d
             .real(
                 "alpha_start",
@@ -115,6 +117,8 @@ impl Model for ReferenceSignal {
             )
             .parameter()
             .unit("rad")
+            .min(0.0)
+            .below(std::f64::consts::PI)
             .start(0.5)
             .into();
         let default_times = [0.0, 0.25, 2.25, 3.0, 4.0, 5.0, 6.0, 7.0];
@@ -134,6 +138,8 @@ impl Model for ReferenceSignal {
             )
             .parameter()
             .unit("rad")
+            .min(0.0)
+            .below(std::f64::consts::PI)
             .start(default_levels[i])
             .into()
         });
