@@ -278,3 +278,17 @@ def test_a_stop_time_off_the_grid_ends_with_a_shorter_step(tmp_path, cosim_bin):
     assert r["time"][-1] == 1.0 and r["time"][-2] == 3 * 0.3
     expected = simulate_fmu(str(fmu), fmi_type="CoSimulation", stop_time=1, output_interval=0.3)
     assert np.array_equal(r["time"], expected["time"]) and np.array_equal(r["x"], expected["x"])
+
+
+def test_check_reads_descriptions_only_and_never_loads_a_binary(tmp_path, cosim_bin):
+    fmu = reference_fmu("Dahlquist")
+    broken = tmp_path / "Dahlquist.fmu"
+    with zipfile.ZipFile(fmu) as src, zipfile.ZipFile(broken, "w") as dst:
+        for item in src.infolist():
+            data = src.read(item.filename)
+            if item.filename == "binaries/linux64/Dahlquist.so":
+                data = b"not a shared library"
+            dst.writestr(item, data)
+    assert run_cosim("check", broken).stdout.strip().splitlines()[-1].startswith("ok: 1 component")
+    r = run_cosim("run", broken, "--stop-time", 1, check=False)
+    assert r.returncode != 0 and "cannot load Dahlquist.so" in r.stderr, r.stderr

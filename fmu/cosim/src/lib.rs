@@ -10,6 +10,7 @@
 #[macro_use]
 pub mod error;
 pub mod export;
+mod graph;
 pub mod import;
 pub mod input_file;
 pub mod master;

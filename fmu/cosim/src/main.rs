@@ -138,8 +138,9 @@ enum Command {
         /// An .fmu, .ssp or .ssd file.
         file: PathBuf,
     },
-    /// Check a system's connections (types, causality, units) and parameters, or a single
-    /// FMU's description and binary, without running it.
+    /// Check a system's (or a single FMU's) connections, types, causality, units and parameters
+    /// from the FMUs' descriptions, and that each FMU has a binary for this platform; no binary
+    /// is loaded and nothing runs.
     Check {
         /// The system: an .ssp archive, an .ssd file or a single .fmu.
         system: PathBuf,
@@ -335,6 +336,11 @@ fn inspect_system(path: &Path) -> Result<()> {
 fn check(path: &Path) -> Result<()> {
     let structure = ssp::load(path)?;
     let system = system::resolve(&structure, &[])?;
+    for c in &system.components {
+        c.fmu
+            .check_binary()
+            .map_err(|e| cosim::err!("component '{}': {}", c.name, e.0))?;
+    }
     for w in &system.warnings {
         println!("warning: {w}");
     }

@@ -204,17 +204,53 @@ pub fn parse(file: &Path) -> Result<ModelDescription> {
         cs.attr("canHandleVariableCommunicationStepSize") == Some("true");
     let units = parse_units(root.child("UnitDefinitions"), file)?;
 
-    // Units of declared types, used when a variable names a declaredType without its own unit,
-    // and the items of declared enumerations.
-    let mut type_units: HashMap<String, String> = HashMap::new();
-    let mut enumerations: HashMap<String, Vec<(String, i64)>> = HashMap::new();
-    if let Some(defs) = root.child("TypeDefinitions") {
-        for simple in defs.children_named("SimpleType") {
+    let types = TypeDefinitions::read(&root);
+    let (mut default_step_size, mut default_start_time, mut default_stop_time) = (None, None, None);
+    if let Some(experiment) = root.child("DefaultExperiment") {
+        default_step_size = parse_f64(experiment, "stepSize", file)?;
+        default_start_time = parse_f64(experiment, "startTime", file)?;
+        default_stop_time = parse_f64(experiment, "stopTime", file)?;
+    }
+
+    let mut variables = Vec::new();
+    if let Some(list) = root.child("ModelVariables") {
+        for (i, sv) in list.children_named("ScalarVariable").enumerate() {
+            variables.push(variable(sv, i + 1, &types, &where_)?);
+        }
+    }
+    let output_dependencies = output_dependencies(&root, &where_)?;
+    Ok(ModelDescription {
+        model_name,
+        guid,
+        model_identifier: model_identifier.to_string(),
+        variables,
+        units,
+        default_step_size,
+        default_start_time,
+        default_stop_time,
+        output_dependencies,
+        can_handle_variable_step,
+    })
+}
+
+/// What the TypeDefinitions give variables that name a declaredType: the unit of a Real type
+/// (used where the variable has none of its own) and the items of an Enumeration type.
+struct TypeDefinitions {
+    units: HashMap<String, String>,
+    enumerations: HashMap<String, Vec<(String, i64)>>,
+}
+
+impl TypeDefinitions {
+    fn read(root: &Element) -> TypeDefinitions {
+        let mut units: HashMap<String, String> = HashMap::new();
+        let mut enumerations: HashMap<String, Vec<(String, i64)>> = HashMap::new();
+        let simple_types = root.child("TypeDefinitions").into_iter();
+        for simple in simple_types.flat_map(|d| d.children_named("SimpleType")) {
             let Some(name) = simple.attr("name") else {
                 continue;
             };
             if let Some(unit) = simple.child("Real").and_then(|r| r.attr("unit")) {
-                type_units.insert(name.to_string(), unit.to_string());
+                units.insert(name.to_string(), unit.to_string());
             }
             if let Some(enumeration) = simple.child("Enumeration") {
                 let items = enumeration
@@ -227,94 +263,100 @@ pub fn parse(file: &Path) -> Result<ModelDescription> {
                 enumerations.insert(name.to_string(), items);
             }
         }
-    }
-
-    let (mut default_step_size, mut default_start_time, mut default_stop_time) = (None, None, None);
-    if let Some(experiment) = root.child("DefaultExperiment") {
-        default_step_size = parse_f64(experiment, "stepSize", file)?;
-        default_start_time = parse_f64(experiment, "startTime", file)?;
-        default_stop_time = parse_f64(experiment, "stopTime", file)?;
-    }
-
-    let mut variables = Vec::new();
-    if let Some(list) = root.child("ModelVariables") {
-        for (i, sv) in list.children_named("ScalarVariable").enumerate() {
-            let Some(name) = sv.attr("name") else {
-                bail!("{}: <ScalarVariable> has no name", where_(sv));
-            };
-            let vr_text = sv.attr("valueReference").unwrap_or("");
-            let value_reference: u32 = vr_text.trim().parse().map_err(|_| {
-                crate::err!(
-                    "{}: variable '{name}': valueReference=\"{vr_text}\" is not an unsigned integer",
-                    where_(sv)
-                )
-            })?;
-            let causality_text = sv.attr("causality").unwrap_or("local");
-            let Some(causality) = Causality::parse(causality_text) else {
-                bail!(
-                    "{}: variable '{name}': causality=\"{causality_text}\" is not an FMI 2.0 causality",
-                    where_(sv)
-                );
-            };
-            let typed = sv.children.iter().find(|c| {
-                matches!(
-                    c.name.as_str(),
-                    "Real" | "Integer" | "Boolean" | "String" | "Enumeration"
-                )
-            });
-            let Some(typed) = typed else {
-                bail!(
-                    "{}: variable '{name}' has no Real, Integer, Boolean, String or Enumeration element",
-                    where_(sv)
-                );
-            };
-            let var_type = match typed.name.as_str() {
-                "Real" => VarType::Real,
-                "Boolean" => VarType::Boolean,
-                "String" => VarType::String,
-                // Enumerations travel as fmi2Integer.
-                _ => VarType::Integer,
-            };
-            let unit = typed.attr("unit").map(str::to_string).or_else(|| {
-                typed
-                    .attr("declaredType")
-                    .and_then(|t| type_units.get(t).cloned())
-            });
-            let variability = sv.attr("variability").unwrap_or("continuous").to_string();
-            let initial_text = sv.attr("initial");
-            let Some(initial) = Initial::parse(initial_text, causality, &variability) else {
-                bail!(
-                    "{}: variable '{name}': initial=\"{}\" is not exact, approx or calculated",
-                    where_(sv),
-                    initial_text.unwrap_or("")
-                );
-            };
-            let enumeration = (typed.name == "Enumeration").then(|| {
-                typed
-                    .attr("declaredType")
-                    .and_then(|t| enumerations.get(t).cloned())
-                    .unwrap_or_default()
-            });
-            variables.push(Variable {
-                name: name.to_string(),
-                value_reference,
-                var_type,
-                causality,
-                variability,
-                initial,
-                enumeration,
-                unit: if var_type == VarType::Real {
-                    unit
-                } else {
-                    None
-                },
-                start: typed.attr("start").map(str::to_string),
-                description: sv.attr("description").map(str::to_string),
-                index: i + 1,
-            });
+        TypeDefinitions {
+            units,
+            enumerations,
         }
     }
+}
 
+/// One ScalarVariable (`index` is its 1-based position, as ModelStructure counts).
+fn variable(
+    sv: &Element,
+    index: usize,
+    types: &TypeDefinitions,
+    where_: &dyn Fn(&Element) -> String,
+) -> Result<Variable> {
+    let Some(name) = sv.attr("name") else {
+        bail!("{}: <ScalarVariable> has no name", where_(sv));
+    };
+    let vr_text = sv.attr("valueReference").unwrap_or("");
+    let value_reference: u32 = vr_text.trim().parse().map_err(|_| {
+        crate::err!(
+            "{}: variable '{name}': valueReference=\"{vr_text}\" is not an unsigned integer",
+            where_(sv)
+        )
+    })?;
+    let causality_text = sv.attr("causality").unwrap_or("local");
+    let Some(causality) = Causality::parse(causality_text) else {
+        bail!(
+            "{}: variable '{name}': causality=\"{causality_text}\" is not an FMI 2.0 causality",
+            where_(sv)
+        );
+    };
+    let typed = sv.children.iter().find(|c| {
+        matches!(
+            c.name.as_str(),
+            "Real" | "Integer" | "Boolean" | "String" | "Enumeration"
+        )
+    });
+    let Some(typed) = typed else {
+        bail!(
+            "{}: variable '{name}' has no Real, Integer, Boolean, String or Enumeration element",
+            where_(sv)
+        );
+    };
+    let var_type = match typed.name.as_str() {
+        "Real" => VarType::Real,
+        "Boolean" => VarType::Boolean,
+        "String" => VarType::String,
+        // Enumerations travel as fmi2Integer.
+        _ => VarType::Integer,
+    };
+    let unit = typed.attr("unit").map(str::to_string).or_else(|| {
+        typed
+            .attr("declaredType")
+            .and_then(|t| types.units.get(t).cloned())
+    });
+    let variability = sv.attr("variability").unwrap_or("continuous").to_string();
+    let initial_text = sv.attr("initial");
+    let Some(initial) = Initial::parse(initial_text, causality, &variability) else {
+        bail!(
+            "{}: variable '{name}': initial=\"{}\" is not exact, approx or calculated",
+            where_(sv),
+            initial_text.unwrap_or("")
+        );
+    };
+    let enumeration = (typed.name == "Enumeration").then(|| {
+        typed
+            .attr("declaredType")
+            .and_then(|t| types.enumerations.get(t).cloned())
+            .unwrap_or_default()
+    });
+    Ok(Variable {
+        name: name.to_string(),
+        value_reference,
+        var_type,
+        causality,
+        variability,
+        initial,
+        enumeration,
+        unit: if var_type == VarType::Real {
+            unit
+        } else {
+            None
+        },
+        start: typed.attr("start").map(str::to_string),
+        description: sv.attr("description").map(str::to_string),
+        index,
+    })
+}
+
+/// ModelStructure's Outputs: each output's direct dependencies (None where not listed).
+fn output_dependencies(
+    root: &Element,
+    where_: &dyn Fn(&Element) -> String,
+) -> Result<HashMap<usize, Option<Vec<usize>>>> {
     let mut output_dependencies = HashMap::new();
     if let Some(outputs) = root
         .child("ModelStructure")
@@ -346,16 +388,5 @@ pub fn parse(file: &Path) -> Result<ModelDescription> {
         }
     }
 
-    Ok(ModelDescription {
-        model_name,
-        guid,
-        model_identifier: model_identifier.to_string(),
-        variables,
-        units,
-        default_step_size,
-        default_start_time,
-        default_stop_time,
-        output_dependencies,
-        can_handle_variable_step,
-    })
+    Ok(output_dependencies)
 }

@@ -322,46 +322,73 @@ pub fn load(path: &Path) -> Result<SystemStructure> {
     if !path.exists() {
         bail!("{}: file not found", path.display());
     }
-    let is_archive = match crate::source::detect(path)? {
+    let (ssd_path, unzipped, shown) = match crate::source::detect(path)? {
         crate::source::Kind::Fmu => return Ok(SystemStructure::single_fmu(path)),
-        crate::source::Kind::Ssp => true,
-        crate::source::Kind::Ssd => false,
-    };
-    let (ssd_path, unzipped, shown) = if is_archive {
-        let dir = unzip(path, "SSP")?;
-        let ssd = dir.path.join("SystemStructure.ssd");
-        if !ssd.is_file() {
-            bail!(
-                "{}: the archive has no SystemStructure.ssd at its root",
-                path.display()
-            );
+        crate::source::Kind::Ssp => {
+            let dir = unzip(path, "SSP")?;
+            let ssd = dir.path.join("SystemStructure.ssd");
+            if !ssd.is_file() {
+                bail!(
+                    "{}: the archive has no SystemStructure.ssd at its root",
+                    path.display()
+                );
+            }
+            let shown = format!("{}/SystemStructure.ssd", path.display());
+            (ssd, Some(dir), shown)
         }
-        (
-            ssd,
-            Some(dir),
-            format!("{}/SystemStructure.ssd", path.display()),
-        )
-    } else {
-        (path.to_path_buf(), None, path.display().to_string())
+        crate::source::Kind::Ssd => (path.to_path_buf(), None, path.display().to_string()),
     };
-    let base_dir = ssd_path
-        .parent()
-        .map(Path::to_path_buf)
-        .unwrap_or_else(|| PathBuf::from("."));
-    let base_dir = if base_dir.as_os_str().is_empty() {
-        PathBuf::from(".")
-    } else {
-        base_dir
+    let base_dir = match ssd_path.parent() {
+        Some(dir) if !dir.as_os_str().is_empty() => dir.to_path_buf(),
+        _ => PathBuf::from("."),
     };
     let ctx = Ctx {
         shown,
         file: &ssd_path,
         base_dir: &base_dir,
     };
-    let root = xml::parse_file(&ssd_path).map_err(|e| {
+    let root = read_root(&ctx)?;
+    let Some(system) = root.child("System") else {
+        bail!("{}: no <ssd:System> element", ctx.at(&root));
+    };
+    let system_name = system.attr("name").unwrap_or("").to_string();
+    let mut units = parse_units(root.child("Units"), &ssd_path)?;
+    units.merge(&parse_units(system.child("Units"), &ssd_path)?);
+    let mut components = read_components(&ctx, system)?;
+    if components.is_empty() {
+        bail!(
+            "{}: system '{system_name}' has no <ssd:Component>",
+            ctx.at(system)
+        );
+    }
+    bind_system_parameters(&ctx, system, &mut components)?;
+    let connections = read_connections(&ctx, system, &components, &system_name)?;
+    let (mut start_time, mut stop_time) = (None, None);
+    if let Some(experiment) = root.child("DefaultExperiment") {
+        start_time = parse_number(&ctx, experiment, "startTime")?;
+        stop_time = parse_number(&ctx, experiment, "stopTime")?;
+    }
+    Ok(SystemStructure {
+        file: path.to_path_buf(),
+        shown: ctx.shown.clone(),
+        ssd_path,
+        name: system_name,
+        components,
+        connections,
+        units,
+        start_time,
+        stop_time,
+        single_fmu: false,
+        _unzipped: unzipped,
+    })
+}
+
+/// The SSD's root element, checked to be an SSP 1.0 SystemStructureDescription.
+fn read_root(ctx: &Ctx) -> Result<Element> {
+    let root = xml::parse_file(ctx.file).map_err(|e| {
         crate::err!(
             "{}",
-            e.0.replace(&ssd_path.display().to_string(), &ctx.shown)
+            e.0.replace(&ctx.file.display().to_string(), &ctx.shown)
         )
     })?;
     if root.name != "SystemStructureDescription" {
@@ -378,14 +405,11 @@ pub fn load(path: &Path) -> Result<SystemStructure> {
             ctx.at(&root)
         );
     }
-    let Some(system) = root.child("System") else {
-        bail!("{}: no <ssd:System> element", ctx.at(&root));
-    };
-    let system_name = system.attr("name").unwrap_or("").to_string();
+    Ok(root)
+}
 
-    let mut units = parse_units(root.child("Units"), &ssd_path)?;
-    units.merge(&parse_units(system.child("Units"), &ssd_path)?);
-
+/// The system's components with their connectors and own parameter bindings.
+fn read_components(ctx: &Ctx, system: &Element) -> Result<Vec<Component>> {
     let mut components: Vec<Component> = Vec::new();
     if let Some(elements) = system.child("Elements") {
         for e in &elements.children {
@@ -402,8 +426,8 @@ pub fn load(path: &Path) -> Result<SystemStructure> {
                 ),
                 _ => continue,
             }
-            let name = required(&ctx, e, "name")?;
-            let source = required(&ctx, e, "source")?;
+            let name = required(ctx, e, "name")?;
+            let source = required(ctx, e, "source")?;
             if let Some(kind) = e.attr("type") {
                 if kind != "application/x-fmu-sharedlibrary" {
                     bail!(
@@ -415,7 +439,7 @@ pub fn load(path: &Path) -> Result<SystemStructure> {
             if components.iter().any(|c| c.name == name) {
                 bail!("{}: a second component named '{name}'", ctx.at(e));
             }
-            let fmu_path = base_dir.join(source);
+            let fmu_path = ctx.base_dir.join(source);
             if !fmu_path.is_file() {
                 bail!(
                     "{}: component '{name}': source=\"{source}\" not found (looked for {})",
@@ -428,8 +452,8 @@ pub fn load(path: &Path) -> Result<SystemStructure> {
                 for c in list.children_named("Connector") {
                     let (var_type, unit) = connector_type(c);
                     connectors.push(Connector {
-                        name: required(&ctx, c, "name")?.to_string(),
-                        kind: required(&ctx, c, "kind")?.to_string(),
+                        name: required(ctx, c, "name")?.to_string(),
+                        kind: required(ctx, c, "kind")?.to_string(),
                         var_type,
                         unit,
                         line: c.line,
@@ -441,20 +465,17 @@ pub fn load(path: &Path) -> Result<SystemStructure> {
                 source: source.to_string(),
                 fmu_path,
                 connectors,
-                parameters: read_bindings(&ctx, e)?,
+                parameters: read_bindings(ctx, e)?,
                 line: e.line,
             });
         }
     }
-    if components.is_empty() {
-        bail!(
-            "{}: system '{system_name}' has no <ssd:Component>",
-            ctx.at(system)
-        );
-    }
+    Ok(components)
+}
 
-    // System-level bindings name variables as Component.variable.
-    for p in read_bindings(&ctx, system)? {
+/// System-level bindings name variables as Component.variable: each goes to its component.
+fn bind_system_parameters(ctx: &Ctx, system: &Element, components: &mut [Component]) -> Result<()> {
+    for p in read_bindings(ctx, system)? {
         let Some((component, variable)) = components
             .iter_mut()
             .find(|c| p.name.starts_with(&format!("{}.", c.name)))
@@ -475,11 +496,21 @@ pub fn load(path: &Path) -> Result<SystemStructure> {
         });
     }
 
+    Ok(())
+}
+
+/// The connections between components, with their transformations.
+fn read_connections(
+    ctx: &Ctx,
+    system: &Element,
+    components: &[Component],
+    system_name: &str,
+) -> Result<Vec<Connection>> {
     let mut connections = Vec::new();
     if let Some(list) = system.child("Connections") {
         for c in list.children_named("Connection") {
-            let start_connector = required(&ctx, c, "startConnector")?.to_string();
-            let end_connector = required(&ctx, c, "endConnector")?.to_string();
+            let start_connector = required(ctx, c, "startConnector")?.to_string();
+            let end_connector = required(ctx, c, "endConnector")?.to_string();
             let (Some(start_element), Some(end_element)) =
                 (c.attr("startElement"), c.attr("endElement"))
             else {
@@ -506,8 +537,8 @@ pub fn load(path: &Path) -> Result<SystemStructure> {
                 match child.name.as_str() {
                     "LinearTransformation" => {
                         transformation = Some(Linear {
-                            scale: parse_number(&ctx, child, "factor")?.unwrap_or(1.0),
-                            offset: parse_number(&ctx, child, "offset")?.unwrap_or(0.0),
+                            scale: parse_number(ctx, child, "factor")?.unwrap_or(1.0),
+                            offset: parse_number(ctx, child, "offset")?.unwrap_or(0.0),
                         })
                     }
                     "BooleanMappingTransformation"
@@ -532,23 +563,5 @@ pub fn load(path: &Path) -> Result<SystemStructure> {
         }
     }
 
-    let (mut start_time, mut stop_time) = (None, None);
-    if let Some(experiment) = root.child("DefaultExperiment") {
-        start_time = parse_number(&ctx, experiment, "startTime")?;
-        stop_time = parse_number(&ctx, experiment, "stopTime")?;
-    }
-
-    Ok(SystemStructure {
-        file: path.to_path_buf(),
-        shown: ctx.shown.clone(),
-        ssd_path,
-        name: system_name,
-        components,
-        connections,
-        units,
-        start_time,
-        stop_time,
-        single_fmu: false,
-        _unzipped: unzipped,
-    })
+    Ok(connections)
 }

@@ -190,13 +190,14 @@ pub struct Override {
     pub value: String,
 }
 
-/// Loads every FMU of the system (each file once) and checks connections and parameters.
+/// Opens every FMU of the system (each file once) and checks connections and parameters; no
+/// binary is loaded.
 pub fn resolve(ssp: &SystemStructure, overrides: &[Override]) -> Result<System> {
     resolve_with(ssp, overrides, &load_fmus(ssp)?)
 }
 
-/// Loads the FMU of each component, each file once (components that name the same file share
-/// one loaded FMU).
+/// Opens the FMU of each component, each file once (components that name the same file share
+/// one): unzipped and described; each binary is opened by its first instance.
 pub fn load_fmus(ssp: &SystemStructure) -> Result<Vec<Arc<Fmu>>> {
     let mut loaded: HashMap<PathBuf, Arc<Fmu>> = HashMap::new();
     let mut fmus = Vec::with_capacity(ssp.components.len());
@@ -209,7 +210,7 @@ pub fn load_fmus(ssp: &SystemStructure) -> Result<Vec<Arc<Fmu>>> {
             Some(f) => f.clone(),
             None => {
                 let f =
-                    Arc::new(Fmu::load(&c.fmu_path).map_err(|e| {
+                    Arc::new(Fmu::open(&c.fmu_path).map_err(|e| {
                         crate::err!("{}: component '{}': {}", ssp.shown, c.name, e.0)
                     })?);
                 loaded.insert(key, f.clone());
@@ -221,76 +222,16 @@ pub fn load_fmus(ssp: &SystemStructure) -> Result<Vec<Arc<Fmu>>> {
     Ok(fmus)
 }
 
-/// Checks connections and parameters against FMUs already loaded (one per component, in the
-/// order of `ssp.components`), so that many runs of one system load its FMUs once.
+/// Checks connections and parameters against FMUs already opened (one per component, in the
+/// order of `ssp.components`), so that many runs of one system open its FMUs once.
 pub fn resolve_with(
     ssp: &SystemStructure,
     overrides: &[Override],
     fmus: &[Arc<Fmu>],
 ) -> Result<System> {
-    let shown = ssp.shown.clone();
-    let mut components = Vec::new();
-    for (c, fmu) in ssp.components.iter().zip(fmus) {
-        let fmu = fmu.clone();
-        let model = &fmu.model_description;
-        for connector in &c.connectors {
-            let Some(v) = model.variable(&connector.name) else {
-                bail!(
-                    "{shown}:{}: component '{}': connector '{}' is not a variable of {}",
-                    connector.line,
-                    c.name,
-                    connector.name,
-                    c.source
-                );
-            };
-            if let Some(t) = connector.var_type {
-                if t != v.var_type {
-                    bail!(
-                        "{shown}:{}: component '{}': connector '{}' is declared {} but {} has it as {}",
-                        connector.line,
-                        c.name,
-                        connector.name,
-                        t.name(),
-                        c.source,
-                        v.var_type.name()
-                    );
-                }
-            }
-        }
-        let mut parameters = Vec::new();
-        for p in &c.parameters {
-            let Some(v) = model.variable(&p.name) else {
-                bail!(
-                    "{}: parameter '{}' of component '{}': {} has no such variable",
-                    p.origin,
-                    p.name,
-                    c.name,
-                    c.source
-                );
-            };
-            v.settable_before_initialization().map_err(|e| {
-                crate::err!("{}: parameter of component '{}': {e}", p.origin, c.name)
-            })?;
-            let mut units = p.units.clone();
-            units.merge(&ssp.units);
-            let value =
-                convert_literal(&p.value, p.unit.as_deref(), &units, v, model).map_err(|e| {
-                    crate::err!(
-                        "{}: parameter '{}' of component '{}': {e}",
-                        p.origin,
-                        p.name,
-                        c.name
-                    )
-                })?;
-            parameters.push((v.clone(), value, p.origin.clone()));
-        }
-        components.push(ResolvedComponent {
-            name: c.name.clone(),
-            fmu,
-            parameters,
-        });
-    }
-
+    let components = (ssp.components.iter().zip(fmus))
+        .map(|(c, fmu)| resolve_component(ssp, c, fmu.clone()))
+        .collect::<Result<Vec<_>>>()?;
     let mut system = System {
         file: ssp.file.clone(),
         name: ssp.name.clone(),
@@ -305,7 +246,86 @@ pub fn resolve_with(
         algebraic_loops: Vec::new(),
         gauss_seidel_order: Vec::new(),
     };
+    apply_overrides(&mut system, overrides)?;
+    let mut input_sources: HashMap<(usize, u32, VarType), String> = HashMap::new();
+    for c in &ssp.connections {
+        let link = resolve_connection(&system, ssp, c, &mut input_sources)?;
+        system.links.push(link);
+    }
+    note_unconnected_inputs(&mut system, &input_sources);
+    crate::graph::analyse(&mut system);
+    Ok(system)
+}
 
+/// A component's connectors checked against its FMU, and its parameters converted to their
+/// variables' types and units.
+fn resolve_component(
+    ssp: &SystemStructure,
+    c: &crate::ssp::Component,
+    fmu: Arc<Fmu>,
+) -> Result<ResolvedComponent> {
+    let shown = &ssp.shown;
+    let model = &fmu.model_description;
+    for connector in &c.connectors {
+        let Some(v) = model.variable(&connector.name) else {
+            bail!(
+                "{shown}:{}: component '{}': connector '{}' is not a variable of {}",
+                connector.line,
+                c.name,
+                connector.name,
+                c.source
+            );
+        };
+        if let Some(t) = connector.var_type {
+            if t != v.var_type {
+                bail!(
+                    "{shown}:{}: component '{}': connector '{}' is declared {} but {} has it as {}",
+                    connector.line,
+                    c.name,
+                    connector.name,
+                    t.name(),
+                    c.source,
+                    v.var_type.name()
+                );
+            }
+        }
+    }
+    let mut parameters = Vec::new();
+    for p in &c.parameters {
+        let Some(v) = model.variable(&p.name) else {
+            bail!(
+                "{}: parameter '{}' of component '{}': {} has no such variable",
+                p.origin,
+                p.name,
+                c.name,
+                c.source
+            );
+        };
+        v.settable_before_initialization()
+            .map_err(|e| crate::err!("{}: parameter of component '{}': {e}", p.origin, c.name))?;
+        let mut units = p.units.clone();
+        units.merge(&ssp.units);
+        let value =
+            convert_literal(&p.value, p.unit.as_deref(), &units, v, model).map_err(|e| {
+                crate::err!(
+                    "{}: parameter '{}' of component '{}': {e}",
+                    p.origin,
+                    p.name,
+                    c.name
+                )
+            })?;
+        parameters.push((v.clone(), value, p.origin.clone()));
+    }
+    Ok(ResolvedComponent {
+        name: c.name.clone(),
+        fmu,
+        parameters,
+    })
+}
+
+/// `--param` and `--start-value` (or the API's params): they replace a binding of the same
+/// variable.
+fn apply_overrides(system: &mut System, overrides: &[Override]) -> Result<()> {
     for o in overrides {
         let at = || format!("{} {}={}", o.flag, o.name, o.value);
         let (index, v) = system
@@ -318,111 +338,123 @@ pub fn resolve_with(
         component.parameters.retain(|(p, _, _)| p.name != v.name);
         component.parameters.push((v, value, o.flag.clone()));
     }
+    Ok(())
+}
 
-    let mut input_sources: HashMap<(usize, u32, VarType), String> = HashMap::new();
-    for c in &ssp.connections {
-        let at = format!("{shown}:{}: connection {}", c.line, c.describe());
-        let from_component = system
-            .component_index(&c.start_element)
-            .expect("checked by ssp");
-        let to_component = system
-            .component_index(&c.end_element)
-            .expect("checked by ssp");
-        let lookup = |index: usize, name: &str| -> Result<Variable> {
-            let comp = &system.components[index];
-            comp.model().variable(name).cloned().ok_or_else(|| {
-                crate::err!(
-                    "{at}: component '{}' ({}) has no variable '{name}'",
-                    comp.name,
-                    comp.fmu
-                        .path
-                        .file_name()
-                        .unwrap_or_default()
-                        .to_string_lossy()
-                )
-            })
-        };
-        let from = lookup(from_component, &c.start_connector)?;
-        let to = lookup(to_component, &c.end_connector)?;
-        if !matches!(
-            from.causality,
-            Causality::Output | Causality::CalculatedParameter
-        ) {
-            bail!(
-                "{at}: start '{}.{}' has causality {}, expected output or calculatedParameter",
-                c.start_element,
-                from.name,
-                from.causality.name()
-            );
-        }
-        if to.causality != Causality::Input {
-            bail!(
-                "{at}: end '{}.{}' has causality {}, expected input",
-                c.end_element,
-                to.name,
-                to.causality.name()
-            );
-        }
-        if from.var_type != to.var_type {
-            bail!(
-                "{at}: type mismatch: '{}.{}' is {} but '{}.{}' is {}",
-                c.start_element,
-                from.name,
-                from.var_type.name(),
-                c.end_element,
-                to.name,
-                to.var_type.name()
-            );
-        }
-        if from.var_type == VarType::String {
-            bail!("{at}: String connections are not supported");
-        }
-        if c.transformation.is_some() && from.var_type != VarType::Real {
-            bail!(
-                "{at}: ssc:LinearTransformation needs Real connectors, these are {}",
-                from.var_type.name()
-            );
-        }
-        let key = (to_component, to.value_reference, to.var_type);
-        if let Some(previous) = input_sources.insert(key, c.describe()) {
-            bail!(
-                "{at}: input '{}.{}' is already connected by {previous}",
-                c.end_element,
-                to.name
-            );
-        }
-        let transform = match c.transformation {
-            // An explicit transformation maps source values to target values itself.
-            Some(t) => t,
-            None if c.suppress_unit_conversion || from.var_type != VarType::Real => {
-                Linear::IDENTITY
-            }
-            None => {
-                let mut from_units = system.components[from_component].model().units.clone();
-                from_units.merge(&ssp.units);
-                let mut to_units = system.components[to_component].model().units.clone();
-                to_units.merge(&ssp.units);
-                conversion(
-                    from.unit.as_deref(),
-                    &from_units,
-                    to.unit.as_deref(),
-                    &to_units,
-                )
-                .map_err(|e| {
-                    crate::err!("{at}: {e}; add an ssc:LinearTransformation or fix the units")
-                })?
-            }
-        };
-        system.links.push(Link {
-            from_component,
-            from,
-            to_component,
-            to,
-            transform,
-            description: c.describe(),
-        });
+/// A connection as a checked link between two variables with its unit conversion or
+/// transformation; `input_sources` remembers which connection sets each input.
+fn resolve_connection(
+    system: &System,
+    ssp: &SystemStructure,
+    c: &crate::ssp::Connection,
+    input_sources: &mut HashMap<(usize, u32, VarType), String>,
+) -> Result<Link> {
+    let shown = &ssp.shown;
+    let at = format!("{shown}:{}: connection {}", c.line, c.describe());
+    let from_component = system
+        .component_index(&c.start_element)
+        .expect("checked by ssp");
+    let to_component = system
+        .component_index(&c.end_element)
+        .expect("checked by ssp");
+    let lookup = |index: usize, name: &str| -> Result<Variable> {
+        let comp = &system.components[index];
+        comp.model().variable(name).cloned().ok_or_else(|| {
+            crate::err!(
+                "{at}: component '{}' ({}) has no variable '{name}'",
+                comp.name,
+                comp.fmu
+                    .path
+                    .file_name()
+                    .unwrap_or_default()
+                    .to_string_lossy()
+            )
+        })
+    };
+    let from = lookup(from_component, &c.start_connector)?;
+    let to = lookup(to_component, &c.end_connector)?;
+    if !matches!(
+        from.causality,
+        Causality::Output | Causality::CalculatedParameter
+    ) {
+        bail!(
+            "{at}: start '{}.{}' has causality {}, expected output or calculatedParameter",
+            c.start_element,
+            from.name,
+            from.causality.name()
+        );
     }
+    if to.causality != Causality::Input {
+        bail!(
+            "{at}: end '{}.{}' has causality {}, expected input",
+            c.end_element,
+            to.name,
+            to.causality.name()
+        );
+    }
+    if from.var_type != to.var_type {
+        bail!(
+            "{at}: type mismatch: '{}.{}' is {} but '{}.{}' is {}",
+            c.start_element,
+            from.name,
+            from.var_type.name(),
+            c.end_element,
+            to.name,
+            to.var_type.name()
+        );
+    }
+    if from.var_type == VarType::String {
+        bail!("{at}: String connections are not supported");
+    }
+    if c.transformation.is_some() && from.var_type != VarType::Real {
+        bail!(
+            "{at}: ssc:LinearTransformation needs Real connectors, these are {}",
+            from.var_type.name()
+        );
+    }
+    let key = (to_component, to.value_reference, to.var_type);
+    if let Some(previous) = input_sources.insert(key, c.describe()) {
+        bail!(
+            "{at}: input '{}.{}' is already connected by {previous}",
+            c.end_element,
+            to.name
+        );
+    }
+    let transform = match c.transformation {
+        // An explicit transformation maps source values to target values itself.
+        Some(t) => t,
+        None if c.suppress_unit_conversion || from.var_type != VarType::Real => Linear::IDENTITY,
+        None => {
+            let mut from_units = system.components[from_component].model().units.clone();
+            from_units.merge(&ssp.units);
+            let mut to_units = system.components[to_component].model().units.clone();
+            to_units.merge(&ssp.units);
+            conversion(
+                from.unit.as_deref(),
+                &from_units,
+                to.unit.as_deref(),
+                &to_units,
+            )
+            .map_err(|e| {
+                crate::err!("{at}: {e}; add an ssc:LinearTransformation or fix the units")
+            })?
+        }
+    };
+    Ok(Link {
+        from_component,
+        from,
+        to_component,
+        to,
+        transform,
+        description: c.describe(),
+    })
+}
 
+/// Notes each input that neither a connection nor a parameter sets.
+fn note_unconnected_inputs(
+    system: &mut System,
+    input_sources: &HashMap<(usize, u32, VarType), String>,
+) {
     let mut unconnected = Vec::new();
     for (i, c) in system.components.iter().enumerate() {
         for v in &c.model().variables {
@@ -439,202 +471,4 @@ pub fn resolve_with(
         }
     }
     system.unconnected_inputs = unconnected;
-
-    system.algebraic_loops = find_algebraic_loops(&system);
-    for l in &system.algebraic_loops {
-        system.warnings.push(format!(
-            "algebraic loop (direct feedthrough around a cycle): {}; co-simulation breaks it with a one-step delay and initialization may not converge",
-            l.join(" -> ")
-        ));
-    }
-    let (order, cycles) = gauss_seidel_order(&system);
-    for cycle in cycles {
-        let names: Vec<&str> = cycle
-            .iter()
-            .map(|&i| system.components[i].name.as_str())
-            .collect();
-        system.gauss_seidel_cycles.push(format!(
-            "components {} form a cycle: Gauss-Seidel steps them in that order, the first uses the others' outputs from the previous step",
-            names.join(", ")
-        ));
-    }
-    system.gauss_seidel_order = order;
-    Ok(system)
-}
-
-/// Tarjan's strongly connected components of a graph given as adjacency lists.
-fn strongly_connected(adjacency: &[Vec<usize>]) -> Vec<Vec<usize>> {
-    struct State<'a> {
-        adjacency: &'a [Vec<usize>],
-        index: Vec<Option<usize>>,
-        low: Vec<usize>,
-        on_stack: Vec<bool>,
-        stack: Vec<usize>,
-        next: usize,
-        out: Vec<Vec<usize>>,
-    }
-    fn visit(s: &mut State, v: usize) {
-        s.index[v] = Some(s.next);
-        s.low[v] = s.next;
-        s.next += 1;
-        s.stack.push(v);
-        s.on_stack[v] = true;
-        for &w in &s.adjacency[v] {
-            match s.index[w] {
-                None => {
-                    visit(s, w);
-                    s.low[v] = s.low[v].min(s.low[w]);
-                }
-                Some(iw) if s.on_stack[w] => s.low[v] = s.low[v].min(iw),
-                _ => {}
-            }
-        }
-        if Some(s.low[v]) == s.index[v] {
-            let mut scc = Vec::new();
-            while let Some(w) = s.stack.pop() {
-                s.on_stack[w] = false;
-                scc.push(w);
-                if w == v {
-                    break;
-                }
-            }
-            scc.sort_unstable();
-            s.out.push(scc);
-        }
-    }
-    let n = adjacency.len();
-    let mut s = State {
-        adjacency,
-        index: vec![None; n],
-        low: vec![0; n],
-        on_stack: vec![false; n],
-        stack: Vec::new(),
-        next: 0,
-        out: Vec::new(),
-    };
-    for v in 0..n {
-        if s.index[v].is_none() {
-            visit(&mut s, v);
-        }
-    }
-    // Tarjan emits components in reverse topological order.
-    s.out.reverse();
-    s.out
-}
-
-/// Cycles through connections and direct feedthrough (ModelStructure dependencies).
-fn find_algebraic_loops(system: &System) -> Vec<Vec<String>> {
-    let mut nodes: HashMap<(usize, u32, VarType), usize> = HashMap::new();
-    let mut names: Vec<String> = Vec::new();
-    let mut node = |c: usize, v: &Variable, nodes: &mut HashMap<_, _>| -> usize {
-        *nodes
-            .entry((c, v.value_reference, v.var_type))
-            .or_insert_with(|| {
-                names.push(format!("{}.{}", system.components[c].name, v.name));
-                names.len() - 1
-            })
-    };
-    let mut edges: Vec<(usize, usize)> = Vec::new();
-    for l in &system.links {
-        let a = node(l.from_component, &l.from, &mut nodes);
-        let b = node(l.to_component, &l.to, &mut nodes);
-        edges.push((a, b));
-    }
-    // Inside each component: a connected input feeds a connected output it directly affects.
-    for l_in in &system.links {
-        for l_out in &system.links {
-            if l_out.from_component != l_in.to_component {
-                continue;
-            }
-            let model = system.components[l_in.to_component].model();
-            if model.output_depends_on(&l_out.from, &l_in.to) {
-                let a = node(l_in.to_component, &l_in.to, &mut nodes);
-                let b = node(l_out.from_component, &l_out.from, &mut nodes);
-                edges.push((a, b));
-            }
-        }
-    }
-    let mut adjacency = vec![Vec::new(); names.len()];
-    for (a, b) in edges {
-        if !adjacency[a].contains(&b) {
-            adjacency[a].push(b);
-        }
-    }
-    strongly_connected(&adjacency)
-        .into_iter()
-        .filter(|scc| scc.len() > 1)
-        .map(|scc| {
-            // Walk the cycle from its first node so the message reads as a chain.
-            let mut chain = vec![scc[0]];
-            let mut current = scc[0];
-            loop {
-                let next = adjacency[current]
-                    .iter()
-                    .copied()
-                    .find(|n| scc.contains(n) && !chain.contains(n));
-                match next {
-                    Some(n) => {
-                        chain.push(n);
-                        current = n;
-                    }
-                    None => break,
-                }
-            }
-            chain.push(scc[0]);
-            chain.into_iter().map(|i| names[i].clone()).collect()
-        })
-        .collect()
-}
-
-/// Topological order of components along connections; components in a cycle keep their SSD
-/// order within it. Returns the order and the cycles.
-fn gauss_seidel_order(system: &System) -> (Vec<usize>, Vec<Vec<usize>>) {
-    let n = system.components.len();
-    let mut adjacency = vec![Vec::new(); n];
-    for l in &system.links {
-        if l.from_component != l.to_component
-            && !adjacency[l.from_component].contains(&l.to_component)
-        {
-            adjacency[l.from_component].push(l.to_component);
-        }
-    }
-    for a in &mut adjacency {
-        a.sort_unstable();
-    }
-    let sccs = strongly_connected(&adjacency);
-    let mut scc_of = vec![0; n];
-    for (i, scc) in sccs.iter().enumerate() {
-        for &c in scc {
-            scc_of[c] = i;
-        }
-    }
-    // Kahn's algorithm on the condensation, taking the SCC that appears first in the SSD.
-    let mut indegree = vec![0usize; sccs.len()];
-    let mut successors = vec![Vec::new(); sccs.len()];
-    for (a, targets) in adjacency.iter().enumerate() {
-        for &b in targets {
-            let (sa, sb) = (scc_of[a], scc_of[b]);
-            if sa != sb && !successors[sa].contains(&sb) {
-                successors[sa].push(sb);
-                indegree[sb] += 1;
-            }
-        }
-    }
-    let mut ready: std::collections::BinaryHeap<std::cmp::Reverse<(usize, usize)>> = (0..sccs
-        .len())
-        .filter(|&s| indegree[s] == 0)
-        .map(|s| std::cmp::Reverse((sccs[s][0], s)))
-        .collect();
-    let mut order = Vec::with_capacity(n);
-    while let Some(std::cmp::Reverse((_, s))) = ready.pop() {
-        order.extend_from_slice(&sccs[s]);
-        for &t in &successors[s] {
-            indegree[t] -= 1;
-            if indegree[t] == 0 {
-                ready.push(std::cmp::Reverse((sccs[t][0], t)));
-            }
-        }
-    }
-    let cycles = sccs.into_iter().filter(|s| s.len() > 1).collect();
-    (order, cycles)
 }
