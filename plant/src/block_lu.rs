@@ -13,7 +13,7 @@
 //!
 //! in O(N) per factorisation and solve instead of dense LU's O(N³) and O(N²). The 2 x 2 blocks
 //! are inverted explicitly; the blocks are diagonally dominant for this plant (1 on the diagonal
-//! plus h γ times the tendon's stiffness and damping, see [`crate::tendon`]), and a block whose
+//! plus h γ times the tendon's stiffness and damping, see [`crate::muscle::tendon`]), and a block whose
 //! determinant is small against its entries, or a matrix with an entry outside the pattern, is
 //! handed to [`DenseLu`] instead. Systems of fewer than [`MIN_MUSCLES`] muscles (the elbow has
 //! two) go to [`DenseLu`] and its fixed-size loops.
@@ -319,8 +319,8 @@ mod tests {
 
     #[test]
     fn the_plants_newton_matrix_is_an_arrowhead() {
-        use crate::geometry::JointSide;
-        use crate::muscle_tendon::MuscleTendonParameters;
+        use crate::muscle::path::JointSide;
+        use crate::muscle::unit::MuscleTendonParameters;
         use crate::single_joint::{SingleJointParameters, SingleJointPlant};
         let muscles: Vec<_> = (0..6)
             .map(|i| {

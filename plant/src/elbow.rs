@@ -13,19 +13,19 @@
 //! joint torque M = F_f d_f - F_e d_e of eq. (2) is positive in the flexing direction.
 //!
 //! The paper's gaps and how they are filled (each documented in its module):
-//! - tendon stiffness: k_T = F_max / (0.04 l_T_slack) = 2.5e5 N/m ([`crate::tendon`]);
-//! - passive force curve: Thelen (2003), smoothed ([`crate::passive`]);
+//! - tendon stiffness: k_T = F_max / (0.04 l_T_slack) = 2.5e5 N/m ([`crate::muscle::tendon`]);
+//! - passive force curve: Thelen (2003), smoothed ([`crate::muscle::passive`]);
 //! - path lengths: a constant origin-to-via-point length so that the fibre is optimal at
-//!   α = π/2 ([`crate::geometry`]);
+//!   α = π/2 ([`crate::muscle::path`]);
 //! - range 0 <= α < π: a smooth stiff limit torque ([`crate::joint`]).
 
 use nalgebra::{SMatrix, SVector};
 use serde::{Deserialize, Serialize};
 
 use crate::error::PlantError;
-use crate::geometry::JointSide;
 use crate::joint::HingeJoint;
-use crate::muscle_tendon::MuscleTendonParameters;
+use crate::muscle::path::JointSide;
+use crate::muscle::unit::MuscleTendonParameters;
 use crate::simulation::{
     HistoryPolicy, Integrator, IntegratorStatistics, SingleJointSimulation, SingleJointSnapshot,
 };

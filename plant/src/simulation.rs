@@ -30,7 +30,7 @@
 //!
 //! **Exact activations.** Eq. (4) depends only on q and u, so with u held over a call it has
 //! the closed-form solution q(t) = q∞ + (q(t0) - q∞) exp(-k (t - t0))
-//! ([`crate::activation::ActivationDynamics::exact_step`]). BDF integrates only the 2N + 2
+//! ([`crate::muscle::activation::ActivationDynamics::exact_step`]). BDF integrates only the 2N + 2
 //! mechanical states [α, ω, l_T, v_T] and sees q(t) through that formula: the same equations,
 //! but the jump in dq/dt at an input change no longer sits in the BDF history (the mechanical
 //! states see it only in their second derivatives), and q carries no integration error.

@@ -19,7 +19,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{check_parameter, FieldName, PlantError};
 use crate::joint::HingeJoint;
-use crate::muscle_tendon::{
+use crate::muscle::unit::{
     JointTrig, MuscleTendonCurves, MuscleTendonEvaluation, MuscleTendonParameters,
 };
 

@@ -1,5 +1,6 @@
 //! Smooth (C∞) replacements of `max(x, 0)` and of the unit step, used where the paper's model
-//! needs a one-sided law but the BDF Newton iteration needs continuous Jacobians.
+//! needs a one-sided law but the implicit integrators' Newton iterations need continuous
+//! Jacobians.
 //!
 //! ```text
 //! softplus(x) = ln(1 + exp(x))      d softplus/dx = sigmoid(x) = 1 / (1 + exp(-x))
@@ -21,7 +22,6 @@ pub fn softplus(x: f64) -> f64 {
     x.max(0.0) + ln_1p_of_small((-x.abs()).exp())
 }
 
-/// `1 / (1 + exp(-x))`, evaluated without overflow for large `|x|`.
 /// (softplus(x), sigmoid(x)) from one exponential, bit-identical to the two functions.
 pub fn softplus_and_sigmoid(x: f64) -> (f64, f64) {
     let e = (-x.abs()).exp();
@@ -33,6 +33,7 @@ pub fn softplus_and_sigmoid(x: f64) -> (f64, f64) {
     (x.max(0.0) + ln_1p_of_small(e), sigmoid)
 }
 
+/// `1 / (1 + exp(-x))`, evaluated without overflow for large `|x|`.
 pub fn sigmoid(x: f64) -> f64 {
     if x >= 0.0 {
         1.0 / (1.0 + (-x).exp())

@@ -5,7 +5,7 @@
 //!
 //! ```text
 //! l_CE = l_MT(α) - l_T
-//! v_CE = v_T - (dl_MT/dα) ω = v_T + r(α) ω        (shortening positive, see `contractile`)
+//! v_CE = v_T - (dl_MT/dα) ω = v_T + r(α) ω        (shortening positive, see [`super::contractile`])
 //! F    = F_max (FL(l_CE) FV(v_CE) q + F_PE_max F_PE(l_CE / l_CE_opt))        (3)
 //! ```
 //!
@@ -14,12 +14,12 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::activation::ActivationDynamics;
-use crate::contractile::ContractileElement;
+use super::activation::ActivationDynamics;
+use super::contractile::ContractileElement;
+use super::passive::{PassiveCurve, PassiveElement};
+use super::path::{JointSide, MusclePath, PathKinematics};
+use super::tendon::Tendon;
 use crate::error::{check_parameter, FieldName, PlantError};
-use crate::geometry::{JointSide, MusclePath};
-use crate::passive::{PassiveCurve, PassiveElement};
-use crate::tendon::Tendon;
 
 /// All parameters of one muscle-tendon unit.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -189,10 +189,11 @@ impl MuscleTendonParameters {
         tendon_length: f64,
         tendon_velocity: f64,
     ) -> (f64, f64) {
-        let (sin, cos) = angle.sin_cos();
-        self.passive_curve().force_and_moment_arm(
+        let trig = JointTrig::of(angle);
+        let curves = self.passive_curve();
+        curves.force_and_moment_arm(
             self,
-            JointTrig { sin, cos },
+            trig,
             angular_velocity,
             activation,
             tendon_length,
@@ -209,10 +210,11 @@ impl MuscleTendonParameters {
         tendon_length: f64,
         tendon_velocity: f64,
     ) -> MuscleTendonEvaluation {
-        let (sin, cos) = angle.sin_cos();
-        self.passive_curve().evaluate(
+        let trig = JointTrig::of(angle);
+        let curves = self.passive_curve();
+        curves.evaluate(
             self,
-            JointTrig { sin, cos },
+            trig,
             angular_velocity,
             activation,
             tendon_length,
@@ -235,6 +237,53 @@ pub struct JointTrig {
     pub cos: f64,
 }
 
+impl JointTrig {
+    /// sin α and cos α of `angle`.
+    pub fn of(angle: f64) -> Self {
+        let (sin, cos) = angle.sin_cos();
+        Self { sin, cos }
+    }
+}
+
+/// Where the fibre is along the path at one joint state: what both the force and its partials
+/// start from.
+struct FibreState {
+    path: PathKinematics,
+    /// l_CE = l_MT(α) - l_T [m].
+    fibre_length: f64,
+    /// v_CE = v_T + r(α) ω [m/s].
+    shortening_velocity: f64,
+    /// FL(l_CE) [1].
+    force_length: f64,
+    /// FV(v_CE) [1].
+    force_velocity: f64,
+    /// l_CE / l_CE_opt [1].
+    normalised_length: f64,
+}
+
+impl FibreState {
+    fn new(
+        unit: &MuscleTendonParameters,
+        trig: JointTrig,
+        angular_velocity: f64,
+        tendon_length: f64,
+        tendon_velocity: f64,
+    ) -> Self {
+        let path = unit.path.kinematics_from_trig(trig.sin, trig.cos);
+        let fibre_length = path.length - tendon_length;
+        let shortening_velocity = tendon_velocity + path.moment_arm * angular_velocity;
+        let ce = &unit.contractile;
+        Self {
+            path,
+            fibre_length,
+            shortening_velocity,
+            force_length: ce.force_length(fibre_length),
+            force_velocity: ContractileElement::force_velocity(shortening_velocity),
+            normalised_length: fibre_length / ce.optimal_fibre_length,
+        }
+    }
+}
+
 /// The constants of a unit's curves that depend only on its parameters, evaluated once (a
 /// plant keeps one per muscle), and the hot evaluations that use them.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -254,17 +303,12 @@ impl MuscleTendonCurves {
         tendon_length: f64,
         tendon_velocity: f64,
     ) -> (f64, f64) {
-        let path = unit.path.kinematics_from_trig(trig.sin, trig.cos);
-        let fibre_length = path.length - tendon_length;
-        let shortening_velocity = tendon_velocity + path.moment_arm * angular_velocity;
-        let ce = &unit.contractile;
-        let fl = ce.force_length(fibre_length);
-        let fv = ContractileElement::force_velocity(shortening_velocity);
-        let normalised = fibre_length / ce.optimal_fibre_length;
-        let force = ce.max_isometric_force
-            * (fl * fv * activation
-                + unit.passive.max_force_ratio * self.passive.force(normalised));
-        (force, path.moment_arm)
+        let fibre = FibreState::new(unit, trig, angular_velocity, tendon_length, tendon_velocity);
+        let (fl, fv) = (fibre.force_length, fibre.force_velocity);
+        let passive = self.passive.force(fibre.normalised_length);
+        let force = unit.contractile.max_isometric_force
+            * (fl * fv * activation + unit.passive.max_force_ratio * passive);
+        (force, fibre.path.moment_arm)
     }
 
     /// Kinematics, force and its partials.
@@ -277,16 +321,18 @@ impl MuscleTendonCurves {
         tendon_length: f64,
         tendon_velocity: f64,
     ) -> MuscleTendonEvaluation {
-        let path = unit.path.kinematics_from_trig(trig.sin, trig.cos);
-        let fibre_length = path.length - tendon_length;
-        let shortening_velocity = tendon_velocity + path.moment_arm * angular_velocity;
+        let FibreState {
+            path,
+            fibre_length,
+            shortening_velocity,
+            force_length: fl,
+            force_velocity: fv,
+            normalised_length,
+        } = FibreState::new(unit, trig, angular_velocity, tendon_length, tendon_velocity);
         let ce = &unit.contractile;
         let f_max = ce.max_isometric_force;
-        let fl = ce.force_length(fibre_length);
-        let fv = ContractileElement::force_velocity(shortening_velocity);
-        let normalised = fibre_length / ce.optimal_fibre_length;
         let passive_ratio = unit.passive.max_force_ratio;
-        let (passive, passive_slope) = self.passive.force_and_slope(normalised);
+        let (passive, passive_slope) = self.passive.force_and_slope(normalised_length);
         let force = f_max * (fl * fv * activation + passive_ratio * passive);
         MuscleTendonEvaluation {
             path_length: path.length,

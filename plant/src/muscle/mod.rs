@@ -1,0 +1,11 @@
+//! The parts of one muscle-tendon unit, each with its equations from section 2.1 of the elbow
+//! paper: activation dynamics (4) in [`activation`], the Hill contractile element (3), (5), (6)
+//! in [`contractile`], the passive element in [`passive`], the second-order tendon (7)-(8) in
+//! [`tendon`], the path over the joint in [`path`], and the unit that puts them in series
+//! ([`unit`]), whose force and partial derivatives the plants integrate.
+pub mod activation;
+pub mod contractile;
+pub mod passive;
+pub mod path;
+pub mod tendon;
+pub mod unit;
