@@ -274,6 +274,58 @@ fn kkt_conditions_hold_at_step_one() {
 }
 
 #[test]
+fn badly_scaled_problems_are_solved_by_every_method() {
+    // Muscle sizes over four decades (weights 1/PCSA² over eight), one coordinate that the
+    // muscles barely reach (moment arms 1e-6 of the others) and torques of all sizes: every
+    // method, on the equilibrated problem, meets the KKT conditions to the same relative
+    // tolerance as on a well-scaled one.
+    let (l, m) = (4, 20);
+    let mut model = synthetic(l, m, 61);
+    let mut rng = Rng(62);
+    let pcsa = DVector::from_fn(m, |j, _| 1e-6 * 10f64.powf(4.0 * j as f64 / (m - 1) as f64));
+    model.muscles = Muscles::from_pcsa((0..m).map(|j| format!("m{j}")).collect(), pcsa).unwrap();
+    for j in 0..m {
+        model.a[(2, j)] *= 1e-6;
+    }
+    let mut worst = [0.0f64; 3];
+    for (k, solver) in [
+        SolverChoice::DualNewtonWithFallback,
+        SolverChoice::ActiveSetOnly,
+        SolverChoice::ClarabelOnly,
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let mut alloc = allocator(&model, solver);
+        for frame in 0..40 {
+            let size = 10f64.powi(frame % 5 - 3);
+            let f = model
+                .muscles
+                .max_force()
+                .map(|fmax| fmax * size.min(1.0) * rng.uniform(0.0, 0.6));
+            let tau = &model.a * f;
+            let sol = alloc
+                .nominal_forces(&model.a, &tau)
+                .unwrap_or_else(|e| panic!("{solver:?}, frame {frame}, tau = {tau}: {e}"));
+            let r = alloc
+                .muscle_program()
+                .relative_kkt_residuals(&model.a, &tau, &sol);
+            let tolerance = if sol.method == SolveMethod::Clarabel {
+                1e-7
+            } else {
+                1e-9
+            };
+            assert!(r.max() <= tolerance, "{solver:?}, frame {frame}: {r:?}");
+            worst[k] = worst[k].max(r.max());
+        }
+    }
+    println!(
+        "badly scaled: max relative KKT residual dual Newton {:.1e}, active set {:.1e}, clarabel {:.1e}",
+        worst[0], worst[1], worst[2]
+    );
+}
+
+#[test]
 fn kkt_conditions_hold_with_active_upper_bounds() {
     // A large torque drives the strongest muscles to f_max, so ν0 > 0 somewhere.
     let model = synthetic(2, 6, 11);

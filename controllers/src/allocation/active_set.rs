@@ -7,11 +7,12 @@
 //!
 //! # Scaling
 //!
-//! In y_i = s_i x_i, s_i = √(2 w_i), the cost is ½‖y‖² (every column equilibrated). The rows are
-//! replaced by orthonormal ones: with the SVD G diag(1/s) = U Σ Vᵀ and r the numerical rank, the
-//! equalities become A y = c, A = V_rᵀ (A Aᵀ = I), c = Σ_r⁻¹ U_rᵀ b, and b is checked to lie in
-//! the range of G (rows that are zero or dependent are consistent or the request is infeasible).
-//! Badly scaled rows (a coordinate that the muscles barely reach) thus cost no accuracy.
+//! In y_i = s_i x_i, s_i = √(2 w_i), the cost is ½‖y‖² (every column equilibrated). Each row is
+//! divided by its norm ρ_k in y, and the rows are then replaced by orthonormal ones: with the SVD
+//! diag(1/ρ) G diag(1/s) = U Σ Vᵀ and r the numerical rank, the equalities become A y = c,
+//! A = V_rᵀ (A Aᵀ = I), c = Σ_r⁻¹ U_rᵀ diag(1/ρ) b, and b is checked to lie in the range of G
+//! (rows that are zero or dependent are consistent or the request is infeasible). Badly scaled
+//! rows (a coordinate that the muscles barely reach) and columns thus cost no accuracy.
 //!
 //! # The method
 //!
@@ -110,8 +111,40 @@ pub fn solve(
     let y_lower: Vec<f64> = (0..n).map(|i| s[i] * lower[i]).collect();
     let y_upper: Vec<f64> = (0..n).map(|i| s[i] * upper[i]).collect();
 
-    // Orthonormal rows: G diag(1/s) = U Σ Vᵀ.
+    // Rows equilibrated first (ρ_k = ‖row k of G diag(1/s)‖), so that the rank decision below
+    // is about the rows' directions, not their sizes (a coordinate the muscles barely reach).
     let gy = DMatrix::from_fn(l, n, |k, i| g[(k, i)] / s[i]);
+    let row_norms: Vec<f64> = (0..l).map(|k| gy.row(k).norm()).collect();
+    let torque_scale = (0..l)
+        .map(|k| {
+            (0..n)
+                .map(|i| (g[(k, i)] * finite_magnitude(lower[i], upper[i])).abs())
+                .sum::<f64>()
+        })
+        .fold(b.amax(), f64::max)
+        .max(f64::MIN_POSITIVE);
+    for k in 0..l {
+        // A row no variable acts on: only a zero (round-off) request is consistent with it.
+        if row_norms[k] == 0.0 && b[k].abs() > CONSISTENCY_TOLERANCE * torque_scale {
+            return ActiveSetOutcome::Infeasible;
+        }
+    }
+    let rho = |k: usize| {
+        if row_norms[k] > 0.0 {
+            row_norms[k]
+        } else {
+            1.0
+        }
+    };
+    let gy = DMatrix::from_fn(l, n, |k, i| gy[(k, i)] / rho(k));
+    let b_scaled = DVector::from_fn(l, |k, _| {
+        if row_norms[k] > 0.0 {
+            b[k] / rho(k)
+        } else {
+            0.0
+        }
+    });
+    // Orthonormal rows: diag(1/ρ) G diag(1/s) = U Σ Vᵀ.
     let svd = gy.clone().svd(true, false);
     let Some(u) = svd.u.as_ref() else {
         return ActiveSetOutcome::Failed("the SVD of the constraint rows failed".into());
@@ -121,25 +154,23 @@ pub fn solve(
         .filter(|&k| svd.singular_values[k] > RANK_TOLERANCE * sigma_max && sigma_max > 0.0)
         .collect();
     let r = kept.len();
-    // b's part outside the range of G must vanish.
+    // b's part outside the range of the rows must vanish (relative to the largest scaled
+    // request or what a unit row can produce).
     let mut in_range = DVector::zeros(l);
     for &k in &kept {
-        let coefficient = u.column(k).dot(b);
+        let coefficient = u.column(k).dot(&b_scaled);
         in_range.axpy(coefficient, &u.column(k), 1.0);
     }
-    let torque_scale = (0..l)
+    let scaled_request = (0..l)
         .map(|k| {
             (0..n)
-                .map(|i| {
-                    let m = finite_magnitude(lower[i], upper[i]);
-                    (g[(k, i)] * m).abs()
-                })
+                .map(|i| (gy[(k, i)] * s[i] * finite_magnitude(lower[i], upper[i])).abs())
                 .sum::<f64>()
         })
-        .fold(b.amax(), f64::max);
-    if (b - &in_range).amax() > CONSISTENCY_TOLERANCE * torque_scale.max(f64::MIN_POSITIVE)
-        && (b - &in_range).amax() > 0.0
-    {
+        .fold(b_scaled.amax(), f64::max)
+        .max(f64::MIN_POSITIVE);
+    let outside = (&b_scaled - &in_range).amax();
+    if outside > CONSISTENCY_TOLERANCE * scaled_request && outside > 0.0 {
         return ActiveSetOutcome::Infeasible;
     }
     // A = Σ_r⁻¹ U_rᵀ G diag(1/s) (r x n; = V_rᵀ, computed so that a zero column of G, a
@@ -148,7 +179,7 @@ pub fn solve(
         u.column(kept[row]).dot(&gy.column(i)) / svd.singular_values[kept[row]]
     });
     let c = DVector::from_fn(r, |row, _| {
-        u.column(kept[row]).dot(b) / svd.singular_values[kept[row]]
+        u.column(kept[row]).dot(&b_scaled) / svd.singular_values[kept[row]]
     });
 
     let mut state = State {
@@ -266,9 +297,17 @@ pub fn solve(
         Held::Upper => upper[i],
         Held::Free => (state.y[i] / s[i]).clamp(lower[i], upper[i]),
     });
+    // Gᵀμ = Aᵀν scaled back: μ = diag(1/ρ) U_r Σ_r⁻¹ ν.
     let mut mu = DVector::zeros(l);
     for (row, &k) in kept.iter().enumerate() {
         mu.axpy(state.nu[row] / svd.singular_values[k], &u.column(k), 1.0);
+    }
+    for k in 0..l {
+        mu[k] = if row_norms[k] > 0.0 {
+            mu[k] / rho(k)
+        } else {
+            0.0
+        };
     }
     let mut lam = DVector::zeros(n);
     let mut upper_multipliers = DVector::zeros(n);

@@ -25,7 +25,7 @@
 //! nearly 0). As OSQP does, the solution is polished: clarabel's active set (a bound is active
 //! when its dual exceeds its slack, z_i > s_i) is fixed, the free variables are solved from
 //! the equality-constrained problem x_F = D_F G_Fᵀ μ, (G_F D_F G_Fᵀ) μ = b − G_A x_A
-//! (D = diag(1/(2w))), and the result is kept only if it passes the KKT conditions (free
+//! (D = diag(1/(2w)); the l x l matrix equilibrated before its SVD solve), and the result is kept only if it passes the KKT conditions (free
 //! variables inside their bounds, active-bound multipliers ≥ 0, |G x − b| ≤ 1e-10 of the
 //! largest torque the variables can produce); otherwise clarabel's own point is returned.
 //! The caller ([`super::qp::BoxQp`]) accepts either only if it passes its KKT check, whatever
@@ -260,9 +260,27 @@ fn polish(
             }
         }
     }
-    let h_scale = h.amax();
+    // Solved with H's rows and columns equilibrated (diag(1/√H_kk) H diag(1/√H_kk)), so that a
+    // coordinate the free variables barely reach is not lost to the SVD's cut-off.
+    let scale: Vec<f64> = (0..l)
+        .map(|k| {
+            let d = h[(k, k)];
+            if d > 0.0 {
+                1.0 / d.sqrt()
+            } else {
+                1.0
+            }
+        })
+        .collect();
+    let h_equilibrated = DMatrix::from_fn(l, l, |r, c| scale[r] * h[(r, c)] * scale[c]);
+    let rhs_equilibrated = DVector::from_fn(l, |k, _| scale[k] * rhs[k]);
+    let h_scale = h_equilibrated.amax();
     let mu = if h_scale > 0.0 {
-        h.svd(true, true).solve(&rhs, 1e-14 * h_scale).ok()?
+        let nu = h_equilibrated
+            .svd(true, true)
+            .solve(&rhs_equilibrated, 1e-14 * h_scale)
+            .ok()?;
+        DVector::from_fn(l, |k, _| scale[k] * nu[k])
     } else {
         DVector::zeros(l)
     };

@@ -41,7 +41,11 @@
 //!    certifies infeasibility;
 //! 3. clarabel ([`super::clarabel_qp`]), built afresh for the frame (its equilibration comes
 //!    from this frame's data), whose answer is accepted, whatever its status (Solved,
-//!    AlmostSolved, InsufficientProgress, MaxIterations, ...), if it passes the KKT check.
+//!    AlmostSolved, InsufficientProgress, MaxIterations, ...), if it passes the KKT check, or,
+//!    failing that, the looser [`CLARABEL_ACCEPTANCE`].
+//!
+//! [`SolverChoice::ClarabelOnly`] starts at clarabel and turns to the active-set method only
+//! when clarabel's answer fails the KKT check.
 //!
 //! # Unreachable requests
 //!
@@ -71,6 +75,11 @@ use super::error::{check_len, AllocationError, AllocationStep};
 /// A solution is accepted when every relative KKT residual
 /// ([`BoxQpData::relative_kkt_residuals`]) is at most this.
 pub const KKT_ACCEPTANCE: f64 = 1e-9;
+
+/// A clarabel answer that misses [`KKT_ACCEPTANCE`] is still taken, when no exact method
+/// solved the frame, if its relative KKT residuals are at most this (an interior point stops
+/// short of the bounds).
+pub const CLARABEL_ACCEPTANCE: f64 = 1e-6;
 
 /// δ of the least-squares problem of unreachable requests, relative (module documentation).
 /// The regularisation raises the squared residual by O(δ²) only, and a larger δ keeps the
@@ -112,7 +121,8 @@ pub enum SolverChoice {
     DualNewtonWithFallback,
     /// The active-set method, then clarabel.
     ActiveSetOnly,
-    /// Clarabel only (unreachable requests still get their least-squares answer).
+    /// Clarabel first, the active-set method if its answer fails the KKT check (unreachable
+    /// requests still get their least-squares answer).
     ClarabelOnly,
 }
 
@@ -407,7 +417,7 @@ impl BoxQp {
             }
         }
         let result = match self.choice {
-            SolverChoice::ClarabelOnly => self.clarabel_then_least_squares(g, b),
+            SolverChoice::ClarabelOnly => self.clarabel_then_least_squares(g, b, false),
             _ => match self.solve_active_set(g, b) {
                 ActiveSetOutcome::Solved(solution) => Ok(solution),
                 ActiveSetOutcome::Infeasible => {
@@ -427,7 +437,7 @@ impl BoxQp {
                         _ => Err(nearest),
                     }
                 }
-                ActiveSetOutcome::Failed(_) => self.clarabel_then_least_squares(g, b),
+                ActiveSetOutcome::Failed(_) => self.clarabel_then_least_squares(g, b, true),
             },
         };
         let result = result.or_else(|e| self.feasible_within_tolerance(g, b, e));
@@ -483,15 +493,34 @@ impl BoxQp {
         }
     }
 
-    /// Clarabel; if it neither solves (KKT-checked) nor proves infeasibility, or proves it,
-    /// the nearest admissible answer.
+    /// Clarabel, accepted if it passes the KKT check; else the active-set method (unless
+    /// `active_set_tried`); else clarabel's answer if it passes the looser
+    /// [`CLARABEL_ACCEPTANCE`] (an interior point on a badly scaled problem, whose polishing
+    /// misjudged the active set); else the nearest admissible answer.
     fn clarabel_then_least_squares(
         &mut self,
         g: &DMatrix<f64>,
         b: &DVector<f64>,
+        active_set_tried: bool,
     ) -> Result<BoxQpSolution, AllocationError> {
-        match self.clarabel.solve(&self.data, g, b) {
-            Some(solution) if self.data.accepts(g, b, &solution) => Ok(solution),
+        let answer = self.clarabel.solve(&self.data, g, b).filter(finite);
+        if let Some(solution) = &answer {
+            if self.data.accepts(g, b, solution) {
+                return Ok(answer.expect("checked above"));
+            }
+        }
+        if !active_set_tried {
+            if let ActiveSetOutcome::Solved(solution) = self.solve_active_set(g, b) {
+                return Ok(solution);
+            }
+        }
+        match answer {
+            Some(solution)
+                if self.data.relative_kkt_residuals(g, b, &solution).max()
+                    <= CLARABEL_ACCEPTANCE =>
+            {
+                Ok(solution)
+            }
             _ => Err(self.nearest_admissible(g, b)),
         }
     }
@@ -607,7 +636,7 @@ impl BoxQp {
         b: &DVector<f64>,
     ) -> Result<BoxQpSolution, AllocationError> {
         self.check_sizes(g, b)?;
-        self.clarabel_then_least_squares(g, b)
+        self.clarabel_then_least_squares(g, b, false)
     }
 
     /// Solves with the active-set method only; `None` when it does not solve (infeasible or
