@@ -102,6 +102,6 @@ pub fn allocator(
         Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
         _ => PathBuf::from("."),
     };
-    fmu::package::package(&library, &out_dir, &resources)
+    fmu_pack::package(&library, &out_dir, &resources)
         .map_err(|e| crate::err!("{}: {e}", model.display()))
 }

@@ -6,7 +6,7 @@ use crate::xml::{self, Element};
 use std::collections::HashMap;
 use std::path::Path;
 
-pub use fmu::variable::{Causality, VarType};
+pub use fmu_types::{Causality, Initial, VarType};
 
 #[derive(Debug, Clone)]
 pub struct Variable {
@@ -17,8 +17,9 @@ pub struct Variable {
     pub variability: String,
     pub unit: Option<String>,
     pub start: Option<String>,
-    /// The `initial` attribute, or FMI 2.0's default for the causality and variability.
-    pub initial: Initial,
+    /// The `initial` attribute, or FMI 2.0's default for the causality and variability (none
+    /// for inputs and the independent variable).
+    pub initial: Option<Initial>,
     /// For an Enumeration (which travels as fmi2Integer): its items as (name, value).
     pub enumeration: Option<Vec<(String, i64)>>,
     pub description: Option<String>,
@@ -26,34 +27,27 @@ pub struct Variable {
     pub index: usize,
 }
 
-/// FMI 2.0's `initial` attribute.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Initial {
-    Exact,
-    Approx,
-    Calculated,
-    /// Inputs and independent variables have no `initial`.
-    None,
-}
-
-impl Initial {
-    /// The attribute's value, or FMI 2.0's default (section 2.2.7, the table of causality and
-    /// variability): parameters and constants are exact, calculated parameters, outputs and
-    /// locals calculated.
-    fn parse(text: Option<&str>, causality: Causality, variability: &str) -> Option<Initial> {
-        Some(match text {
-            Some("exact") => Initial::Exact,
-            Some("approx") => Initial::Approx,
-            Some("calculated") => Initial::Calculated,
-            Some(_) => return None,
-            None => match causality {
-                Causality::Input | Causality::Independent => Initial::None,
-                Causality::Parameter => Initial::Exact,
-                _ if variability == "constant" => Initial::Exact,
-                _ => Initial::Calculated,
-            },
-        })
-    }
+/// FMI 2.0's `initial`: the attribute's value, or the default of the causality and
+/// variability (section 2.2.7): parameters and constants exact, calculated parameters, outputs
+/// and locals calculated; inputs and the independent variable have none. `Err` for a value that
+/// is not an FMI 2.0 `initial`.
+fn initial_of(
+    text: Option<&str>,
+    causality: Causality,
+    variability: &str,
+) -> std::result::Result<Option<Initial>, ()> {
+    Ok(Some(match text {
+        Some("exact") => Initial::Exact,
+        Some("approx") => Initial::Approx,
+        Some("calculated") => Initial::Calculated,
+        Some(_) => return Err(()),
+        None => match causality {
+            Causality::Input | Causality::Independent => return Ok(None),
+            Causality::Parameter => Initial::Exact,
+            _ if variability == "constant" => Initial::Exact,
+            _ => Initial::Calculated,
+        },
+    }))
 }
 
 impl Variable {
@@ -68,7 +62,7 @@ impl Variable {
             return Err(format!("'{}' is a constant", self.name));
         }
         match self.initial {
-            Initial::Exact | Initial::Approx => Ok(()),
+            Some(Initial::Exact | Initial::Approx) => Ok(()),
             _ => Err(format!(
                 "'{}' has causality {} and a calculated start; only parameters, inputs and variables whose start is exact or approx can be set",
                 self.name,
@@ -320,7 +314,7 @@ fn variable(
     });
     let variability = sv.attr("variability").unwrap_or("continuous").to_string();
     let initial_text = sv.attr("initial");
-    let Some(initial) = Initial::parse(initial_text, causality, &variability) else {
+    let Ok(initial) = initial_of(initial_text, causality, &variability) else {
         bail!(
             "{}: variable '{name}': initial=\"{}\" is not exact, approx or calculated",
             where_(sv),

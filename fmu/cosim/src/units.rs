@@ -2,14 +2,7 @@
 //! between two units of the same dimension.
 use std::collections::HashMap;
 
-/// `value_in_SI = factor * value + offset`, SI dimension given by exponents of
-/// kg, m, s, A, K, mol, cd, rad.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct BaseUnit {
-    pub exponents: [i32; 8],
-    pub factor: f64,
-    pub offset: f64,
-}
+pub use fmu_types::BaseUnit;
 
 /// Unit name -> its definition (`None` when a unit is declared without a `<BaseUnit>`).
 #[derive(Debug, Clone, Default)]

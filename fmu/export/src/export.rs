@@ -486,11 +486,12 @@ pub unsafe fn get_string_status<M: Model>(
     })
 }
 
-/// What `fmi2rs_describe` can write: the modelDescription.xml, the documentation page, the
-/// model identifier. The packager reads them from the built library.
-pub const DESCRIBE_MODEL_DESCRIPTION: i32 = 0;
-pub const DESCRIBE_DOCUMENTATION: i32 = 1;
-pub const DESCRIBE_MODEL_IDENTIFIER: i32 = 2;
+/// What `fmi2rs_describe` can write (the modelDescription.xml, the documentation page, the
+/// model identifier): [`fmu_types::describe`]. The packager reads them from the built library.
+pub use fmu_types::describe::{
+    DOCUMENTATION as DESCRIBE_DOCUMENTATION, MODEL_DESCRIPTION as DESCRIBE_MODEL_DESCRIPTION,
+    MODEL_IDENTIFIER as DESCRIBE_MODEL_IDENTIFIER,
+};
 
 /// Writes the requested text into `buffer` (up to `capacity` bytes) and returns its full length,
 /// or minus that length (with the error text in the buffer) if the model cannot be configured or

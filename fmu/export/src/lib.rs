@@ -1,15 +1,14 @@
-//! The FMI 2.0 Co-Simulation export layer and FMU packaging.
+//! The FMI 2.0 Co-Simulation export layer.
 //!
 //! A model implements [`Model`]: it declares its variables once in [`Model::declare`] and
 //! steps in [`Model::do_step`]; [`export_fmu!`] turns it into a cdylib with all 34 fmi2
-//! functions, and [`package`] zips the built library with its generated modelDescription.xml
-//! and documentation into an `.fmu`.
+//! functions and the `describe` entry point through which the packager (`fmu-pack`) gets its
+//! modelDescription.xml and documentation.
 pub mod description;
 pub mod export;
-pub mod ffi;
+pub use fmu_types::fmi2 as ffi;
 pub mod instance;
 pub mod model;
-pub mod package;
 pub mod units;
 pub mod uri;
 pub mod variable;

@@ -1,13 +1,6 @@
 //! SI units in Modelica notation ("N.m", "m/s2", "kg.m2", "rad/s") to FMI 2.0 BaseUnit exponents.
 
-/// Exponents of kg, m, s, A, K, mol, cd, rad, and the factor to SI.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct BaseUnit {
-    pub exponents: [i32; 8],
-    pub factor: f64,
-}
-
-pub const BASE_UNIT_NAMES: [&str; 8] = ["kg", "m", "s", "A", "K", "mol", "cd", "rad"];
+pub use fmu_types::{BaseUnit, BASE_UNIT_NAMES};
 
 fn symbol(sym: &str) -> Option<([i32; 8], f64)> {
     // kg m s A K mol cd rad
@@ -40,10 +33,7 @@ fn symbol(sym: &str) -> Option<([i32; 8], f64)> {
 
 /// Parses a unit such as "N.m", "m/s2", "N.s/m", "kg.m2", "1/s".
 pub fn parse(unit: &str) -> Result<BaseUnit, String> {
-    let mut result = BaseUnit {
-        exponents: [0; 8],
-        factor: 1.0,
-    };
+    let mut result = BaseUnit::default();
     let mut parts = unit.split('/');
     let numerator = parts.next().unwrap_or("");
     let denominators: Vec<&str> = parts.collect();

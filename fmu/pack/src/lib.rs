@@ -1,13 +1,16 @@
 //! Packs a built model library into `<ModelIdentifier>.fmu`: modelDescription.xml,
-//! `binaries/linux64/<ModelIdentifier>.so`, `resources/` and `documentation/index.html`.
+//! `binaries/<platform>/<ModelIdentifier>.<extension>` (`binaries/linux64/X.so` here),
+//! `resources/` and `documentation/index.html`.
 
-use crate::export::{
-    DESCRIBE_DOCUMENTATION, DESCRIBE_MODEL_DESCRIPTION, DESCRIBE_MODEL_IDENTIFIER,
+use fmu_types::describe::{
+    DOCUMENTATION as DESCRIBE_DOCUMENTATION, MODEL_DESCRIPTION as DESCRIBE_MODEL_DESCRIPTION,
+    MODEL_IDENTIFIER as DESCRIBE_MODEL_IDENTIFIER,
 };
+use fmu_types::fmi2::{LIBRARY_EXTENSION, PLATFORM_FOLDER};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
-type Describe = unsafe extern "C" fn(i32, *const std::os::raw::c_char, *mut u8, usize) -> isize;
+type Describe = fmu_types::describe::Function;
 
 /// The texts a model library describes itself with.
 #[derive(Debug, Clone)]
@@ -27,7 +30,7 @@ pub fn describe_library(library: &Path, resources: Option<&Path>) -> Result<Desc
         std::fs::canonicalize(library).map_err(|e| format!("{}: {e}", library.display()))?;
     let lib = unsafe { libloading::Library::new(&absolute) }
         .map_err(|e| format!("{}: cannot load: {e}", library.display()))?;
-    let describe: libloading::Symbol<Describe> = unsafe { lib.get(b"fmi2rs_describe\0") }
+    let describe: libloading::Symbol<Describe> = unsafe { lib.get(fmu_types::describe::SYMBOL) }
         .map_err(|_| {
             format!(
                 "{}: not a model library of this project (no fmi2rs_describe symbol; was it built with export_fmu!?)",
@@ -104,9 +107,10 @@ pub fn package(
         let executable = deflated.unix_permissions(0o755);
         zip.start_file("modelDescription.xml", deflated)?;
         zip.write_all(description.model_description.as_bytes())?;
+        let (platform, extension) = (PLATFORM_FOLDER, LIBRARY_EXTENSION);
         zip.add_directory("binaries/", deflated)?;
-        zip.add_directory("binaries/linux64/", deflated)?;
-        zip.start_file(format!("binaries/linux64/{id}.so"), executable)?;
+        zip.add_directory(format!("binaries/{platform}/"), deflated)?;
+        zip.start_file(format!("binaries/{platform}/{id}.{extension}"), executable)?;
         zip.write_all(&binary)?;
         zip.add_directory("resources/", deflated)?;
         for (name, bytes) in resources {

@@ -1,8 +1,24 @@
-//! The C types of the FMI 2.0 API (`fmi2TypesPlatform.h`, `fmi2FunctionTypes.h`), shared by the
-//! export layer and the importer in `cosim`.
+//! The C types of the FMI 2.0 API (`fmi2TypesPlatform.h`, `fmi2FunctionTypes.h`).
 #![allow(non_camel_case_types, non_upper_case_globals, non_snake_case)]
 
 use std::os::raw::{c_char, c_int, c_uint, c_void};
+
+/// The FMI 2.0 platform folder of this build's binaries, `binaries/<folder>/` (FMI 2.0 section
+/// 2.3: linux64, win64, darwin64 and their 32-bit forms).
+pub const PLATFORM_FOLDER: &str = match (
+    std::env::consts::OS.as_bytes(),
+    cfg!(target_pointer_width = "64"),
+) {
+    (b"linux", true) => "linux64",
+    (b"linux", false) => "linux32",
+    (b"windows", true) => "win64",
+    (b"windows", false) => "win32",
+    (b"macos", true) => "darwin64",
+    _ => "darwin32",
+};
+
+/// The file extension of a shared library on this platform.
+pub const LIBRARY_EXTENSION: &str = std::env::consts::DLL_EXTENSION;
 
 pub type fmi2Component = *mut c_void;
 pub type fmi2ComponentEnvironment = *mut c_void;

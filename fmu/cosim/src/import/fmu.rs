@@ -3,7 +3,7 @@
 use super::archive::{unzip, TempDir};
 use crate::error::{Error, Result};
 use crate::model_description::{self, ModelDescription};
-use fmu::ffi::*;
+use fmu_types::fmi2::*;
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
@@ -142,10 +142,12 @@ impl Fmu {
         }
     }
 
-    /// The binary for this platform, `binaries/linux64/<modelIdentifier>.so`.
+    /// The binary for this platform, `binaries/<platform>/<modelIdentifier>.<extension>`
+    /// (`binaries/linux64/<modelIdentifier>.so` here).
     pub fn binary_path(&self) -> PathBuf {
         let id = &self.model_description.model_identifier;
-        (self.dir.path.join("binaries").join("linux64")).join(format!("{id}.so"))
+        let file = format!("{id}.{LIBRARY_EXTENSION}");
+        (self.dir.path.join("binaries").join(PLATFORM_FOLDER)).join(file)
     }
 
     /// Whether the binary for this platform is in the FMU (without opening it).
@@ -167,7 +169,7 @@ impl Fmu {
                 }
             }
             bail!(
-                "{}: no binaries/linux64/{id}.so in the FMU (it has: {})",
+                "{}: no binaries/{PLATFORM_FOLDER}/{id}.{LIBRARY_EXTENSION} in the FMU (it has: {})",
                 path.display(),
                 if found.is_empty() {
                     "no binaries".to_string()

@@ -2,7 +2,7 @@
 use super::fmu::{Api, Fmu};
 use super::logger::{allocate_memory, c_text, cosim_fmi2_logger, free_memory, LogMessage, LogSink};
 use crate::error::Result;
-use fmu::ffi::*;
+use fmu_types::fmi2::*;
 use std::ffi::{c_void, CString};
 use std::path::Path;
 use std::sync::Arc;

@@ -1,6 +1,6 @@
 //! The callbacks cosim gives an FMU: its logger (a C variadic shim, csrc/logger.c, formats the
 //! message and hands it to `cosim_log_message`), and calloc/free for its memory.
-use fmu::ffi::*;
+use fmu_types::fmi2::*;
 use std::collections::VecDeque;
 use std::ffi::{c_char, c_void, CStr};
 use std::sync::Mutex;

@@ -141,7 +141,7 @@ impl Runtime {
             .step_ticks
             .wrapping_add(clock.ticks().wrapping_sub(begin));
         match result {
-            Err(e) if e.status == fmu::ffi::fmi2Discard => self.discarded(e, time + step),
+            Err(e) if e.status == fmu_types::fmi2::fmi2Discard => self.discarded(e, time + step),
             other => other,
         }
     }

@@ -35,7 +35,7 @@ fn main() -> std::process::ExitCode {
         }
     }
     for library in &args.libraries {
-        match fmu::package::package(library, &args.output, &resources) {
+        match fmu_pack::package(library, &args.output, &resources) {
             Ok(path) => println!("{}", path.display()),
             Err(e) => {
                 eprintln!("fmu-pack: {e}");
