@@ -23,12 +23,12 @@ use nalgebra::{SMatrix, SVector};
 use serde::{Deserialize, Serialize};
 
 use crate::error::PlantError;
+use crate::integration::simulation::{
+    HistoryPolicy, Integrator, IntegratorStatistics, SingleJointSimulation, SingleJointSnapshot,
+};
 use crate::joint::HingeJoint;
 use crate::muscle::path::JointSide;
 use crate::muscle::unit::MuscleTendonParameters;
-use crate::simulation::{
-    HistoryPolicy, Integrator, IntegratorStatistics, SingleJointSimulation, SingleJointSnapshot,
-};
 use crate::single_joint::{validate_joint, SingleJointParameters, SingleJointPlant};
 
 /// Number of states of the elbow.
@@ -268,7 +268,7 @@ fn to_array(x: &[f64]) -> [f64; 8] {
     a
 }
 
-/// A serialisable elbow simulation state: time, x, tolerances (see [`crate::simulation`] for
+/// A serialisable elbow simulation state: time, x, tolerances (see [`crate::integration::simulation`] for
 /// why the BDF history is not included and what that means).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ElbowSnapshot {
@@ -326,7 +326,7 @@ impl ElbowSimulation {
         self.simulation.integrator()
     }
 
-    /// Chooses the implicit method (see [`crate::simulation`] for the measured trade-off).
+    /// Chooses the implicit method (see [`crate::integration::simulation`] for the measured trade-off).
     pub fn set_integrator(&mut self, integrator: Integrator) {
         self.simulation.set_integrator(integrator)
     }

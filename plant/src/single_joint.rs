@@ -12,7 +12,7 @@
 //! The right-hand side is input-affine, dx/dt = f(x) + g(x) u, because only (4) sees the
 //! excitations: g(x) has the single entry (1 - (1 - β_i) q_i) / τ_act_i in row q_i, column u_i.
 //! The Jacobian is sparse (an arrow: each muscle's states couple only to themselves and to α,
-//! ω), which [`crate::simulation`] exploits for many muscles.
+//! ω), which [`crate::integration::simulation`] exploits for many muscles.
 
 use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
@@ -296,7 +296,7 @@ impl SingleJointPlant {
 
     /// d/dt of the mechanical states y = [α, ω, l_T_1 .. l_T_N, v_T_1 .. v_T_N] (x without its
     /// first N entries) with the activations given by `activation(i)`. The activations enter
-    /// only through F (3), so [`crate::simulation`] integrates them exactly and hands in q(t).
+    /// only through F (3), so [`crate::integration::simulation`] integrates them exactly and hands in q(t).
     pub fn mechanical_derivatives(
         &self,
         activation: impl Fn(usize) -> f64,

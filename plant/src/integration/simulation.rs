@@ -1,110 +1,93 @@
 //! Co-simulation stepping of a [`SingleJointPlant`] with diffsol's implicit methods.
 //!
 //! `advance_to(t_end, u)` integrates from the current time to `t_end` with the excitations held,
-//! with the [`Integrator`] chosen: diffsol's variable-order BDF (the default), or its ESDIRK34
-//! (a one-step, L-stable, stiffly accurate singly diagonally implicit Runge-Kutta method of
-//! order 3 with an embedded error estimate).
-//!
-//! **Which integrator.** Measured on the elbow (benches/elbow.rs and examples/tol_sweep.rs,
-//! 1 ms steps, inputs changing every step, 2 s, largest angle error against an rtol 1e-11
-//! reference): BDF at rtol 1e-6, atol 1e-8 takes 7.8 steps per ms with an error of 2.7e-6 rad;
-//! ESDIRK34 reaches the same error (2.4e-6 rad) at rtol 1e-5, atol 1e-7 with 1.75 steps per ms
-//! and 40 % fewer instructions per doStep (52 000 against 86 000, callgrind). BDF's error is
-//! erratic in the tolerance there (rtol 1e-5, atol 1e-7 gives 8.8e-4 rad: its history straddles
-//! the kink that every input change puts in the activations' slope, where its error estimate
-//! does not hold), while ESDIRK34's falls steadily with it. A one-step method also makes
-//! (t, x, h) its whole state: a snapshot continues bit-identically to the uninterrupted run.
+//! by the [`Integrator`] chosen: diffsol's variable-order BDF, which a new simulation starts
+//! with, or its ESDIRK34 (a one-step, L-stable, stiffly accurate singly diagonally implicit
+//! Runge-Kutta method of order 3 with an embedded error estimate), the elbow FMU's default.
+//! When the inputs change at every call, BDF's error is erratic in the tolerance: its history
+//! straddles the kink that every input change puts in the activations' slope, where its error
+//! estimate does not hold. ESDIRK34's error falls steadily with the tolerance, and a one-step
+//! method's whole state is (t, x, h), so a snapshot continues bit-identically to the
+//! uninterrupted run. The README's benchmark table has the measured steps, errors and costs.
 //!
 //! **A live ESDIRK34 solver.** The problem and the ESDIRK34 solver that borrows it live
-//! together across calls in one self-referential cell (`Solvers`, with the `self_cell` crate):
-//! building and freeing a solver in every doStep was a quarter of its instructions. Each call
-//! starts the solver as a fresh one would start: `set_state` with (t, x, f(x, u), h), h shortened
-//! to end at the call's end, which re-evaluates the Jacobian at (t, x) with the new inputs and
-//! resets the Newton convergence rates; diffsol's step-size controller is integral-only by
-//! default, so it carries no history either. A restored snapshot builds a fresh solver and still
-//! continues bit-identically (`tests/elbow.rs`). The Jacobian is written directly from one
-//! evaluation of the muscles ([`crate::mechanical_equations`]) rather than assembled from 2N + 2
-//! products. Instructions per 1 ms doStep on the benchmark's movement (callgrind): 34 800 with a
-//! solver built in every call, 25 700 with it kept alive, 22 800 with the direct Jacobian and the
-//! range limit's far stop skipped (BDF: 84 000).
+//! together across calls in one self-referential cell (`Solvers`, with the `self_cell` crate),
+//! so a call does not build and free a solver. Each call starts the solver as a fresh one would
+//! start: `set_state` with (t, x, f(x, u), h), h shortened to end at the call's end, which
+//! re-evaluates the Jacobian at (t, x) with the new inputs and resets the Newton convergence
+//! rates; diffsol's step-size controller is integral-only by default, so it carries no history
+//! either. A restored snapshot builds a fresh solver and still continues bit-identically
+//! (`tests/elbow.rs`). The Jacobian is written directly from one evaluation of the muscles
+//! (`mechanical_equations`) rather than assembled from 2N + 2 products.
 //!
 //! **Exact activations.** Eq. (4) depends only on q and u, so with u held over a call it has
 //! the closed-form solution q(t) = q∞ + (q(t0) - q∞) exp(-k (t - t0))
-//! ([`crate::muscle::activation::ActivationDynamics::exact_step`]). BDF integrates only the 2N + 2
-//! mechanical states [α, ω, l_T, v_T] and sees q(t) through that formula: the same equations,
-//! but the jump in dq/dt at an input change no longer sits in the BDF history (the mechanical
+//! ([`crate::muscle::activation::ActivationDynamics::exact_step`]). The integrators see only the
+//! 2N + 2 mechanical states [α, ω, l_T, v_T] and q(t) through that formula: the same equations,
+//! but the jump in dq/dt at an input change is not in the integrator's history (the mechanical
 //! states see it only in their second derivatives), and q carries no integration error.
 //!
-//! **History at communication points** is a [`HistoryPolicy`]. The default keeps it across
-//! calls. Measured on the elbow (benches/elbow.rs, 1 ms steps, inputs changing every step, rtol
-//! 1e-6, atol 1e-8, 2 s): keeping the history took 7.8 BDF steps per ms where restarting at
-//! each input change took 14.6, and its largest angle error against a tight reference was 4x
-//! smaller (2.7e-6 vs 1.1e-5 rad). Restarting was the better choice only while q was a BDF
-//! state (the history then straddled the jump in dq/dt). BDF also restarts after `set_state`,
-//! `restore`, or a failed call. Each call builds a BDF solver from the kept state, so
-//! `max_number_timesteps` (set explicitly, [`MAX_STEPS_PER_CALL`]) bounds one call, not the
-//! solver's life.
+//! **BDF history at communication points** is a [`HistoryPolicy`]. The default keeps it across
+//! calls, which takes fewer steps than restarting at every input change and is more accurate
+//! on the elbow (restarting was the better choice only while q was a BDF state, when the
+//! history straddled the jump in dq/dt). BDF also restarts after `set_state`, `restore`, or a
+//! failed call. Each call builds a BDF solver from the kept state, so `max_number_timesteps`
+//! (set explicitly, [`MAX_STEPS_PER_CALL`]) bounds one call, not the solver's life.
 //!
 //! **Tolerances.** `atol` is the absolute tolerance of α, ω and l_T; the tendon velocities v_T
 //! get `atol *` [`TENDON_VELOCITY_ATOL_FACTOR`]. The fast tendon mode (time constant z_T / s_T
-//! = 0.1 ms) is excited by every input change; holding v_T to 1e-8 m/s (a damper force of 1e-4
-//! N, 1e-7 F_max) made BDF resolve that transient with about twice the steps, while the angle
-//! error against the tight reference did not improve (see `tests/elbow.rs`, which checks the
-//! error against an RK4 reference).
+//! = 0.1 ms) is excited by every input change; holding v_T to `atol` as well made BDF resolve
+//! that transient with about twice the steps, while the angle error against a tight reference
+//! did not improve (`tests/elbow.rs` checks the error against an RK4 reference).
 //!
 //! **Snapshots:** diffsol 0.19 keeps the BDF difference table private, so it cannot be
 //! serialised. A snapshot holds time, state, tolerances and the step size, and `restore`
-//! restarts BDF from them. Restoring the same snapshot and advancing with the same inputs is
-//! bit-for-bit reproducible. It is also bit-identical to the uninterrupted run when that run
-//! restarted at the same point, i.e. with `RestartEveryCall`, or with `RestartOnInputChange`
-//! when the inputs change at the snapshot's time; otherwise it agrees within the tolerance.
+//! restarts from them. Restoring the same snapshot and advancing with the same inputs is
+//! bit-for-bit reproducible. It is also bit-identical to the uninterrupted run with ESDIRK34,
+//! and with BDF when that run restarted at the same point, i.e. with `RestartEveryCall`, or with
+//! `RestartOnInputChange` when the inputs change at the snapshot's time; otherwise it agrees
+//! within the tolerance.
 
 use std::sync::Arc;
 
 use diffsol::ode_solver::OdeSolverStatistics;
 use diffsol::{
-    BdfState, NalgebraMat, NalgebraVec, OdeBuilder, OdeEquations, OdeSolverMethod,
-    OdeSolverProblem, OdeSolverState, OdeSolverStopReason, Op, Sdirk, Tableau, Vector,
-    VectorCommon,
+    BdfState, OdeBuilder, OdeEquations, OdeSolverMethod, OdeSolverProblem, OdeSolverState,
+    OdeSolverStopReason, Op, Sdirk, Tableau, Vector, VectorCommon,
 };
 use self_cell::self_cell;
 use serde::{Deserialize, Serialize};
 
+use super::mechanical_equations::{CallInputs, MechanicalEquations};
+use super::{Mat, Vect};
 use crate::error::PlantError;
-use crate::mechanical_equations::{CallInputs, MechanicalEquations};
 use crate::single_joint::{check_len, SingleJointPlant};
 
-/// The step bound of one `advance_to` call. A 1 ms interval takes 2 to 20 BDF steps; this only
-/// stops a runaway integration with an error instead of hanging the caller.
+/// The step bound of one `advance_to` call: it only stops a runaway integration with an error
+/// instead of hanging the caller (a 1 ms call takes a few steps).
 pub const MAX_STEPS_PER_CALL: usize = 200_000;
-/// The smallest BDF step before the solver gives up [s].
+/// The smallest step before the solver gives up [s].
 pub const MIN_STEP: f64 = 1e-14;
 /// The step-size change |h_new / h_old - 1| above which the Newton matrix is refactored
 /// (diffsol's default is 0.3). Every call ends with a step cut short at the communication
 /// point, after which h doubles; the refactoring that triggered was thrown away by the next
 /// call, which starts from a fresh Jacobian. diffsol's step factors are 2, 1 or 0.5-0.9, so at
-/// 1.0 no single change refactors; the 20-step limit and Newton failures still do. Measured
-/// with callgrind on ESDIRK34: replaying the tracking loop's excitations (1 ms calls) took
-/// 8.6 % fewer instructions with the same Newton iterations; on the benchmark's movement 1.4 %
-/// fewer at 1 ms calls, the same at 10 ms and 9 % more at 100 ms calls. The benchmark's largest
-/// angle error stayed 2.78e-6 rad (ESDIRK34) and went from 2.70e-6 to 2.47e-6 rad (BDF). The
-/// elbow FMU's intended use is a 1 ms control loop; for long communication steps 0.3 is the
-/// better choice.
+/// 1.0 no single change refactors; the 20-step limit and Newton failures still do. This saves
+/// work at the elbow FMU's intended 1 ms control steps; at communication steps of 100 ms it
+/// costs more than it saves, and 0.3 is the better choice there.
 pub const NEWTON_MATRIX_STEP_CHANGE: f64 = 1.0;
 /// The absolute tolerance of the tendon velocities relative to `atol` (see the module docs).
 pub const TENDON_VELOCITY_ATOL_FACTOR: f64 = 10.0;
 
-type Mat = NalgebraMat<f64>;
-type Vect = NalgebraVec<f64>;
-type Lu = crate::block_lu::SingleJointLu;
+type Lu = super::block_lu::SingleJointLu;
 type Equations = MechanicalEquations;
 type Problem = OdeSolverProblem<Equations>;
 type EsdirkSolver<'a> = Sdirk<'a, Equations, Lu, Mat>;
 type MaybeEsdirk<'a> = Option<EsdirkSolver<'a>>;
 
 self_cell!(
-    /// The problem and the ESDIRK34 solver that borrows it. The solver lives across calls: a
-    /// doStep that built and freed one spent about a quarter of its work doing so.
+    /// The problem and the ESDIRK34 solver that borrows it, kept across calls (see the module
+    /// docs).
     struct Solvers {
         owner: Problem,
         #[not_covariant]
@@ -148,7 +131,7 @@ pub enum HistoryPolicy {
 pub struct IntegratorStatistics {
     /// `advance_to` calls that integrated.
     pub calls: usize,
-    /// Accepted BDF steps.
+    /// Accepted steps.
     pub steps: usize,
     /// Steps rejected by the local error test.
     pub error_test_failures: usize,
@@ -179,7 +162,7 @@ pub struct SingleJointSnapshot {
     pub step_size: Option<f64>,
 }
 
-/// A single-joint plant with its BDF integrator state.
+/// A single-joint plant with its integrator (BDF or ESDIRK34) and that integrator's state.
 pub struct SingleJointSimulation {
     plant: Arc<SingleJointPlant>,
     /// The problem, and the ESDIRK34 solver (`None` until it is needed or after a restart).

@@ -17,15 +17,13 @@
 //! determinant is small against its entries, or a matrix with an entry outside the pattern, is
 //! handed to [`DenseLu`] instead. Systems of fewer than [`MIN_MUSCLES`] muscles (the elbow has
 //! two) go to [`DenseLu`] and its fixed-size loops.
-//!
-//! Measured (benches/elbow.rs, BDF, 1 ms steps): N = 10 muscles 40.7 -> 31.2 µs per doStep,
-//! N = 50 584 -> 186 µs, against dense LU in the same conditions.
 
-use diffsol::{LaError, LaLinearOp as LinearOp, Matrix, MatrixCommon, NalgebraMat, Vector};
+use diffsol::{LaError, LaLinearOp as LinearOp, Matrix, MatrixCommon, NalgebraContext, Vector};
 use diffsol_la::error::LinearSolverError;
 use diffsol_la::LinearSolver;
 
-use crate::dense_lu::DenseLu;
+use super::dense_lu::DenseLu;
+use super::{Mat, Vect};
 
 /// From this many muscles on, block elimination is used.
 pub const MIN_MUSCLES: usize = 4;
@@ -166,7 +164,7 @@ pub struct SingleJointLu {
     use_arrow: bool,
     /// `dense` has been given the sparsity (its matrix is allocated).
     dense_ready: bool,
-    matrix: Option<NalgebraMat<f64>>,
+    matrix: Option<Mat>,
     n: usize,
 }
 
@@ -176,15 +174,10 @@ impl SingleJointLu {
     }
 }
 
-impl LinearSolver<NalgebraMat<f64>> for SingleJointLu {
+impl LinearSolver<Mat> for SingleJointLu {
     fn set_linearisation<C>(&mut self, op: &C)
     where
-        C: LinearOp<
-            V = <NalgebraMat<f64> as MatrixCommon>::V,
-            T = f64,
-            M = NalgebraMat<f64>,
-            C = <NalgebraMat<f64> as MatrixCommon>::C,
-        >,
+        C: LinearOp<V = Vect, T = f64, M = Mat, C = NalgebraContext>,
     {
         if let Some(matrix) = self.matrix.as_mut() {
             op.matrix_inplace(matrix);
@@ -206,17 +199,12 @@ impl LinearSolver<NalgebraMat<f64>> for SingleJointLu {
 
     fn set_sparsity<C>(&mut self, op: &C)
     where
-        C: LinearOp<
-            V = <NalgebraMat<f64> as MatrixCommon>::V,
-            T = f64,
-            M = NalgebraMat<f64>,
-            C = <NalgebraMat<f64> as MatrixCommon>::C,
-        >,
+        C: LinearOp<V = Vect, T = f64, M = Mat, C = NalgebraContext>,
     {
         let (rows, cols) = (op.nrows(), op.ncols());
         self.n = if rows == cols { rows } else { 0 };
         self.matrix = Self::arrow_candidate(self.n)
-            .then(|| NalgebraMat::new_from_sparsity(rows, cols, op.sparsity(), *op.context()));
+            .then(|| Mat::new_from_sparsity(rows, cols, op.sparsity(), *op.context()));
         // The dense solver is set up only when it is needed (a fresh solver each doStep).
         self.dense_ready = self.matrix.is_none();
         if self.dense_ready {
@@ -225,17 +213,14 @@ impl LinearSolver<NalgebraMat<f64>> for SingleJointLu {
         self.use_arrow = false;
     }
 
-    fn solve_in_place(&self, b: &mut <NalgebraMat<f64> as MatrixCommon>::V) -> Result<(), LaError> {
+    fn solve_in_place(&self, b: &mut Vect) -> Result<(), LaError> {
         if !self.use_arrow {
             return self.dense.solve_in_place(b);
         }
         self.solve_arrow(b, false)
     }
 
-    fn solve_transpose_in_place(
-        &self,
-        b: &mut <NalgebraMat<f64> as MatrixCommon>::V,
-    ) -> Result<(), LaError> {
+    fn solve_transpose_in_place(&self, b: &mut Vect) -> Result<(), LaError> {
         if !self.use_arrow {
             return self.dense.solve_transpose_in_place(b);
         }
@@ -245,11 +230,7 @@ impl LinearSolver<NalgebraMat<f64>> for SingleJointLu {
 
 impl SingleJointLu {
     /// Solves with the block factors (transposed if asked), after checking the length.
-    fn solve_arrow(
-        &self,
-        b: &mut <NalgebraMat<f64> as MatrixCommon>::V,
-        transpose: bool,
-    ) -> Result<(), LaError> {
+    fn solve_arrow(&self, b: &mut Vect, transpose: bool) -> Result<(), LaError> {
         let x = b.inner_mut().as_mut_slice();
         if x.len() != self.n {
             return Err(LinearSolverError::LinearSolverMatrixVectorNotCompatible.into());
@@ -262,18 +243,13 @@ impl SingleJointLu {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::integration::test_numbers;
     use nalgebra::{DMatrix, DVector};
 
     /// A block arrowhead matrix like I - h γ J of a plant with `muscles` muscles.
     fn arrowhead(muscles: usize, seed: u64) -> DMatrix<f64> {
         let n = 2 + 2 * muscles;
-        let mut s = seed;
-        let mut r = || {
-            s = s
-                .wrapping_mul(6_364_136_223_846_793_005)
-                .wrapping_add(1_442_695_040_888_963_407);
-            (s >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-        };
+        let mut r = test_numbers(seed);
         let mut a = DMatrix::zeros(n, n);
         let joint = [0, 1];
         for &i in &joint {

@@ -1,20 +1,22 @@
 //! A dense LU linear solver for diffsol, for the small Newton systems of the plants.
 //!
-//! diffsol's `NalgebraLU` runs nalgebra's generic elimination steps on dynamically sized views;
-//! on the elbow's 6 x 6 Newton matrix one solve cost about 600 instructions, a tenth of a
-//! doStep. This solver copies the matrix into one column-major buffer and factorises and solves
-//! it with plain loops (partial pivoting, as nalgebra and LAPACK's getrf), which the compiler
-//! keeps in registers. Checked against nalgebra's LU in the tests below.
+//! diffsol's `NalgebraLU` runs nalgebra's generic elimination steps on dynamically sized views,
+//! which is slow for the elbow's 6 x 6 Newton matrix. This solver copies the matrix into one
+//! column-major buffer and factorises and solves it with plain loops (partial pivoting, as
+//! nalgebra and LAPACK's getrf), with the loops unrolled for the plants' sizes (4, 6, 8, 10), so
+//! that the compiler keeps them in registers. Checked against nalgebra's LU in the tests below.
 
-use diffsol::{LaError, LaLinearOp as LinearOp, Matrix, MatrixCommon, NalgebraMat, Vector};
+use diffsol::{LaError, LaLinearOp as LinearOp, Matrix, MatrixCommon, NalgebraContext, Vector};
 use diffsol_la::error::LinearSolverError;
 use diffsol_la::LinearSolver;
+
+use super::{Mat, Vect};
 
 /// LU with partial pivoting of a dense square matrix (a single batch).
 #[derive(Debug, Clone, Default)]
 pub struct DenseLu {
     /// The matrix diffsol writes the Newton matrix into.
-    matrix: Option<NalgebraMat<f64>>,
+    matrix: Option<Mat>,
     /// L (unit diagonal, below) and U (on and above), column-major, n x n.
     factors: Vec<f64>,
     /// Row k was swapped with row `pivots[k]` at elimination step k.
@@ -233,15 +235,10 @@ fn as_columns_mut<const N: usize>(factors: &mut [f64]) -> &mut [[f64; N]] {
     columns
 }
 
-impl LinearSolver<NalgebraMat<f64>> for DenseLu {
+impl LinearSolver<Mat> for DenseLu {
     fn set_linearisation<C>(&mut self, op: &C)
     where
-        C: LinearOp<
-            V = <NalgebraMat<f64> as MatrixCommon>::V,
-            T = f64,
-            M = NalgebraMat<f64>,
-            C = <NalgebraMat<f64> as MatrixCommon>::C,
-        >,
+        C: LinearOp<V = Vect, T = f64, M = Mat, C = NalgebraContext>,
     {
         let Some(matrix) = self.matrix.as_mut() else {
             // diffsol always sets the sparsity first; a solve will report the missing setup.
@@ -254,15 +251,10 @@ impl LinearSolver<NalgebraMat<f64>> for DenseLu {
 
     fn set_sparsity<C>(&mut self, op: &C)
     where
-        C: LinearOp<
-            V = <NalgebraMat<f64> as MatrixCommon>::V,
-            T = f64,
-            M = NalgebraMat<f64>,
-            C = <NalgebraMat<f64> as MatrixCommon>::C,
-        >,
+        C: LinearOp<V = Vect, T = f64, M = Mat, C = NalgebraContext>,
     {
         let (rows, cols) = (op.nrows(), op.ncols());
-        let matrix = NalgebraMat::new_from_sparsity(rows, cols, op.sparsity(), *op.context());
+        let matrix = Mat::new_from_sparsity(rows, cols, op.sparsity(), *op.context());
         // A non-square or batched operator is refused at the first solve.
         self.n = if rows == cols && matrix.inner().ncols() == cols {
             rows
@@ -275,14 +267,11 @@ impl LinearSolver<NalgebraMat<f64>> for DenseLu {
         self.singular = self.n == usize::MAX;
     }
 
-    fn solve_in_place(&self, b: &mut <NalgebraMat<f64> as MatrixCommon>::V) -> Result<(), LaError> {
+    fn solve_in_place(&self, b: &mut Vect) -> Result<(), LaError> {
         self.solve_slice(b.inner_mut().as_mut_slice())
     }
 
-    fn solve_transpose_in_place(
-        &self,
-        b: &mut <NalgebraMat<f64> as MatrixCommon>::V,
-    ) -> Result<(), LaError> {
+    fn solve_transpose_in_place(&self, b: &mut Vect) -> Result<(), LaError> {
         self.solve_transpose_slice(b.inner_mut().as_mut_slice())
     }
 }
@@ -290,12 +279,13 @@ impl LinearSolver<NalgebraMat<f64>> for DenseLu {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::integration::test_numbers;
     use nalgebra::{DMatrix, DVector};
 
     fn factored(m: &DMatrix<f64>) -> DenseLu {
         let n = m.nrows();
         let mut lu = DenseLu {
-            matrix: Some(NalgebraMat::zeros(n, n, Default::default())),
+            matrix: Some(Mat::zeros(n, n, Default::default())),
             factors: m.as_slice().to_vec(),
             pivots: vec![0; n],
             n,
@@ -306,12 +296,9 @@ mod tests {
     }
 
     fn test_matrix(n: usize, seed: u64) -> DMatrix<f64> {
-        let mut s = seed;
+        let mut random = test_numbers(seed);
         DMatrix::from_fn(n, n, |i, j| {
-            s = s
-                .wrapping_mul(6_364_136_223_846_793_005)
-                .wrapping_add(1_442_695_040_888_963_407);
-            let r = (s >> 11) as f64 / (1u64 << 53) as f64 - 0.5;
+            let r = random();
             // Scaled like a Newton matrix I - h γ J: large and small entries, pivoting needed.
             r * 10f64.powi(((i * 7 + j * 3) % 9) as i32 - 4) + if i == j { 1e-3 } else { 0.0 }
         })
@@ -333,25 +320,23 @@ mod tests {
             let m = test_matrix(n, seed);
             let b = DVector::from_fn(n, |i, _| (i as f64 * 0.37).sin() + 0.1);
             let lu = factored(&m);
-            let mut x = b.as_slice().to_vec();
-            lu.solve_slice(&mut x).unwrap();
-            let reference = m.clone().lu().solve(&b).unwrap();
-            let scale = reference.amax();
-            for i in 0..n {
-                assert!(
-                    (x[i] - reference[i]).abs() <= 1e-10 * scale,
-                    "n {n} row {i}"
-                );
-            }
-            let mut xt = b.as_slice().to_vec();
-            lu.solve_transpose_slice(&mut xt).unwrap();
-            let reference_t = m.transpose().lu().solve(&b).unwrap();
-            let scale = reference_t.amax();
-            for i in 0..n {
-                assert!(
-                    (xt[i] - reference_t[i]).abs() <= 1e-10 * scale,
-                    "n {n} row {i} (Aᵀ)"
-                );
+            for transposed in [false, true] {
+                let mut x = b.as_slice().to_vec();
+                let a = if transposed {
+                    lu.solve_transpose_slice(&mut x).unwrap();
+                    m.transpose()
+                } else {
+                    lu.solve_slice(&mut x).unwrap();
+                    m.clone()
+                };
+                let reference = a.lu().solve(&b).unwrap();
+                let scale = reference.amax();
+                for i in 0..n {
+                    assert!(
+                        (x[i] - reference[i]).abs() <= 1e-10 * scale,
+                        "n {n} row {i}, transposed {transposed}"
+                    );
+                }
             }
         }
     }

@@ -1,9 +1,9 @@
 //! The mechanical ODE of a [`SingleJointPlant`] as diffsol equations: the right-hand side of
 //! the 2N + 2 states [α, ω, l_T, v_T], its exact Jacobian-vector product, and its Jacobian
 //! written directly from one evaluation of the muscles (diffsol's closures would assemble it from
-//! 2N + 2 products, each through a generic wrapper: 11 % of a doStep).
+//! 2N + 2 products, each through a generic wrapper).
 //!
-//! The activations are exact within a call (see [`crate::simulation`]), from the call's inputs
+//! The activations are exact within a call (see [`super::simulation`]), from the call's inputs
 //! [u, q(t0), t0], which live in [`CallInputs`] rather than in diffsol's parameters: a solver
 //! kept alive across calls borrows the problem, so its parameters cannot be set between calls.
 
@@ -13,14 +13,46 @@ use std::sync::Arc;
 
 use diffsol::op::OpStatistics;
 use diffsol::{
-    ConstantOp, Matrix, NalgebraContext, NalgebraMat, NalgebraVec, NonLinearOp,
-    NonLinearOpJacobian, OdeEquations, OdeEquationsRef, Op, UnitCallable, Vector, VectorCommon,
+    ConstantOp, Matrix, NalgebraContext, NonLinearOp, NonLinearOpJacobian, OdeEquations,
+    OdeEquationsRef, Op, UnitCallable, Vector, VectorCommon,
 };
 
+use super::{Mat, Vect};
 use crate::single_joint::{MechanicalLinearisation, SingleJointPlant};
 
-type Mat = NalgebraMat<f64>;
-type Vect = NalgebraVec<f64>;
+/// `Op` for an operator on nalgebra with as many outputs as states and no parameters:
+/// `square_op!(Type, op => context, states[, statistics])`, the expressions reading `op`.
+macro_rules! square_op {
+    ($name:ty, $op:ident => $context:expr, $states:expr $(, $statistics:expr)?) => {
+        impl Op for $name {
+            type T = f64;
+            type V = Vect;
+            type M = Mat;
+            type C = NalgebraContext;
+
+            fn context(&self) -> &Self::C {
+                let $op = self;
+                $context
+            }
+            fn nstates(&self) -> usize {
+                let $op = self;
+                $states
+            }
+            fn nout(&self) -> usize {
+                self.nstates()
+            }
+            fn nparams(&self) -> usize {
+                0
+            }
+            $(
+                fn statistics(&self) -> OpStatistics {
+                    let $op = self;
+                    $statistics
+                }
+            )?
+        }
+    };
+}
 
 /// The inputs of the current call, [u_1 .. u_N, q_1(t0) .. q_N(t0), t0], shared with the
 /// right-hand side. Relaxed atomics make them `Sync` at the cost of a plain load.
@@ -114,33 +146,17 @@ pub(crate) struct MechanicalRhs {
     context: NalgebraContext,
 }
 
-impl Op for MechanicalRhs {
-    type T = f64;
-    type V = Vect;
-    type M = Mat;
-    type C = NalgebraContext;
-
-    fn context(&self) -> &Self::C {
-        &self.context
+square_op!(
+    MechanicalRhs,
+    op => &op.context,
+    2 * op.plant.muscle_count() + 2,
+    OpStatistics {
+        number_of_calls: op.calls.get(),
+        number_of_jac_muls: op.jacobian_products.get(),
+        number_of_matrix_evals: op.matrix_evaluations.get(),
+        number_of_jac_adj_muls: 0,
     }
-    fn nstates(&self) -> usize {
-        2 * self.plant.muscle_count() + 2
-    }
-    fn nout(&self) -> usize {
-        self.nstates()
-    }
-    fn nparams(&self) -> usize {
-        0
-    }
-    fn statistics(&self) -> OpStatistics {
-        OpStatistics {
-            number_of_calls: self.calls.get(),
-            number_of_jac_muls: self.jacobian_products.get(),
-            number_of_matrix_evals: self.matrix_evaluations.get(),
-            number_of_jac_adj_muls: 0,
-        }
-    }
-}
+);
 
 impl NonLinearOp for MechanicalRhs {
     fn call_inplace(&self, x: &Vect, t: f64, y: &mut Vect) {
@@ -187,25 +203,7 @@ pub(crate) struct MechanicalInit {
     context: NalgebraContext,
 }
 
-impl Op for MechanicalInit {
-    type T = f64;
-    type V = Vect;
-    type M = Mat;
-    type C = NalgebraContext;
-
-    fn context(&self) -> &Self::C {
-        &self.context
-    }
-    fn nstates(&self) -> usize {
-        self.start.len()
-    }
-    fn nout(&self) -> usize {
-        self.start.len()
-    }
-    fn nparams(&self) -> usize {
-        0
-    }
-}
+square_op!(MechanicalInit, op => &op.context, op.start.len());
 
 impl ConstantOp for MechanicalInit {
     fn call_inplace(&self, _t: f64, y: &mut Vect) {
@@ -251,28 +249,12 @@ impl MechanicalEquations {
     }
 }
 
-impl Op for MechanicalEquations {
-    type T = f64;
-    type V = Vect;
-    type M = Mat;
-    type C = NalgebraContext;
-
-    fn context(&self) -> &Self::C {
-        &self.rhs.context
-    }
-    fn nstates(&self) -> usize {
-        self.rhs.nstates()
-    }
-    fn nout(&self) -> usize {
-        self.rhs.nstates()
-    }
-    fn nparams(&self) -> usize {
-        0
-    }
-    fn statistics(&self) -> OpStatistics {
-        self.rhs.statistics()
-    }
-}
+square_op!(
+    MechanicalEquations,
+    op => &op.rhs.context,
+    op.rhs.nstates(),
+    op.rhs.statistics()
+);
 
 impl<'a> OdeEquationsRef<'a> for MechanicalEquations {
     type Mass = UnitCallable<Mat>;
