@@ -4,13 +4,13 @@
 //! steps in [`Model::do_step`]; [`export_fmu!`] turns it into a cdylib with all 34 fmi2
 //! functions and the `describe` entry point through which the packager (`fmu-pack`) gets its
 //! modelDescription.xml and documentation.
-pub mod description;
-pub mod export;
 pub use fmu_types::fmi2 as ffi;
+pub mod fmi2;
 pub mod instance;
 pub mod model;
 pub mod units;
-pub mod uri;
+
+pub use fmi2::{description, export, uri};
 pub mod variable;
 
 pub use model::{Context, DefaultExperiment, Model, ModelError, ModelInfo};

@@ -2,8 +2,9 @@
 
 use crate::description::{documentation_of, guid, model_description_of};
 use crate::export;
+use crate::export::guid_check;
 use crate::ffi::*;
-use crate::instance::{Instance, Logger, Phase};
+use crate::instance::{Instance, Phase};
 use crate::*;
 
 /// x' = -k x + u, stepped exactly; `panic_at` makes doStep panic, `fail_at` discard.
@@ -115,7 +116,7 @@ fn declaration() -> Declaration {
 
 fn instance_of<M: Model>() -> Instance<M> {
     let g = guid(&M::info(), &declaration_of::<M>()).unwrap();
-    Instance::new("t", &g, None, Logger::new(None, "t", false)).unwrap()
+    Instance::new("t", None, guid_check(&g)).unwrap()
 }
 
 fn instance() -> Instance<Decay> {
@@ -188,7 +189,7 @@ fn invalid_declarations_are_reported_by_name() {
 
 #[test]
 fn wrong_guid_is_refused() {
-    let e = Instance::<Decay>::new("t", "{x}", None, Logger::new(None, "t", false))
+    let e = Instance::<Decay>::new("t", None, guid_check("{x}"))
         .err()
         .unwrap();
     assert!(e.message.contains("GUID '{x}' does not match"));
@@ -286,7 +287,7 @@ fn discarded_step_enters_step_failed() {
     let mut i = initialized();
     i.set_real(&[1], &[1000.0]).unwrap();
     let e = i.do_step(0.0, 0.1).unwrap_err();
-    assert_eq!(e.status, fmi2Discard);
+    assert_eq!(e.status, crate::instance::Status::Discard);
     assert_eq!(i.phase(), Phase::StepFailed);
     assert_eq!(i.last_successful_time().unwrap(), 0.0);
     i.terminate().unwrap();

@@ -9,8 +9,9 @@
 use std::path::{Path, PathBuf};
 
 use fmu::description::guid;
+use fmu::export::guid_check;
 use fmu::ffi::fmi2ValueReference;
-use fmu::instance::{Instance, Logger};
+use fmu::instance::Instance;
 use fmu::Model;
 use muscle_allocator::{ExportSettings, MuscleAllocator, SETTINGS_FILE};
 
@@ -30,13 +31,7 @@ impl Rng {
 fn instance(resources: Option<&Path>) -> Instance<MuscleAllocator> {
     let (info, declaration, _) = MuscleAllocator::configure(resources).unwrap();
     let g = guid(&info, &declaration).unwrap();
-    let mut i = Instance::new(
-        "t",
-        &g,
-        resources.map(Path::to_path_buf),
-        Logger::new(None, "t", false),
-    )
-    .unwrap();
+    let mut i = Instance::new("t", resources.map(Path::to_path_buf), guid_check(&g)).unwrap();
     i.setup_experiment(None, 0.0, None).unwrap();
     i.enter_initialization_mode().unwrap();
     i.exit_initialization_mode().unwrap();

@@ -11,9 +11,10 @@
 //! freed, arrays valid for `n` elements, strings NUL-terminated.
 #![allow(clippy::missing_safety_doc)]
 
+use super::logger::Logger;
 use crate::description;
 use crate::ffi::*;
-use crate::instance::{CallResult, Failure, Instance, Logger};
+use crate::instance::{CallResult, Failure, Instance, Status};
 use crate::model::Model;
 use crate::uri::file_uri_to_path;
 use std::ffi::CStr;
@@ -30,17 +31,48 @@ fn panic_message(payload: &(dyn std::any::Any + Send)) -> String {
     }
 }
 
+/// What an fmi2Component points to: the instance and the importer's logger.
+pub struct Component<M: Model> {
+    pub instance: Instance<M>,
+    pub logger: Logger,
+}
+
+/// The check of fmi2Instantiate's fmuGUID against the model as its resources configure it.
+pub fn guid_check(
+    guid: &str,
+) -> impl FnOnce(&crate::ModelInfo, &crate::Declaration) -> Result<String, String> + '_ {
+    move |info, declaration| {
+        let own = description::guid(info, declaration)?;
+        if guid != own {
+            return Err(format!(
+                "fmi2Instantiate: GUID '{guid}' does not match this FMU's '{own}' ({}): the modelDescription.xml belongs to another build",
+                info.model_identifier
+            ));
+        }
+        Ok(own)
+    }
+}
+
 /// Runs `f` on the instance behind `c`: null checks, panic catching, logging, error phase.
 unsafe fn with_instance<M: Model>(
     c: fmi2Component,
     function: &str,
     f: impl FnOnce(&mut Instance<M>) -> CallResult,
 ) -> fmi2Status {
+    with_component::<M>(c, function, |component| f(&mut component.instance))
+}
+
+/// As [`with_instance`], with the logger too.
+unsafe fn with_component<M: Model>(
+    c: fmi2Component,
+    function: &str,
+    f: impl FnOnce(&mut Component<M>) -> CallResult,
+) -> fmi2Status {
     if c.is_null() {
         return fmi2Error;
     }
-    let instance = c.cast::<Instance<M>>();
-    let result = catch_unwind(AssertUnwindSafe(|| f(&mut *instance)));
+    let component = c.cast::<Component<M>>();
+    let result = catch_unwind(AssertUnwindSafe(|| f(&mut *component)));
     let failure = match result {
         Ok(Ok(())) => return fmi2OK,
         Ok(Err(failure)) => failure,
@@ -51,13 +83,13 @@ unsafe fn with_instance<M: Model>(
     };
     // Logging and the phase change cannot panic in practice, but stay inside the guard anyway.
     let _ = catch_unwind(AssertUnwindSafe(|| {
-        let instance = &mut *instance;
-        instance.logger.log(failure.status, &failure.message);
-        if failure.status == fmi2Error {
-            instance.enter_error_phase();
+        let component = &mut *component;
+        component.logger.log(Some(failure.status), &failure.message);
+        if failure.status == Status::Error {
+            component.instance.enter_error_phase();
         }
     }));
-    failure.status
+    failure.status.fmi2()
 }
 
 unsafe fn slice<'a, T>(ptr: *const T, n: usize, what: &str) -> CallResult<&'a [T]> {
@@ -119,7 +151,7 @@ pub unsafe fn instantiate<M: Model>(
         let name = c_str(instance_name).unwrap_or("");
         let logger = Logger::new(callbacks, name, logging_on != fmi2False);
         let fail = |logger: &Logger, message: String| {
-            logger.log(fmi2Error, &message);
+            logger.log(Some(Status::Error), &message);
             std::ptr::null_mut()
         };
         if instance_name.is_null() || name.is_empty() {
@@ -150,8 +182,10 @@ pub unsafe fn instantiate<M: Model>(
                 Err(e) => return fail(&logger, format!("fmi2Instantiate: {e}")),
             },
         };
-        match Instance::<M>::new(name, guid, resources, logger) {
-            Ok(instance) => Box::into_raw(Box::new(instance)).cast::<c_void>(),
+        match Instance::<M>::new(name, resources, guid_check(guid)) {
+            Ok(instance) => {
+                Box::into_raw(Box::new(Component { instance, logger })).cast::<c_void>()
+            }
             Err(failure) => {
                 let logger = Logger::new(callbacks, name, true);
                 fail(&logger, failure.message)
@@ -163,7 +197,7 @@ pub unsafe fn instantiate<M: Model>(
             let callbacks = (!functions.is_null()).then(|| *functions);
             let name = c_str(instance_name).unwrap_or("");
             Logger::new(callbacks, name, true).log(
-                fmi2Error,
+                Some(Status::Error),
                 &format!(
                     "fmi2Instantiate: internal error (panic): {}",
                     panic_message(payload.as_ref())
@@ -179,7 +213,7 @@ pub unsafe fn free_instance<M: Model>(c: fmi2Component) {
         return;
     }
     let _ = catch_unwind(AssertUnwindSafe(|| {
-        drop(Box::from_raw(c.cast::<Instance<M>>()))
+        drop(Box::from_raw(c.cast::<Component<M>>()))
     }));
 }
 
@@ -189,7 +223,7 @@ pub unsafe fn set_debug_logging<M: Model>(
     n: usize,
     categories: *const fmi2String,
 ) -> fmi2Status {
-    with_instance::<M>(c, "fmi2SetDebugLogging", |i| {
+    with_component::<M>(c, "fmi2SetDebugLogging", |i| {
         let raw = slice(categories, n, "fmi2SetDebugLogging: categories")?;
         let names = raw
             .iter()
@@ -486,350 +520,7 @@ pub unsafe fn get_string_status<M: Model>(
     })
 }
 
-/// What `fmi2rs_describe` can write (the modelDescription.xml, the documentation page, the
-/// model identifier): [`fmu_types::describe`]. The packager reads them from the built library.
-pub use fmu_types::describe::{
-    DOCUMENTATION as DESCRIBE_DOCUMENTATION, MODEL_DESCRIPTION as DESCRIBE_MODEL_DESCRIPTION,
-    MODEL_IDENTIFIER as DESCRIBE_MODEL_IDENTIFIER,
-};
+mod describe;
+mod macros;
 
-/// Writes the requested text into `buffer` (up to `capacity` bytes) and returns its full length,
-/// or minus that length (with the error text in the buffer) if the model cannot be configured or
-/// its declaration is invalid. `resources` (nullable) is the folder that configures the model.
-pub unsafe fn describe<M: Model>(
-    what: i32,
-    resources: *const c_char,
-    buffer: *mut u8,
-    capacity: usize,
-) -> isize {
-    let resources = c_str(resources).map(std::path::PathBuf::from);
-    let result = catch_unwind(|| {
-        let (info, declaration, _) = M::configure(resources.as_deref())?;
-        match what {
-            DESCRIBE_MODEL_DESCRIPTION => description::model_description_of(&info, &declaration),
-            DESCRIBE_DOCUMENTATION => Ok(description::documentation_of(&info, &declaration)),
-            DESCRIBE_MODEL_IDENTIFIER => Ok(info.model_identifier.into_owned()),
-            _ => Err(format!("unknown description kind {what}")),
-        }
-    });
-    let (text, ok) = match result {
-        Ok(Ok(t)) => (t, true),
-        Ok(Err(e)) => (e, false),
-        Err(p) => (panic_message(p.as_ref()), false),
-    };
-    if !buffer.is_null() {
-        let n = text.len().min(capacity);
-        std::ptr::copy_nonoverlapping(text.as_ptr(), buffer, n);
-    }
-    if ok {
-        text.len() as isize
-    } else {
-        -(text.len() as isize)
-    }
-}
-
-/// Exports model `$model` as the 34 fmi2 functions of an FMI 2.0 Co-Simulation FMU, plus
-/// `fmi2rs_describe` for the packager. Use once, in the model's cdylib crate.
-#[macro_export]
-macro_rules! export_fmu {
-    ($model:ty) => {
-        #[allow(clippy::missing_safety_doc)]
-        mod __fmi2_exports {
-            use super::*;
-            use std::os::raw::c_char;
-            use $crate::export as e;
-            use $crate::ffi::*;
-            type M = $model;
-
-            #[no_mangle]
-            pub extern "C" fn fmi2GetTypesPlatform() -> *const c_char {
-                e::get_types_platform()
-            }
-            #[no_mangle]
-            pub extern "C" fn fmi2GetVersion() -> *const c_char {
-                e::get_version()
-            }
-            #[no_mangle]
-            pub unsafe extern "C" fn fmi2SetDebugLogging(
-                c: fmi2Component,
-                on: fmi2Boolean,
-                n: usize,
-                cats: *const fmi2String,
-            ) -> fmi2Status {
-                e::set_debug_logging::<M>(c, on, n, cats)
-            }
-            #[no_mangle]
-            pub unsafe extern "C" fn fmi2Instantiate(
-                name: fmi2String,
-                ty: fmi2Type,
-                guid: fmi2String,
-                res: fmi2String,
-                f: *const fmi2CallbackFunctions,
-                visible: fmi2Boolean,
-                log: fmi2Boolean,
-            ) -> fmi2Component {
-                e::instantiate::<M>(name, ty, guid, res, f, visible, log)
-            }
-            #[no_mangle]
-            pub unsafe extern "C" fn fmi2FreeInstance(c: fmi2Component) {
-                e::free_instance::<M>(c)
-            }
-            #[no_mangle]
-            pub unsafe extern "C" fn fmi2SetupExperiment(
-                c: fmi2Component,
-                tol_defined: fmi2Boolean,
-                tol: fmi2Real,
-                start: fmi2Real,
-                stop_defined: fmi2Boolean,
-                stop: fmi2Real,
-            ) -> fmi2Status {
-                e::setup_experiment::<M>(c, tol_defined, tol, start, stop_defined, stop)
-            }
-            #[no_mangle]
-            pub unsafe extern "C" fn fmi2EnterInitializationMode(c: fmi2Component) -> fmi2Status {
-                e::enter_initialization_mode::<M>(c)
-            }
-            #[no_mangle]
-            pub unsafe extern "C" fn fmi2ExitInitializationMode(c: fmi2Component) -> fmi2Status {
-                e::exit_initialization_mode::<M>(c)
-            }
-            #[no_mangle]
-            pub unsafe extern "C" fn fmi2Terminate(c: fmi2Component) -> fmi2Status {
-                e::terminate::<M>(c)
-            }
-            #[no_mangle]
-            pub unsafe extern "C" fn fmi2Reset(c: fmi2Component) -> fmi2Status {
-                e::reset::<M>(c)
-            }
-            #[no_mangle]
-            pub unsafe extern "C" fn fmi2GetReal(
-                c: fmi2Component,
-                vr: *const fmi2ValueReference,
-                n: usize,
-                v: *mut fmi2Real,
-            ) -> fmi2Status {
-                e::get_real::<M>(c, vr, n, v)
-            }
-            #[no_mangle]
-            pub unsafe extern "C" fn fmi2GetInteger(
-                c: fmi2Component,
-                vr: *const fmi2ValueReference,
-                n: usize,
-                v: *mut fmi2Integer,
-            ) -> fmi2Status {
-                e::get_integer::<M>(c, vr, n, v)
-            }
-            #[no_mangle]
-            pub unsafe extern "C" fn fmi2GetBoolean(
-                c: fmi2Component,
-                vr: *const fmi2ValueReference,
-                n: usize,
-                v: *mut fmi2Boolean,
-            ) -> fmi2Status {
-                e::get_boolean::<M>(c, vr, n, v)
-            }
-            #[no_mangle]
-            pub unsafe extern "C" fn fmi2GetString(
-                c: fmi2Component,
-                vr: *const fmi2ValueReference,
-                n: usize,
-                v: *mut fmi2String,
-            ) -> fmi2Status {
-                e::get_string::<M>(c, vr, n, v)
-            }
-            #[no_mangle]
-            pub unsafe extern "C" fn fmi2SetReal(
-                c: fmi2Component,
-                vr: *const fmi2ValueReference,
-                n: usize,
-                v: *const fmi2Real,
-            ) -> fmi2Status {
-                e::set_real::<M>(c, vr, n, v)
-            }
-            #[no_mangle]
-            pub unsafe extern "C" fn fmi2SetInteger(
-                c: fmi2Component,
-                vr: *const fmi2ValueReference,
-                n: usize,
-                v: *const fmi2Integer,
-            ) -> fmi2Status {
-                e::set_integer::<M>(c, vr, n, v)
-            }
-            #[no_mangle]
-            pub unsafe extern "C" fn fmi2SetBoolean(
-                c: fmi2Component,
-                vr: *const fmi2ValueReference,
-                n: usize,
-                v: *const fmi2Boolean,
-            ) -> fmi2Status {
-                e::set_boolean::<M>(c, vr, n, v)
-            }
-            #[no_mangle]
-            pub unsafe extern "C" fn fmi2SetString(
-                c: fmi2Component,
-                vr: *const fmi2ValueReference,
-                n: usize,
-                v: *const fmi2String,
-            ) -> fmi2Status {
-                e::set_string::<M>(c, vr, n, v)
-            }
-            #[no_mangle]
-            pub unsafe extern "C" fn fmi2GetFMUstate(
-                c: fmi2Component,
-                s: *mut fmi2FMUstate,
-            ) -> fmi2Status {
-                e::get_fmu_state::<M>(c, s)
-            }
-            #[no_mangle]
-            pub unsafe extern "C" fn fmi2SetFMUstate(
-                c: fmi2Component,
-                s: fmi2FMUstate,
-            ) -> fmi2Status {
-                e::set_fmu_state::<M>(c, s)
-            }
-            #[no_mangle]
-            pub unsafe extern "C" fn fmi2FreeFMUstate(
-                c: fmi2Component,
-                s: *mut fmi2FMUstate,
-            ) -> fmi2Status {
-                e::free_fmu_state::<M>(c, s)
-            }
-            #[no_mangle]
-            pub unsafe extern "C" fn fmi2SerializedFMUstateSize(
-                c: fmi2Component,
-                s: fmi2FMUstate,
-                size: *mut usize,
-            ) -> fmi2Status {
-                e::serialized_fmu_state_size::<M>(c, s, size)
-            }
-            #[no_mangle]
-            pub unsafe extern "C" fn fmi2SerializeFMUstate(
-                c: fmi2Component,
-                s: fmi2FMUstate,
-                bytes: *mut fmi2Byte,
-                size: usize,
-            ) -> fmi2Status {
-                e::serialize_fmu_state::<M>(c, s, bytes, size)
-            }
-            #[no_mangle]
-            pub unsafe extern "C" fn fmi2DeSerializeFMUstate(
-                c: fmi2Component,
-                bytes: *const fmi2Byte,
-                size: usize,
-                s: *mut fmi2FMUstate,
-            ) -> fmi2Status {
-                e::deserialize_fmu_state::<M>(c, bytes, size, s)
-            }
-            #[no_mangle]
-            pub unsafe extern "C" fn fmi2GetDirectionalDerivative(
-                c: fmi2Component,
-                _u: *const fmi2ValueReference,
-                _nu: usize,
-                _z: *const fmi2ValueReference,
-                _nz: usize,
-                _dv: *const fmi2Real,
-                _dz: *mut fmi2Real,
-            ) -> fmi2Status {
-                e::unsupported::<M>(
-                    c,
-                    "fmi2GetDirectionalDerivative",
-                    "providesDirectionalDerivative is false",
-                )
-            }
-            #[no_mangle]
-            pub unsafe extern "C" fn fmi2SetRealInputDerivatives(
-                c: fmi2Component,
-                _vr: *const fmi2ValueReference,
-                _n: usize,
-                _order: *const fmi2Integer,
-                _v: *const fmi2Real,
-            ) -> fmi2Status {
-                e::unsupported::<M>(
-                    c,
-                    "fmi2SetRealInputDerivatives",
-                    "canInterpolateInputs is false",
-                )
-            }
-            #[no_mangle]
-            pub unsafe extern "C" fn fmi2GetRealOutputDerivatives(
-                c: fmi2Component,
-                _vr: *const fmi2ValueReference,
-                _n: usize,
-                _order: *const fmi2Integer,
-                _v: *mut fmi2Real,
-            ) -> fmi2Status {
-                e::unsupported::<M>(
-                    c,
-                    "fmi2GetRealOutputDerivatives",
-                    "maxOutputDerivativeOrder is 0",
-                )
-            }
-            #[no_mangle]
-            pub unsafe extern "C" fn fmi2DoStep(
-                c: fmi2Component,
-                t: fmi2Real,
-                h: fmi2Real,
-                no_prior: fmi2Boolean,
-            ) -> fmi2Status {
-                e::do_step::<M>(c, t, h, no_prior)
-            }
-            #[no_mangle]
-            pub unsafe extern "C" fn fmi2CancelStep(c: fmi2Component) -> fmi2Status {
-                e::unsupported::<M>(
-                    c,
-                    "fmi2CancelStep",
-                    "fmi2DoStep is synchronous, there is no step in progress",
-                )
-            }
-            #[no_mangle]
-            pub unsafe extern "C" fn fmi2GetStatus(
-                c: fmi2Component,
-                k: fmi2StatusKind,
-                v: *mut fmi2Status,
-            ) -> fmi2Status {
-                e::get_status::<M>(c, k, v)
-            }
-            #[no_mangle]
-            pub unsafe extern "C" fn fmi2GetRealStatus(
-                c: fmi2Component,
-                k: fmi2StatusKind,
-                v: *mut fmi2Real,
-            ) -> fmi2Status {
-                e::get_real_status::<M>(c, k, v)
-            }
-            #[no_mangle]
-            pub unsafe extern "C" fn fmi2GetIntegerStatus(
-                c: fmi2Component,
-                k: fmi2StatusKind,
-                v: *mut fmi2Integer,
-            ) -> fmi2Status {
-                e::get_integer_status::<M>(c, k, v)
-            }
-            #[no_mangle]
-            pub unsafe extern "C" fn fmi2GetBooleanStatus(
-                c: fmi2Component,
-                k: fmi2StatusKind,
-                v: *mut fmi2Boolean,
-            ) -> fmi2Status {
-                e::get_boolean_status::<M>(c, k, v)
-            }
-            #[no_mangle]
-            pub unsafe extern "C" fn fmi2GetStringStatus(
-                c: fmi2Component,
-                k: fmi2StatusKind,
-                v: *mut fmi2String,
-            ) -> fmi2Status {
-                e::get_string_status::<M>(c, k, v)
-            }
-            #[no_mangle]
-            pub unsafe extern "C" fn fmi2rs_describe(
-                what: i32,
-                resources: *const c_char,
-                buffer: *mut u8,
-                capacity: usize,
-            ) -> isize {
-                e::describe::<M>(what, resources, buffer, capacity)
-            }
-        }
-    };
-}
+pub use describe::*;
