@@ -35,7 +35,10 @@ pub fn read_grid(path: &Path) -> Result<(Vec<String>, Vec<Point>)> {
         .iter()
         .map(|h| h.trim_matches('"').to_string())
         .collect();
-    if names.is_empty() || names.iter().any(String::is_empty) {
+    if names.is_empty() {
+        bail!("--grid {shown}: empty: expected a header of variable names, then one point per row");
+    }
+    if names.iter().any(String::is_empty) {
         bail!("--grid {shown}: the header must name a variable in every column");
     }
     let mut points = Vec::new();

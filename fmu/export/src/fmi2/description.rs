@@ -103,8 +103,8 @@ fn index_list(indices: &[usize]) -> String {
 
 /// The GUID: a hash of the description itself, so it changes whenever a variable does. Two
 /// FNV-1a 64-bit hashes (different offset bases) give its 128 bits: it only has to tell builds
-/// apart, and every fmi2Instantiate computes it, where SHA-256 was 5 % of a whole 2.5 s
-/// co-simulation's instructions.
+/// apart, and every fmi2Instantiate computes it, so it must be cheap (a cryptographic hash
+/// would be a visible part of a short co-simulation).
 fn guid_of(xml_without_guid: &str) -> String {
     let fnv1a = |offset: u64| {
         xml_without_guid.bytes().fold(offset, |hash, b| {

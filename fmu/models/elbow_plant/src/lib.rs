@@ -1,6 +1,7 @@
 //! `ElbowPlant.fmu`: the 1-DOF elbow with a flexor and an extensor Hill muscle of section 2.1 of
-//! Fazekas, Szederkényi and Hangos (eqs. (1)-(8), Table 2), integrated with diffsol's BDF inside
-//! each doStep. The physics and the choices for the paper's gaps are in [`plant::elbow`].
+//! Fazekas, Szederkényi and Hangos (eqs. (1)-(8), Table 2), integrated inside each doStep with
+//! diffsol's ESDIRK34 (the default) or BDF (`integrator` = 0). The physics and the choices for
+//! the paper's gaps are in [`plant::elbow`].
 
 use fmu::variable::Sign;
 use fmu::{
