@@ -295,9 +295,9 @@ mod tests {
 
     #[test]
     fn the_plants_newton_matrix_is_an_arrowhead() {
+        use crate::models::single_joint::{SingleJointParameters, SingleJointPlant};
         use crate::muscle::path::JointSide;
         use crate::muscle::unit::MuscleTendonParameters;
-        use crate::single_joint::{SingleJointParameters, SingleJointPlant};
         let muscles: Vec<_> = (0..6)
             .map(|i| {
                 let side = if i % 2 == 0 {

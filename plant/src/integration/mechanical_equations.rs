@@ -18,7 +18,7 @@ use diffsol::{
 };
 
 use super::{Mat, Vect};
-use crate::single_joint::{MechanicalLinearisation, SingleJointPlant};
+use crate::models::single_joint::{MechanicalLinearisation, SingleJointPlant};
 
 /// `Op` for an operator on nalgebra with as many outputs as states and no parameters:
 /// `square_op!(Type, op => context, states[, statistics])`, the expressions reading `op`.
@@ -282,7 +282,7 @@ impl OdeEquations for MechanicalEquations {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::elbow::{ElbowParameters, ElbowPlant};
+    use crate::models::elbow::{ElbowParameters, ElbowPlant};
     use diffsol::MatrixCommon;
 
     #[test]

@@ -61,7 +61,7 @@ use serde::{Deserialize, Serialize};
 use super::mechanical_equations::{CallInputs, MechanicalEquations};
 use super::{Mat, Vect};
 use crate::error::PlantError;
-use crate::single_joint::{check_len, SingleJointPlant};
+use crate::models::single_joint::{check_len, SingleJointPlant};
 
 /// The step bound of one `advance_to` call: it only stops a runaway integration with an error
 /// instead of hanging the caller (a 1 ms call takes a few steps).

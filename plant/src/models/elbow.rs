@@ -1,5 +1,5 @@
 //! The elbow of the paper: one flexor and one extensor on a hinge joint with gravity, the N = 2
-//! case of [`crate::single_joint`], with fixed-size arrays and named fields.
+//! case of [`crate::models::single_joint`], with fixed-size arrays and named fields.
 //!
 //! State and inputs, as in section 2.1:
 //!
@@ -17,7 +17,7 @@
 //! - passive force curve: Thelen (2003), smoothed ([`crate::muscle::passive`]);
 //! - path lengths: a constant origin-to-via-point length so that the fibre is optimal at
 //!   α = π/2 ([`crate::muscle::path`]);
-//! - range 0 <= α < π: a smooth stiff limit torque ([`crate::joint`]).
+//! - range 0 <= α < π: a smooth stiff limit torque ([`crate::models::single_joint::joint`]).
 
 use nalgebra::{SMatrix, SVector};
 use serde::{Deserialize, Serialize};
@@ -26,10 +26,10 @@ use crate::error::PlantError;
 use crate::integration::simulation::{
     HistoryPolicy, Integrator, IntegratorStatistics, SingleJointSimulation, SingleJointSnapshot,
 };
-use crate::joint::HingeJoint;
+use crate::models::single_joint::joint::{validate_joint, HingeJoint};
+use crate::models::single_joint::{SingleJointParameters, SingleJointPlant};
 use crate::muscle::path::JointSide;
 use crate::muscle::unit::MuscleTendonParameters;
-use crate::single_joint::{validate_joint, SingleJointParameters, SingleJointPlant};
 
 /// Number of states of the elbow.
 pub const STATE_DIMENSION: usize = 8;
@@ -268,8 +268,9 @@ fn to_array(x: &[f64]) -> [f64; 8] {
     a
 }
 
-/// A serialisable elbow simulation state: time, x, tolerances (see [`crate::integration::simulation`] for
-/// why the BDF history is not included and what that means).
+/// A serialisable elbow simulation state: time, x, tolerances and step size (see
+/// [`crate::integration::simulation`] for why the BDF history is not included and what that
+/// means).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ElbowSnapshot {
     /// t [s].
@@ -278,18 +279,20 @@ pub struct ElbowSnapshot {
     pub state: [f64; 8],
     pub rtol: f64,
     pub atol: f64,
-    /// The BDF step size the restart begins with [s] (`None`: estimated).
+    /// The step size the restart begins with [s] (`None`: estimated).
     pub step_size: Option<f64>,
 }
 
-/// The elbow with its BDF integrator (`Send`, no global state).
+/// The elbow with its integrator, BDF or ESDIRK34 (see [`Integrator`]); `Send`, no global state.
 pub struct ElbowSimulation {
     plant: ElbowPlant,
     simulation: SingleJointSimulation,
 }
 
 impl ElbowSimulation {
-    /// A simulation from `x0` at `t0` with BDF tolerances `rtol` and `atol` (all states).
+    /// A simulation from `x0` at `t0` with tolerances `rtol` and `atol` (see
+    /// [`crate::integration::simulation`] for the tendon velocities' `atol`), integrated by BDF
+    /// until [`Self::set_integrator`] chooses otherwise.
     pub fn new(
         parameters: ElbowParameters,
         x0: [f64; 8],
@@ -326,7 +329,7 @@ impl ElbowSimulation {
         self.simulation.integrator()
     }
 
-    /// Chooses the implicit method (see [`crate::integration::simulation`] for the measured trade-off).
+    /// Chooses the implicit method (see [`crate::integration::simulation`] for the trade-off).
     pub fn set_integrator(&mut self, integrator: Integrator) {
         self.simulation.set_integrator(integrator)
     }
@@ -355,7 +358,7 @@ impl ElbowSimulation {
         self.plant.outputs(&self.state())
     }
 
-    /// Moves to state `x` at time `t` and restarts the BDF history.
+    /// Moves to state `x` at time `t`; the integrator restarts from there.
     pub fn set_state(&mut self, t: f64, x: [f64; 8]) -> Result<(), PlantError> {
         self.simulation.set_state(t, &x)
     }
@@ -380,8 +383,8 @@ impl ElbowSimulation {
         }
     }
 
-    /// Returns to `snapshot`, restarting BDF: advancing from the same snapshot with the same
-    /// inputs is bit-for-bit reproducible.
+    /// Returns to `snapshot`, restarting the integrator: advancing from the same snapshot with
+    /// the same inputs is bit-for-bit reproducible.
     pub fn restore(&mut self, snapshot: &ElbowSnapshot) -> Result<(), PlantError> {
         self.simulation.restore(&SingleJointSnapshot {
             time: snapshot.time,

@@ -2,7 +2,7 @@
 //! movements of the elbow, forearm, and wrist", J Biomech 29(10):1319-1330), as tabulated by the
 //! MotCo project (the page Ueda et al. cite as ref. [8]): fifth-order polynomials in the joint
 //! angle, moment arm in cm. Used to check the forearm model (Ueda et al. Fig. 3 makes the same
-//! comparison); positive values are flexor moment arms, as in [`crate::arm::kinematics`].
+//! comparison); positive values are flexor moment arms, as in [`crate::models::arm::kinematics`].
 
 /// A muscle's regression: `r(θ) = Σ c_k θ^k` [cm], θ in `angle_unit`.
 #[derive(Debug, Clone, Copy)]

@@ -27,6 +27,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::error::{check_parameter, FieldName, PlantError};
 use crate::smooth::softplus_and_sigmoid;
 
 /// The smooth stiff limit torque that keeps α in its physical range.
@@ -86,7 +87,7 @@ impl RangeLimit {
 
 /// Below this x = (distance into the stop) / w a stop's softplus and sigmoid are e^x < 2e-22
 /// of their scale (K w e^x < 1e-20 N m at the defaults), so they are taken as 0: the joint is
-/// almost always far from both stops, and the two exponentials were 6 % of a doStep.
+/// almost always far from both stops, and every right-hand side then skips two exponentials.
 const DISENGAGED: f64 = -50.0;
 
 /// (softplus(x), sigmoid(x)) of one stop, exactly 0 when it is far from engaging.
@@ -152,6 +153,66 @@ impl HingeJoint {
     pub fn d_gravity_torque_from_cos(&self, cos_angle: f64) -> f64 {
         self.segment_mass * self.centre_of_mass_distance * self.gravity * cos_angle
     }
+}
+
+/// Checks the joint parameters; `prefix` names the joint in errors.
+pub(crate) fn validate_joint(j: &HingeJoint, prefix: &str) -> Result<(), PlantError> {
+    let n = |field: &'static str| FieldName { prefix, field };
+    check_parameter(
+        n("segment_mass"),
+        j.segment_mass,
+        j.segment_mass > 0.0,
+        "a mass > 0 kg",
+    )?;
+    check_parameter(
+        n("centre_of_mass_distance"),
+        j.centre_of_mass_distance,
+        j.centre_of_mass_distance >= 0.0,
+        "a distance >= 0 m",
+    )?;
+    check_parameter(
+        n("inertia_about_centre_of_mass"),
+        j.inertia_about_centre_of_mass,
+        j.inertia_about_centre_of_mass >= 0.0 && j.inertia_about_axis() > 0.0,
+        "an inertia >= 0 kg m² with Θ + m l_com² > 0",
+    )?;
+    check_parameter(
+        n("gravity"),
+        j.gravity,
+        true,
+        "a finite acceleration in m/s²",
+    )?;
+    let l = &j.limit;
+    check_parameter(
+        n("limit.lower_angle"),
+        l.lower_angle,
+        l.lower_angle >= 0.0 && l.lower_angle < l.upper_angle,
+        "an angle in [0, limit.upper_angle) rad",
+    )?;
+    check_parameter(
+        n("limit.upper_angle"),
+        l.upper_angle,
+        l.upper_angle < std::f64::consts::PI,
+        "an angle below π rad",
+    )?;
+    check_parameter(
+        n("limit.stiffness"),
+        l.stiffness,
+        l.stiffness > 0.0,
+        "a stiffness > 0 N m/rad",
+    )?;
+    check_parameter(
+        n("limit.damping"),
+        l.damping,
+        l.damping >= 0.0,
+        "a damping >= 0 N m s/rad",
+    )?;
+    check_parameter(
+        n("limit.transition_width"),
+        l.transition_width,
+        l.transition_width > 0.0,
+        "a width > 0 rad",
+    )
 }
 
 #[cfg(test)]

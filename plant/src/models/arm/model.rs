@@ -134,10 +134,10 @@ pub struct Actuator {
     pub max_force: f64,
     /// Largest gauge pressure [Pa].
     pub max_pressure: f64,
-    /// L0 [m]: rest length of the McKibben actuator (zero contraction), see [`crate::pneumatic`].
+    /// L0 [m]: rest length of the McKibben actuator (zero contraction), see [`crate::models::pneumatic`].
     pub rest_length: f64,
     /// Contraction at which the actuator pulls `max_force` at `max_pressure`; fixes the braid
-    /// angle through [`crate::pneumatic::McKibben::from_rated_force`].
+    /// angle through [`crate::models::pneumatic::McKibben::from_rated_force`].
     pub rated_contraction: f64,
     /// Attachment points (and any guide on a cuff), proximal to distal.
     pub path: Vec<PathPoint>,
@@ -185,7 +185,7 @@ pub(crate) struct Resolved {
 }
 
 /// The default right-forearm model shipped in `plant/models/forearm.toml`.
-pub const FOREARM_TOML: &str = include_str!("../../models/forearm.toml");
+pub const FOREARM_TOML: &str = include_str!("../../../models/forearm.toml");
 
 impl ArmModel {
     /// Parses and validates a model from TOML text.
@@ -277,9 +277,9 @@ impl ArmModel {
     }
 
     /// The McKibben model of actuator `j` (its C, p_max, P_max, L0 and rated contraction).
-    pub fn mckibben(&self, actuator: usize) -> crate::pneumatic::McKibben {
+    pub fn mckibben(&self, actuator: usize) -> crate::models::pneumatic::McKibben {
         let a = &self.actuators[actuator];
-        crate::pneumatic::McKibben::from_rated_force(
+        crate::models::pneumatic::McKibben::from_rated_force(
             a.cross_section_area,
             a.max_pressure,
             a.max_force,
@@ -295,14 +295,7 @@ impl ArmModel {
     /// Checks names, references, finiteness and signs, normalizes the joint axes and resolves
     /// the names to indices.
     pub fn validate(&mut self) -> Result<(), ModelError> {
-        let finite = |what: &str, v: &[f64]| -> Result<(), ModelError> {
-            if v.iter().all(|x| x.is_finite()) {
-                Ok(())
-            } else {
-                Err(invalid(format!("{what} has a non-finite value: {v:?}")))
-            }
-        };
-        finite("gravity", &self.gravity)?;
+        check_finite("gravity", &self.gravity)?;
         if !(self.max_muscle_stress > 0.0 && self.max_muscle_stress.is_finite()) {
             return Err(invalid(format!(
                 "max_muscle_stress = {}: expected > 0 N/m²",
@@ -312,109 +305,8 @@ impl ArmModel {
         if self.segments.is_empty() {
             return Err(invalid("the model has no segments".into()));
         }
-        let mut r = Resolved::default();
-        let mut names: Vec<&str> = Vec::new();
-        let mut coordinates: Vec<String> = Vec::new();
-        for (i, seg) in self.segments.iter_mut().enumerate() {
-            let what = format!("segment {}", seg.name);
-            if names.contains(&seg.name.as_str()) {
-                return Err(invalid(format!("{what}: duplicate segment name")));
-            }
-            finite(&format!("{what}.center_of_mass"), &seg.center_of_mass)?;
-            finite(&format!("{what}.inertia"), &seg.inertia)?;
-            if seg.mass < 0.0 || !seg.mass.is_finite() {
-                return Err(invalid(format!(
-                    "{what}.mass = {}: expected >= 0 kg",
-                    seg.mass
-                )));
-            }
-            let [ixx, iyy, izz, ..] = seg.inertia;
-            if ixx < 0.0 || iyy < 0.0 || izz < 0.0 {
-                return Err(invalid(format!(
-                    "{what}.inertia {:?}: principal moments must be >= 0",
-                    seg.inertia
-                )));
-            }
-            if i == 0 {
-                if seg.parent.is_some() || seg.joint.is_some() {
-                    return Err(invalid(format!(
-                        "{what}: the first segment is the ground and has no parent or joint"
-                    )));
-                }
-                r.parent.push(None);
-                r.coordinate_of_segment.push(None);
-                r.ancestors.push(Vec::new());
-            } else {
-                let parent_name = seg.parent.as_deref().ok_or_else(|| {
-                    invalid(format!(
-                        "{what}: missing field parent (only the first segment is ground)"
-                    ))
-                })?;
-                let parent = names
-                    .iter()
-                    .position(|n| *n == parent_name)
-                    .ok_or_else(|| {
-                        invalid(format!(
-                            "{what}.parent = {parent_name}: no earlier segment has that name"
-                        ))
-                    })?;
-                let joint = seg
-                    .joint
-                    .as_mut()
-                    .ok_or_else(|| invalid(format!("{what}: missing table joint")))?;
-                finite(&format!("{what}.joint.origin"), &joint.origin)?;
-                finite(&format!("{what}.joint.axis"), &joint.axis)?;
-                let norm = joint.axis.iter().map(|a| a * a).sum::<f64>().sqrt();
-                if norm < 1e-12 {
-                    return Err(invalid(format!("{what}.joint.axis is zero")));
-                }
-                joint.axis = joint.axis.map(|a| a / norm);
-                let [lo, hi] = joint.range;
-                if !(lo.is_finite() && hi.is_finite() && lo < hi) {
-                    return Err(invalid(format!(
-                        "{what}.joint.range = {:?}: expected finite [min, max] with min < max",
-                        joint.range
-                    )));
-                }
-                if coordinates.contains(&joint.coordinate) {
-                    return Err(invalid(format!(
-                        "{what}.joint.coordinate = {}: duplicate coordinate name",
-                        joint.coordinate
-                    )));
-                }
-                let c = coordinates.len();
-                coordinates.push(joint.coordinate.clone());
-                r.parent.push(Some(parent));
-                r.coordinate_of_segment.push(Some(c));
-                r.segment_of_coordinate.push(i);
-                let mut anc = r.ancestors[parent].clone();
-                anc.push(c);
-                r.ancestors.push(anc);
-            }
-            names.push(seg.name.as_str());
-        }
-        let resolve_path =
-            |what: &str, path: &[PathPoint]| -> Result<Vec<(usize, [f64; 3])>, ModelError> {
-                if path.len() < 2 {
-                    return Err(invalid(format!(
-                        "{what}.path has {} points: expected at least origin and insertion",
-                        path.len()
-                    )));
-                }
-                path.iter()
-                    .enumerate()
-                    .map(|(k, p)| {
-                        let s = names.iter().position(|n| *n == p.segment).ok_or_else(|| {
-                            invalid(format!(
-                                "{what}.path[{k}].segment = {}: no such segment",
-                                p.segment
-                            ))
-                        })?;
-                        finite(&format!("{what}.path[{k}].position"), &p.position)?;
-                        Ok((s, p.position))
-                    })
-                    .collect()
-            };
+        let mut r = resolve_segments(&mut self.segments)?;
+        let names: Vec<&str> = self.segments.iter().map(|s| s.name.as_str()).collect();
         let mut seen: Vec<&str> = Vec::new();
         for m in &self.muscles {
             let what = format!("muscle {}", m.name);
@@ -422,23 +314,8 @@ impl ArmModel {
                 return Err(invalid(format!("{what}: duplicate muscle name")));
             }
             seen.push(&m.name);
-            if !(m.pcsa > 0.0 && m.pcsa.is_finite()) {
-                return Err(invalid(format!(
-                    "{what}.pcsa = {}: expected > 0 m²",
-                    m.pcsa
-                )));
-            }
-            for (field, v) in [
-                ("optimal_fiber_length", m.optimal_fiber_length),
-                ("tendon_slack_length", m.tendon_slack_length),
-            ] {
-                if let Some(v) = v {
-                    if !(v > 0.0 && v.is_finite()) {
-                        return Err(invalid(format!("{what}.{field} = {v}: expected > 0 m")));
-                    }
-                }
-            }
-            r.muscle_paths.push(resolve_path(&what, &m.path)?);
+            check_muscle(m, &what)?;
+            r.muscle_paths.push(resolve_path(&names, &what, &m.path)?);
         }
         let mut seen: Vec<&str> = Vec::new();
         for a in &self.actuators {
@@ -447,27 +324,192 @@ impl ArmModel {
                 return Err(invalid(format!("{what}: duplicate actuator name")));
             }
             seen.push(&a.name);
-            for (field, v, unit) in [
-                ("cross_section_area", a.cross_section_area, "m²"),
-                ("max_force", a.max_force, "N"),
-                ("max_pressure", a.max_pressure, "Pa"),
-                ("rest_length", a.rest_length, "m"),
-            ] {
-                if !(v > 0.0 && v.is_finite()) {
-                    return Err(invalid(format!(
-                        "{what}.{field} = {v}: expected > 0 {unit}"
-                    )));
-                }
-            }
-            if !(0.0..0.5).contains(&a.rated_contraction) {
-                return Err(invalid(format!(
-                    "{what}.rated_contraction = {}: expected in [0, 0.5)",
-                    a.rated_contraction
-                )));
-            }
-            r.actuator_paths.push(resolve_path(&what, &a.path)?);
+            check_actuator(a, &what)?;
+            r.actuator_paths.push(resolve_path(&names, &what, &a.path)?);
         }
         self.resolved = r;
         Ok(())
     }
+}
+
+/// Every value of `v` is finite, or the error naming `what`.
+fn check_finite(what: &str, v: &[f64]) -> Result<(), ModelError> {
+    if v.iter().all(|x| x.is_finite()) {
+        Ok(())
+    } else {
+        Err(invalid(format!("{what} has a non-finite value: {v:?}")))
+    }
+}
+
+/// Checks the segments in file order (each parent before its children), normalizes their joint
+/// axes and resolves parents, coordinates and ancestors; the wire paths are left empty.
+fn resolve_segments(segments: &mut [Segment]) -> Result<Resolved, ModelError> {
+    let mut r = Resolved::default();
+    let mut names: Vec<&str> = Vec::new();
+    let mut coordinates: Vec<String> = Vec::new();
+    for (i, seg) in segments.iter_mut().enumerate() {
+        let what = format!("segment {}", seg.name);
+        if names.contains(&seg.name.as_str()) {
+            return Err(invalid(format!("{what}: duplicate segment name")));
+        }
+        check_inertia(seg, &what)?;
+        if i == 0 {
+            if seg.parent.is_some() || seg.joint.is_some() {
+                return Err(invalid(format!(
+                    "{what}: the first segment is the ground and has no parent or joint"
+                )));
+            }
+            r.parent.push(None);
+            r.coordinate_of_segment.push(None);
+            r.ancestors.push(Vec::new());
+        } else {
+            let parent_name = seg.parent.as_deref().ok_or_else(|| {
+                invalid(format!(
+                    "{what}: missing field parent (only the first segment is ground)"
+                ))
+            })?;
+            let parent = names
+                .iter()
+                .position(|n| *n == parent_name)
+                .ok_or_else(|| {
+                    invalid(format!(
+                        "{what}.parent = {parent_name}: no earlier segment has that name"
+                    ))
+                })?;
+            let joint = seg
+                .joint
+                .as_mut()
+                .ok_or_else(|| invalid(format!("{what}: missing table joint")))?;
+            normalize_joint(joint, &what)?;
+            if coordinates.contains(&joint.coordinate) {
+                return Err(invalid(format!(
+                    "{what}.joint.coordinate = {}: duplicate coordinate name",
+                    joint.coordinate
+                )));
+            }
+            let c = coordinates.len();
+            coordinates.push(joint.coordinate.clone());
+            r.parent.push(Some(parent));
+            r.coordinate_of_segment.push(Some(c));
+            r.segment_of_coordinate.push(i);
+            let mut anc = r.ancestors[parent].clone();
+            anc.push(c);
+            r.ancestors.push(anc);
+        }
+        names.push(seg.name.as_str());
+    }
+    Ok(r)
+}
+
+/// A segment's centre of mass, mass and inertia: finite, mass and principal moments >= 0.
+fn check_inertia(seg: &Segment, what: &str) -> Result<(), ModelError> {
+    check_finite(&format!("{what}.center_of_mass"), &seg.center_of_mass)?;
+    check_finite(&format!("{what}.inertia"), &seg.inertia)?;
+    if seg.mass < 0.0 || !seg.mass.is_finite() {
+        return Err(invalid(format!(
+            "{what}.mass = {}: expected >= 0 kg",
+            seg.mass
+        )));
+    }
+    let [ixx, iyy, izz, ..] = seg.inertia;
+    if ixx < 0.0 || iyy < 0.0 || izz < 0.0 {
+        return Err(invalid(format!(
+            "{what}.inertia {:?}: principal moments must be >= 0",
+            seg.inertia
+        )));
+    }
+    Ok(())
+}
+
+/// Checks a joint's origin, axis and range, and normalizes its axis.
+fn normalize_joint(joint: &mut RevoluteJoint, what: &str) -> Result<(), ModelError> {
+    check_finite(&format!("{what}.joint.origin"), &joint.origin)?;
+    check_finite(&format!("{what}.joint.axis"), &joint.axis)?;
+    let norm = joint.axis.iter().map(|a| a * a).sum::<f64>().sqrt();
+    if norm < 1e-12 {
+        return Err(invalid(format!("{what}.joint.axis is zero")));
+    }
+    joint.axis = joint.axis.map(|a| a / norm);
+    let [lo, hi] = joint.range;
+    if !(lo.is_finite() && hi.is_finite() && lo < hi) {
+        return Err(invalid(format!(
+            "{what}.joint.range = {:?}: expected finite [min, max] with min < max",
+            joint.range
+        )));
+    }
+    Ok(())
+}
+
+/// A muscle's PCSA and, where given, its fibre and tendon slack lengths: finite and > 0.
+fn check_muscle(m: &Muscle, what: &str) -> Result<(), ModelError> {
+    if !(m.pcsa > 0.0 && m.pcsa.is_finite()) {
+        return Err(invalid(format!(
+            "{what}.pcsa = {}: expected > 0 m²",
+            m.pcsa
+        )));
+    }
+    for (field, v) in [
+        ("optimal_fiber_length", m.optimal_fiber_length),
+        ("tendon_slack_length", m.tendon_slack_length),
+    ] {
+        if let Some(v) = v {
+            if !(v > 0.0 && v.is_finite()) {
+                return Err(invalid(format!("{what}.{field} = {v}: expected > 0 m")));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// An actuator's sizes, force and pressure (finite, > 0) and rated contraction (in [0, 0.5)).
+fn check_actuator(a: &Actuator, what: &str) -> Result<(), ModelError> {
+    for (field, v, unit) in [
+        ("cross_section_area", a.cross_section_area, "m²"),
+        ("max_force", a.max_force, "N"),
+        ("max_pressure", a.max_pressure, "Pa"),
+        ("rest_length", a.rest_length, "m"),
+    ] {
+        if !(v > 0.0 && v.is_finite()) {
+            return Err(invalid(format!(
+                "{what}.{field} = {v}: expected > 0 {unit}"
+            )));
+        }
+    }
+    if !(0.0..0.5).contains(&a.rated_contraction) {
+        return Err(invalid(format!(
+            "{what}.rated_contraction = {}: expected in [0, 0.5)",
+            a.rated_contraction
+        )));
+    }
+    Ok(())
+}
+
+/// A wire path as (segment index, position), its segments named in `segments`.
+fn resolve_path(
+    segments: &[&str],
+    what: &str,
+    path: &[PathPoint],
+) -> Result<Vec<(usize, [f64; 3])>, ModelError> {
+    if path.len() < 2 {
+        return Err(invalid(format!(
+            "{what}.path has {} points: expected at least origin and insertion",
+            path.len()
+        )));
+    }
+    path.iter()
+        .enumerate()
+        .map(|(k, p)| {
+            let s = segments
+                .iter()
+                .position(|n| *n == p.segment)
+                .ok_or_else(|| {
+                    invalid(format!(
+                        "{what}.path[{k}].segment = {}: no such segment",
+                        p.segment
+                    ))
+                })?;
+            check_finite(&format!("{what}.path[{k}].position"), &p.position)?;
+            Ok((s, p.position))
+        })
+        .collect()
 }

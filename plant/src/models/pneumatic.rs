@@ -16,7 +16,7 @@
 //! `C` is the actuator cross-section of eq. (2) of Ueda et al. (C = 1e-4 π m² for their
 //! 20 mm actuators). The force vanishes at the largest contraction ε_max = 1 - 1/(√3 cos α0).
 //! The ideal model neglects the rubber's elasticity and the end effects (Tondu and Lopez's
-//! correction factor k): it is the form the brief asks for and it is linear in P.
+//! correction factor k), and it is linear in P.
 //!
 //! **Stiffness and equilibrium point.** At a fixed pressure the force is a spring in the length
 //! `l = L0 (1 - ε)`:
