@@ -6,7 +6,7 @@
 //! (default: every target/fmu/*.fmu). Each FMU runs as one component with its start inputs, so
 //! the direct loop and cosim ask the FMUs for the same work; cosim also reads and records every
 //! output to a CSV, as a real run does.
-use cosim::import::{Fmu, Instance};
+use cosim::import::{Fmu, FmuInstance};
 use cosim::master::{self, RunOptions, Settings};
 use cosim::{ssp, system};
 use std::path::{Path, PathBuf};
@@ -18,7 +18,7 @@ use std::time::{Duration, Instant};
 fn direct_time(fmu: &Path, steps: u64, h: f64, read: &[u32]) -> Duration {
     let fmu = Arc::new(Fmu::load(fmu).unwrap_or_else(|e| panic!("{e}")));
     let mut values = vec![0.0; read.len()];
-    let mut instance = Instance::new(fmu, "direct", false).unwrap_or_else(|e| panic!("{e}"));
+    let mut instance = FmuInstance::new(fmu, "direct", false).unwrap_or_else(|e| panic!("{e}"));
     let stop = steps as f64 * h;
     instance
         .setup_experiment(0.0, Some(stop))
@@ -125,7 +125,7 @@ fn main() {
         let ssd = write_ssd(&dir, std::slice::from_ref(fmu));
         let structure = ssp::load(&ssd).unwrap_or_else(|e| panic!("{e}"));
         let sys = system::resolve(&structure, &[]).unwrap_or_else(|e| panic!("{e}"));
-        let outputs: Vec<cosim::model_description::Variable> = sys.components[0]
+        let outputs: Vec<cosim::model_description::ScalarVariable> = sys.components[0]
             .model()
             .variables
             .iter()

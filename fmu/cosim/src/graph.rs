@@ -1,6 +1,6 @@
 //! The connection graph: algebraic loops (cycles through direct feedthrough) and the
 //! Gauss-Seidel order (topological, components of a cycle in SSD order).
-use crate::model_description::{VarType, Variable};
+use crate::model_description::{ScalarVariable, VarType};
 use crate::system::System;
 use std::collections::HashMap;
 
@@ -91,7 +91,7 @@ fn strongly_connected(adjacency: &[Vec<usize>]) -> Vec<Vec<usize>> {
 fn find_algebraic_loops(system: &System) -> Vec<Vec<String>> {
     let mut nodes: HashMap<(usize, u32, VarType), usize> = HashMap::new();
     let mut names: Vec<String> = Vec::new();
-    let mut node = |c: usize, v: &Variable, nodes: &mut HashMap<_, _>| -> usize {
+    let mut node = |c: usize, v: &ScalarVariable, nodes: &mut HashMap<_, _>| -> usize {
         *nodes
             .entry((c, v.value_reference, v.var_type))
             .or_insert_with(|| {

@@ -17,13 +17,13 @@
 //! fixed communication grid: an input event between two communication points takes effect at
 //! the next one.
 use crate::error::Result;
-use crate::model_description::{Causality, VarType, Variable};
+use crate::model_description::{Causality, ScalarVariable, VarType};
 use std::path::Path;
 use std::sync::Arc;
 
 /// One column's values, in the type its variable travels as.
 #[derive(Debug, Clone)]
-pub enum Values {
+pub enum ColumnValues {
     Real(Vec<f64>),
     /// fmi2Integer, fmi2Boolean (0/1) or an Enumeration's value.
     Int(Vec<i32>),
@@ -34,10 +34,10 @@ pub enum Values {
 #[derive(Debug, Clone)]
 pub struct Signal {
     pub component: usize,
-    pub variable: Variable,
+    pub variable: ScalarVariable,
     /// Interpolated (continuous Real) or held.
     pub continuous: bool,
-    pub values: Values,
+    pub values: ColumnValues,
 }
 
 /// The parsed file: the time grid and the columns, still as text.
@@ -105,7 +105,12 @@ impl InputFile {
     }
 
     /// Converts a column to the values of `variable`, refusing what it cannot hold.
-    pub fn signal(&self, column: usize, component: usize, variable: &Variable) -> Result<Signal> {
+    pub fn signal(
+        &self,
+        column: usize,
+        component: usize,
+        variable: &ScalarVariable,
+    ) -> Result<Signal> {
         let (name, cells) = &self.columns[column];
         if variable.causality != Causality::Input && variable.variability != "tunable" {
             bail!(
@@ -124,7 +129,7 @@ impl InputFile {
             )
         };
         let values = match variable.var_type {
-            VarType::Real => Values::Real(
+            VarType::Real => ColumnValues::Real(
                 cells
                     .iter()
                     .enumerate()
@@ -136,7 +141,7 @@ impl InputFile {
                     })
                     .collect::<Result<_>>()?,
             ),
-            VarType::Integer | VarType::Boolean => Values::Int(
+            VarType::Integer | VarType::Boolean => ColumnValues::Int(
                 cells
                     .iter()
                     .enumerate()
@@ -159,7 +164,7 @@ impl InputFile {
                     })
                     .collect::<Result<_>>()?,
             ),
-            VarType::String => Values::String(cells.clone()),
+            VarType::String => ColumnValues::String(cells.clone()),
         };
         Ok(Signal {
             component,
@@ -253,22 +258,22 @@ impl ComponentInputs {
     pub fn add(&mut self, signal: Signal) {
         let vr = signal.variable.value_reference;
         match (signal.variable.var_type, signal.values) {
-            (_, Values::Real(v)) => {
+            (_, ColumnValues::Real(v)) => {
                 self.real_vrs.push(vr);
                 self.reals.push((signal.continuous, v));
                 self.real_buf.push(0.0);
             }
-            (VarType::Boolean, Values::Int(v)) => {
+            (VarType::Boolean, ColumnValues::Int(v)) => {
                 self.bool_vrs.push(vr);
                 self.bools.push(v);
                 self.bool_buf.push(0);
             }
-            (_, Values::Int(v)) => {
+            (_, ColumnValues::Int(v)) => {
                 self.int_vrs.push(vr);
                 self.ints.push(v);
                 self.int_buf.push(0);
             }
-            (_, Values::String(v)) => self.strings.push((vr, v)),
+            (_, ColumnValues::String(v)) => self.strings.push((vr, v)),
         }
     }
 

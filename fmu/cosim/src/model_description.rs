@@ -2,14 +2,14 @@
 //! elements and attributes (Annotations, vendor attributes) are ignored.
 use crate::error::Result;
 use crate::units::{BaseUnit, UnitTable};
-use crate::xml::{self, Element};
+use crate::xml::{self, XmlElement};
 use std::collections::HashMap;
 use std::path::Path;
 
 pub use fmu_types::{Causality, Initial, VarType};
 
 #[derive(Debug, Clone)]
-pub struct Variable {
+pub struct ScalarVariable {
     pub name: String,
     pub value_reference: u32,
     pub var_type: VarType,
@@ -50,7 +50,7 @@ fn initial_of(
     }))
 }
 
-impl Variable {
+impl ScalarVariable {
     /// Whether fmi2SetXXX may set the variable before initialization (FMI 2.0 section 4.2.4,
     /// "Instantiated" and "Initialization Mode"): inputs, and non-constant variables whose start
     /// is exact or approx. The condition fmpy's `settable_in_instantiated` applies.
@@ -82,7 +82,7 @@ pub struct ModelDescription {
     pub model_name: String,
     pub guid: String,
     pub model_identifier: String,
-    pub variables: Vec<Variable>,
+    pub variables: Vec<ScalarVariable>,
     pub units: UnitTable,
     pub default_step_size: Option<f64>,
     pub default_start_time: Option<f64>,
@@ -94,12 +94,12 @@ pub struct ModelDescription {
 }
 
 impl ModelDescription {
-    pub fn variable(&self, name: &str) -> Option<&Variable> {
+    pub fn variable(&self, name: &str) -> Option<&ScalarVariable> {
         self.variables.iter().find(|v| v.name == name)
     }
 
     /// Whether `output` depends directly (in the same instant) on `input`.
-    pub fn output_depends_on(&self, output: &Variable, input: &Variable) -> bool {
+    pub fn output_depends_on(&self, output: &ScalarVariable, input: &ScalarVariable) -> bool {
         match self.output_dependencies.get(&output.index) {
             Some(Some(list)) => list.contains(&input.index),
             // Not listed or no dependencies attribute: FMI 2 says assume dependence on all inputs.
@@ -108,7 +108,7 @@ impl ModelDescription {
     }
 }
 
-fn parse_f64(element: &Element, attr: &str, file: &Path) -> Result<Option<f64>> {
+fn parse_f64(element: &XmlElement, attr: &str, file: &Path) -> Result<Option<f64>> {
     match element.attr(attr) {
         None => Ok(None),
         Some(text) => text.trim().parse::<f64>().map(Some).map_err(|_| {
@@ -122,7 +122,7 @@ fn parse_f64(element: &Element, attr: &str, file: &Path) -> Result<Option<f64>> 
     }
 }
 
-pub fn parse_units(parent: Option<&Element>, file: &Path) -> Result<UnitTable> {
+pub fn parse_units(parent: Option<&XmlElement>, file: &Path) -> Result<UnitTable> {
     let mut table = UnitTable::default();
     let Some(parent) = parent else {
         return Ok(table);
@@ -168,7 +168,7 @@ pub fn parse_units(parent: Option<&Element>, file: &Path) -> Result<UnitTable> {
 /// Parses modelDescription.xml; `file` is named in errors.
 pub fn parse(file: &Path) -> Result<ModelDescription> {
     let root = xml::parse_file(file)?;
-    let where_ = |e: &Element| format!("{}:{}", file.display(), e.line);
+    let where_ = |e: &XmlElement| format!("{}:{}", file.display(), e.line);
     if root.name != "fmiModelDescription" {
         bail!(
             "{}: root element is <{}>, expected <fmiModelDescription>",
@@ -235,7 +235,7 @@ struct TypeDefinitions {
 }
 
 impl TypeDefinitions {
-    fn read(root: &Element) -> TypeDefinitions {
+    fn read(root: &XmlElement) -> TypeDefinitions {
         let mut units: HashMap<String, String> = HashMap::new();
         let mut enumerations: HashMap<String, Vec<(String, i64)>> = HashMap::new();
         let simple_types = root.child("TypeDefinitions").into_iter();
@@ -266,11 +266,11 @@ impl TypeDefinitions {
 
 /// One ScalarVariable (`index` is its 1-based position, as ModelStructure counts).
 fn variable(
-    sv: &Element,
+    sv: &XmlElement,
     index: usize,
     types: &TypeDefinitions,
-    where_: &dyn Fn(&Element) -> String,
-) -> Result<Variable> {
+    where_: &dyn Fn(&XmlElement) -> String,
+) -> Result<ScalarVariable> {
     let Some(name) = sv.attr("name") else {
         bail!("{}: <ScalarVariable> has no name", where_(sv));
     };
@@ -327,7 +327,7 @@ fn variable(
             .and_then(|t| types.enumerations.get(t).cloned())
             .unwrap_or_default()
     });
-    Ok(Variable {
+    Ok(ScalarVariable {
         name: name.to_string(),
         value_reference,
         var_type,
@@ -348,8 +348,8 @@ fn variable(
 
 /// ModelStructure's Outputs: each output's direct dependencies (None where not listed).
 fn output_dependencies(
-    root: &Element,
-    where_: &dyn Fn(&Element) -> String,
+    root: &XmlElement,
+    where_: &dyn Fn(&XmlElement) -> String,
 ) -> Result<HashMap<usize, Option<Vec<usize>>>> {
     let mut output_dependencies = HashMap::new();
     if let Some(outputs) = root

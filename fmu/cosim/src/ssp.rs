@@ -5,7 +5,7 @@ use crate::error::Result;
 use crate::import::{unzip, TempDir};
 use crate::model_description::{parse_units, VarType};
 use crate::units::{Linear, UnitTable};
-use crate::xml::{self, Element};
+use crate::xml::{self, XmlElement};
 use std::path::{Path, PathBuf};
 
 #[derive(Debug, Clone, PartialEq)]
@@ -158,17 +158,17 @@ struct Ctx<'a> {
 }
 
 impl Ctx<'_> {
-    fn at(&self, e: &Element) -> String {
+    fn at(&self, e: &XmlElement) -> String {
         format!("{}:{}", self.shown, e.line)
     }
 }
 
-fn required<'e>(ctx: &Ctx, e: &'e Element, attr: &str) -> Result<&'e str> {
+fn required<'e>(ctx: &Ctx, e: &'e XmlElement, attr: &str) -> Result<&'e str> {
     e.attr(attr)
         .ok_or_else(|| crate::err!("{}: <{}> has no {attr} attribute", ctx.at(e), e.name))
 }
 
-fn parse_number(ctx: &Ctx, e: &Element, attr: &str) -> Result<Option<f64>> {
+fn parse_number(ctx: &Ctx, e: &XmlElement, attr: &str) -> Result<Option<f64>> {
     match e.attr(attr) {
         None => Ok(None),
         Some(text) => text.trim().parse().map(Some).map_err(|_| {
@@ -181,7 +181,7 @@ fn parse_number(ctx: &Ctx, e: &Element, attr: &str) -> Result<Option<f64>> {
     }
 }
 
-fn connector_type(e: &Element) -> (Option<VarType>, Option<String>) {
+fn connector_type(e: &XmlElement) -> (Option<VarType>, Option<String>) {
     for child in &e.children {
         let t = match child.name.as_str() {
             "Real" => VarType::Real,
@@ -196,7 +196,11 @@ fn connector_type(e: &Element) -> (Option<VarType>, Option<String>) {
 }
 
 /// Reads the `<ssv:Parameter>` entries of a ParameterSet element.
-fn read_parameter_set(ctx: &Ctx, set: &Element, ssv_units: &UnitTable) -> Result<Vec<Parameter>> {
+fn read_parameter_set(
+    ctx: &Ctx,
+    set: &XmlElement,
+    ssv_units: &UnitTable,
+) -> Result<Vec<Parameter>> {
     let mut parameters = Vec::new();
     let Some(list) = set.child("Parameters") else {
         return Ok(parameters);
@@ -245,7 +249,7 @@ fn read_parameter_set(ctx: &Ctx, set: &Element, ssv_units: &UnitTable) -> Result
 }
 
 /// Reads `<ssd:ParameterBindings>`: inline values or `.ssv` files; applies `prefix`.
-fn read_bindings(ctx: &Ctx, owner: &Element) -> Result<Vec<Parameter>> {
+fn read_bindings(ctx: &Ctx, owner: &XmlElement) -> Result<Vec<Parameter>> {
     let mut all = Vec::new();
     let Some(bindings) = owner.child("ParameterBindings") else {
         return Ok(all);
@@ -384,7 +388,7 @@ pub fn load(path: &Path) -> Result<SystemStructure> {
 }
 
 /// The SSD's root element, checked to be an SSP 1.0 SystemStructureDescription.
-fn read_root(ctx: &Ctx) -> Result<Element> {
+fn read_root(ctx: &Ctx) -> Result<XmlElement> {
     let root = xml::parse_file(ctx.file).map_err(|e| {
         crate::err!(
             "{}",
@@ -409,7 +413,7 @@ fn read_root(ctx: &Ctx) -> Result<Element> {
 }
 
 /// The system's components with their connectors and own parameter bindings.
-fn read_components(ctx: &Ctx, system: &Element) -> Result<Vec<Component>> {
+fn read_components(ctx: &Ctx, system: &XmlElement) -> Result<Vec<Component>> {
     let mut components: Vec<Component> = Vec::new();
     if let Some(elements) = system.child("Elements") {
         for e in &elements.children {
@@ -474,7 +478,11 @@ fn read_components(ctx: &Ctx, system: &Element) -> Result<Vec<Component>> {
 }
 
 /// System-level bindings name variables as Component.variable: each goes to its component.
-fn bind_system_parameters(ctx: &Ctx, system: &Element, components: &mut [Component]) -> Result<()> {
+fn bind_system_parameters(
+    ctx: &Ctx,
+    system: &XmlElement,
+    components: &mut [Component],
+) -> Result<()> {
     for p in read_bindings(ctx, system)? {
         let Some((component, variable)) = components
             .iter_mut()
@@ -502,7 +510,7 @@ fn bind_system_parameters(ctx: &Ctx, system: &Element, components: &mut [Compone
 /// The connections between components, with their transformations.
 fn read_connections(
     ctx: &Ctx,
-    system: &Element,
+    system: &XmlElement,
     components: &[Component],
     system_name: &str,
 ) -> Result<Vec<Connection>> {

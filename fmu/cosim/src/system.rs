@@ -3,7 +3,7 @@
 //! the connection graph gives the Gauss-Seidel order and the algebraic loops.
 use crate::error::Result;
 use crate::import::Fmu;
-use crate::model_description::{Causality, ModelDescription, VarType, Variable};
+use crate::model_description::{Causality, ModelDescription, ScalarVariable, VarType};
 use crate::ssp::{Literal, SystemStructure};
 use crate::units::{conversion, Linear};
 use std::collections::HashMap;
@@ -14,7 +14,7 @@ pub struct ResolvedComponent {
     pub name: String,
     pub fmu: Arc<Fmu>,
     /// Values to set before initialization, already in the variable's type and unit.
-    pub parameters: Vec<(Variable, Literal, String)>,
+    pub parameters: Vec<(ScalarVariable, Literal, String)>,
 }
 
 impl ResolvedComponent {
@@ -27,9 +27,9 @@ impl ResolvedComponent {
 #[derive(Debug, Clone)]
 pub struct Link {
     pub from_component: usize,
-    pub from: Variable,
+    pub from: ScalarVariable,
     pub to_component: usize,
-    pub to: Variable,
+    pub to: ScalarVariable,
     /// Unit conversion or the SSP LinearTransformation (Real only).
     pub transform: Linear,
     pub description: String,
@@ -73,7 +73,7 @@ impl System {
 
     /// Finds `Component.variable` (the component name is the longest matching prefix), or for
     /// a single FMU the variable by its own name.
-    pub fn find_variable(&self, path: &str) -> Result<(usize, Variable)> {
+    pub fn find_variable(&self, path: &str) -> Result<(usize, ScalarVariable)> {
         if self.single_fmu {
             let component = &self.components[0];
             return match component.model().variable(path) {
@@ -120,7 +120,7 @@ pub fn convert_literal(
     value: &Literal,
     unit: Option<&str>,
     units: &crate::units::UnitTable,
-    variable: &Variable,
+    variable: &ScalarVariable,
     model: &ModelDescription,
 ) -> std::result::Result<Literal, String> {
     let mismatch = || {
@@ -151,7 +151,10 @@ pub fn convert_literal(
 }
 
 /// Parses a `--param` value as the variable's type.
-pub fn parse_literal(text: &str, variable: &Variable) -> std::result::Result<Literal, String> {
+pub fn parse_literal(
+    text: &str,
+    variable: &ScalarVariable,
+) -> std::result::Result<Literal, String> {
     let bad = |expected: &str| format!("'{text}' is not {expected}");
     Ok(match variable.var_type {
         VarType::Real => Literal::Real(text.trim().parse().map_err(|_| bad("a Real number"))?),
@@ -357,7 +360,7 @@ fn resolve_connection(
     let to_component = system
         .component_index(&c.end_element)
         .expect("checked by ssp");
-    let lookup = |index: usize, name: &str| -> Result<Variable> {
+    let lookup = |index: usize, name: &str| -> Result<ScalarVariable> {
         let comp = &system.components[index];
         comp.model().variable(name).cloned().ok_or_else(|| {
             crate::err!(

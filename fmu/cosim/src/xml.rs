@@ -7,14 +7,14 @@ use quick_xml::Reader;
 use std::path::Path;
 
 #[derive(Debug, Clone)]
-pub struct Element {
+pub struct XmlElement {
     pub name: String,
     pub attributes: Vec<(String, String)>,
-    pub children: Vec<Element>,
+    pub children: Vec<XmlElement>,
     pub line: usize,
 }
 
-impl Element {
+impl XmlElement {
     pub fn attr(&self, name: &str) -> Option<&str> {
         self.attributes
             .iter()
@@ -22,11 +22,14 @@ impl Element {
             .map(|(_, v)| v.as_str())
     }
 
-    pub fn child(&self, name: &str) -> Option<&Element> {
+    pub fn child(&self, name: &str) -> Option<&XmlElement> {
         self.children.iter().find(|c| c.name == name)
     }
 
-    pub fn children_named<'a>(&'a self, name: &'a str) -> impl Iterator<Item = &'a Element> + 'a {
+    pub fn children_named<'a>(
+        &'a self,
+        name: &'a str,
+    ) -> impl Iterator<Item = &'a XmlElement> + 'a {
         self.children.iter().filter(move |c| c.name == name)
     }
 }
@@ -53,7 +56,7 @@ fn element_from(
     reader: &Reader<&[u8]>,
     text: &str,
     file: &Path,
-) -> Result<Element> {
+) -> Result<XmlElement> {
     let line = line_of(text, reader.buffer_position());
     let mut attributes = Vec::new();
     for attribute in start.attributes() {
@@ -77,7 +80,7 @@ fn element_from(
             })?;
         attributes.push((local_name(key), value.into_owned()));
     }
-    Ok(Element {
+    Ok(XmlElement {
         name: local_name(start.name().as_ref()),
         attributes,
         children: Vec::new(),
@@ -86,10 +89,10 @@ fn element_from(
 }
 
 /// Parses `text` (the content of `file`, named in errors) and returns its root element.
-pub fn parse(text: &str, file: &Path) -> Result<Element> {
+pub fn parse(text: &str, file: &Path) -> Result<XmlElement> {
     let mut reader = Reader::from_str(text);
-    let mut stack: Vec<Element> = Vec::new();
-    let mut root: Option<Element> = None;
+    let mut stack: Vec<XmlElement> = Vec::new();
+    let mut root: Option<XmlElement> = None;
     loop {
         let event = reader.read_event().map_err(|e| {
             Error(format!(
@@ -141,7 +144,7 @@ pub fn parse(text: &str, file: &Path) -> Result<Element> {
 }
 
 /// Reads and parses an XML file.
-pub fn parse_file(file: &Path) -> Result<Element> {
+pub fn parse_file(file: &Path) -> Result<XmlElement> {
     let bytes =
         std::fs::read(file).map_err(|e| Error(format!("{}: cannot read: {e}", file.display())))?;
     let text = String::from_utf8(bytes)

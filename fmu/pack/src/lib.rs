@@ -10,7 +10,7 @@ use fmu_types::fmi2::{LIBRARY_EXTENSION, PLATFORM_FOLDER};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
-type Describe = fmu_types::describe::Function;
+type Describe = fmu_types::describe::EntryPoint;
 
 /// The texts a model library describes itself with.
 #[derive(Debug, Clone)]

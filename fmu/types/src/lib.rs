@@ -111,6 +111,6 @@ pub mod describe {
     pub const MODEL_DESCRIPTION: i32 = 0;
     pub const DOCUMENTATION: i32 = 1;
     pub const MODEL_IDENTIFIER: i32 = 2;
-    pub type Function =
+    pub type EntryPoint =
         unsafe extern "C" fn(i32, *const std::os::raw::c_char, *mut u8, usize) -> isize;
 }

@@ -83,7 +83,7 @@ impl CallError {
 }
 
 /// An instance of an FMU. Calls on one instance are never made from two threads at once.
-pub struct Instance {
+pub struct FmuInstance {
     fmu: Arc<Fmu>,
     /// The binary's functions (the `Arc` keeps the library open).
     api: Api,
@@ -96,10 +96,10 @@ pub struct Instance {
 
 // SAFETY: an FMI 2.0 instance may be used from any thread as long as calls are not concurrent;
 // `&mut self` on every call guarantees that.
-unsafe impl Send for Instance {}
+unsafe impl Send for FmuInstance {}
 
-impl Instance {
-    pub fn new(fmu: Arc<Fmu>, name: &str, logging_on: bool) -> Result<Instance> {
+impl FmuInstance {
+    pub fn new(fmu: Arc<Fmu>, name: &str, logging_on: bool) -> Result<FmuInstance> {
         let api = fmu.api()?;
         let log = Box::new(LogSink::new(name));
         let callbacks = Box::new(fmi2CallbackFunctions {
@@ -139,7 +139,7 @@ impl Instance {
                 }
             );
         }
-        Ok(Instance {
+        Ok(FmuInstance {
             fmu,
             api,
             component,
@@ -310,7 +310,7 @@ impl Instance {
     }
 }
 
-impl Drop for Instance {
+impl Drop for FmuInstance {
     fn drop(&mut self) {
         // SAFETY: the calls FMI 2.0 allows in each state.
         unsafe {

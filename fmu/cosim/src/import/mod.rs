@@ -8,5 +8,5 @@ mod logger;
 
 pub use archive::{unzip, TempDir};
 pub use fmu::Fmu;
-pub use instance::{CallError, Instance};
+pub use instance::{CallError, FmuInstance};
 pub use logger::{LogMessage, LogSink};

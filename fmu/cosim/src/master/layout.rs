@@ -5,9 +5,9 @@ use super::record::Column;
 use super::runtime::Runtime;
 use super::RunOptions;
 use crate::error::Result;
-use crate::import::Instance;
+use crate::import::FmuInstance;
 use crate::input_file::ComponentInputs;
-use crate::model_description::{Causality, VarType, Variable};
+use crate::model_description::{Causality, ScalarVariable, VarType};
 use crate::system::{Link, System};
 use std::ops::Range;
 
@@ -39,7 +39,10 @@ pub(super) fn build(system: &System, options: &RunOptions) -> Result<Built> {
 }
 
 /// The variables to record: those named, or every output.
-fn recorded_variables(system: &System, options: &RunOptions) -> Result<Vec<(usize, Variable)>> {
+fn recorded_variables(
+    system: &System,
+    options: &RunOptions,
+) -> Result<Vec<(usize, ScalarVariable)>> {
     let mut recorded = Vec::new();
     if options.settings.record.is_empty() {
         for (i, c) in system.components.iter().enumerate() {
@@ -87,10 +90,10 @@ struct Layout {
 }
 
 impl Layout {
-    fn new(system: &System, recorded: &[(usize, Variable)]) -> Layout {
+    fn new(system: &System, recorded: &[(usize, ScalarVariable)]) -> Layout {
         let n = system.components.len();
         let mut reads: Vec<[Vec<u32>; 4]> = vec![Default::default(); n];
-        let mut add = |i: usize, v: &Variable| {
+        let mut add = |i: usize, v: &ScalarVariable| {
             let list = &mut reads[i][kind(v.var_type)];
             if !list.contains(&v.value_reference) {
                 list.push(v.value_reference);
@@ -136,7 +139,7 @@ impl Layout {
 /// The recorded columns and their names.
 fn columns(
     system: &System,
-    recorded: &[(usize, Variable)],
+    recorded: &[(usize, ScalarVariable)],
     layout: &Layout,
 ) -> (Vec<Column>, Vec<String>) {
     let mut columns = Vec::new();
@@ -178,7 +181,7 @@ fn runtime(
     file_inputs: Option<ComponentInputs>,
 ) -> Result<Runtime> {
     let c = &system.components[i];
-    let instance = Instance::new(c.fmu.clone(), &c.name, options.settings.fmu_logging)?;
+    let instance = FmuInstance::new(c.fmu.clone(), &c.name, options.settings.fmu_logging)?;
     let reads = &layout.reads[i];
     let mut rt = Runtime {
         index: i,

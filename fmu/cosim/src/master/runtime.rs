@@ -1,7 +1,7 @@
 //! One component in the step loop: its instance, the tables that move its values between the
 //! store and its batched fmi2Get/fmi2Set calls, and its doStep timing.
 use super::clock::StepClock;
-use crate::import::{CallError, Instance};
+use crate::import::{CallError, FmuInstance};
 use crate::input_file::ComponentInputs;
 use crate::ssp::Literal;
 use crate::system::System;
@@ -11,7 +11,7 @@ use std::ops::Range;
 pub(super) struct Runtime {
     /// The component's index in the system.
     pub(super) index: usize,
-    pub(super) instance: Instance,
+    pub(super) instance: FmuInstance,
     pub(super) fmu_file: String,
     pub(super) real_get_vrs: Vec<u32>,
     pub(super) real_range: Range<usize>,
@@ -188,7 +188,7 @@ pub(super) fn describe_failure(system: &System, runtimes: &[Runtime], f: &Failur
 }
 
 pub(super) fn set_parameter(
-    instance: &mut Instance,
+    instance: &mut FmuInstance,
     vr: u32,
     value: &Literal,
 ) -> std::result::Result<(), CallError> {

@@ -32,7 +32,7 @@ fn panic_message(payload: &(dyn std::any::Any + Send)) -> String {
 }
 
 /// What an fmi2Component points to: the instance and the importer's logger.
-pub struct Component<M: Model> {
+pub struct Fmi2Component<M: Model> {
     pub instance: Instance<M>,
     pub logger: Logger,
 }
@@ -66,12 +66,12 @@ unsafe fn with_instance<M: Model>(
 unsafe fn with_component<M: Model>(
     c: fmi2Component,
     function: &str,
-    f: impl FnOnce(&mut Component<M>) -> CallResult,
+    f: impl FnOnce(&mut Fmi2Component<M>) -> CallResult,
 ) -> fmi2Status {
     if c.is_null() {
         return fmi2Error;
     }
-    let component = c.cast::<Component<M>>();
+    let component = c.cast::<Fmi2Component<M>>();
     let result = catch_unwind(AssertUnwindSafe(|| f(&mut *component)));
     let failure = match result {
         Ok(Ok(())) => return fmi2OK,
@@ -184,7 +184,7 @@ pub unsafe fn instantiate<M: Model>(
         };
         match Instance::<M>::new(name, resources, guid_check(guid)) {
             Ok(instance) => {
-                Box::into_raw(Box::new(Component { instance, logger })).cast::<c_void>()
+                Box::into_raw(Box::new(Fmi2Component { instance, logger })).cast::<c_void>()
             }
             Err(failure) => {
                 let logger = Logger::new(callbacks, name, true);
@@ -213,7 +213,7 @@ pub unsafe fn free_instance<M: Model>(c: fmi2Component) {
         return;
     }
     let _ = catch_unwind(AssertUnwindSafe(|| {
-        drop(Box::from_raw(c.cast::<Component<M>>()))
+        drop(Box::from_raw(c.cast::<Fmi2Component<M>>()))
     }));
 }
 
