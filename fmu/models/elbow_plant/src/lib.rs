@@ -3,189 +3,18 @@
 //! diffsol's ESDIRK34 (the default) or BDF (`integrator` = 0). The physics and the choices for
 //! the paper's gaps are in [`plant::elbow`].
 
-use fmu::variable::Sign;
+use elbow_declaration::{ElbowParameterHandles, Owner};
 use fmu::{
     Context, Declaration, DefaultExperiment, Integer, Model, ModelError, ModelInfo, Real, Values,
 };
 use plant::elbow::{ElbowParameters, ElbowSimulation, ElbowSnapshot};
-use plant::geometry::JointSide;
-use plant::muscle_tendon::MuscleTendonParameters;
 use plant::simulation::{HistoryPolicy, Integrator};
 
-/// The parameters of one muscle-tendon unit, named with the muscle's subscript (`_f`, `_e`).
-struct MuscleParameters {
-    activation_time_constant: Real,
-    deactivation_ratio: Real,
-    force_length_shape: Real,
-    optimal_fibre_length: Real,
-    max_isometric_force: Real,
-    passive_max_force_ratio: Real,
-    passive_strain_at_unit_force: Real,
-    passive_shape_factor: Real,
-    tendon_slack_length: Real,
-    tendon_stiffness: Real,
-    tendon_damping: Real,
-    tendon_inertia: Real,
-    origin_distance: Real,
-    insertion_distance: Real,
-    fixed_path_length: Real,
-}
-
-impl MuscleParameters {
-    fn declare(d: &mut Declaration, side: JointSide) -> Self {
-        let (s, name) = match side {
-            JointSide::Flexor => ("f", "flexor"),
-            JointSide::Extensor => ("e", "extensor"),
-        };
-        let m = MuscleTendonParameters::table_2(side);
-        // The sign each parameter must have (plant::muscle_tendon validates the same), so that
-        // fmi2SetReal refuses a bad one by name.
-        let sign = |symbol: &str| match symbol {
-            "c" => Sign::Negative,
-            "F_PE_max" | "s_T" | "l_fixed" => Sign::NonNegative,
-            _ => Sign::Positive,
-        };
-        let mut p = |symbol: &str, unit: &str, start: f64, what: &str| -> Real {
-            d.real(&format!("{symbol}_{s}"), &format!("{what} of the {name}"))
-                .parameter()
-                .unit(unit)
-                .sign(sign(symbol))
-                .start(start)
-                .into()
-        };
-        Self {
-            activation_time_constant: p(
-                "tau_act",
-                "s",
-                m.activation.activation_time_constant,
-                "Activation time constant tau_act (eq. 4)",
-            ),
-            deactivation_ratio: p(
-                "beta",
-                "1",
-                m.activation.deactivation_ratio,
-                "Activation/deactivation time-constant ratio beta (eq. 4)",
-            ),
-            force_length_shape: p(
-                "c",
-                "1",
-                m.contractile.force_length_shape,
-                "Force-length shape constant c (eq. 5)",
-            ),
-            optimal_fibre_length: p(
-                "l_CE_opt",
-                "m",
-                m.contractile.optimal_fibre_length,
-                "Optimal fibre length l_CE_opt (eq. 5)",
-            ),
-            max_isometric_force: p(
-                "F_max",
-                "N",
-                m.contractile.max_isometric_force,
-                "Maximal isometric force F_max (eq. 3)",
-            ),
-            passive_max_force_ratio: p(
-                "F_PE_max",
-                "1",
-                m.passive.max_force_ratio,
-                "Ratio F_PE_max of the maximal passive to the maximal active force (eq. 3)",
-            ),
-            passive_strain_at_unit_force: p(
-                "eps0_PE",
-                "1",
-                m.passive.strain_at_unit_force,
-                "Fibre strain at which the passive force reaches F_PE_max (Thelen 2003)",
-            ),
-            passive_shape_factor: p(
-                "k_PE",
-                "1",
-                m.passive.shape_factor,
-                "Exponential shape factor of the passive force (Thelen 2003)",
-            ),
-            tendon_slack_length: p(
-                "l_T_slack",
-                "m",
-                m.tendon.slack_length,
-                "Tendon slack length l_T_slack (eq. 8)",
-            ),
-            tendon_stiffness: p(
-                "k_T",
-                "N/m",
-                m.tendon.stiffness,
-                "Tendon stiffness k_T = F_max / (0.04 l_T_slack) (eq. 8)",
-            ),
-            tendon_damping: p(
-                "s_T",
-                "N.s/m",
-                m.tendon.damping,
-                "Tendon damping s_T (eq. 8)",
-            ),
-            tendon_inertia: p(
-                "z_T",
-                "kg",
-                m.tendon.inertia,
-                "Tendon mass-like constant z_T (eq. 8)",
-            ),
-            origin_distance: p(
-                "d_prox",
-                "m",
-                m.path.origin_distance,
-                "Distance d_prox of the via point on the upper arm from the joint",
-            ),
-            insertion_distance: p(
-                "d_dist",
-                "m",
-                m.path.insertion_distance,
-                "Distance d_dist of the insertion on the forearm from the joint",
-            ),
-            fixed_path_length: p(
-                "l_fixed",
-                "m",
-                m.path.fixed_length,
-                "Constant path length from the true origin to the via point (gap choice)",
-            ),
-        }
-    }
-
-    fn read(&self, v: &Values, side: JointSide) -> MuscleTendonParameters {
-        let mut m = MuscleTendonParameters::table_2(side);
-        m.activation.activation_time_constant = v[self.activation_time_constant];
-        m.activation.deactivation_ratio = v[self.deactivation_ratio];
-        m.contractile.force_length_shape = v[self.force_length_shape];
-        m.contractile.optimal_fibre_length = v[self.optimal_fibre_length];
-        m.contractile.max_isometric_force = v[self.max_isometric_force];
-        m.passive.max_force_ratio = v[self.passive_max_force_ratio];
-        m.passive.strain_at_unit_force = v[self.passive_strain_at_unit_force];
-        m.passive.shape_factor = v[self.passive_shape_factor];
-        m.tendon.slack_length = v[self.tendon_slack_length];
-        m.tendon.stiffness = v[self.tendon_stiffness];
-        m.tendon.damping = v[self.tendon_damping];
-        m.tendon.inertia = v[self.tendon_inertia];
-        m.path.origin_distance = v[self.origin_distance];
-        m.path.insertion_distance = v[self.insertion_distance];
-        m.path.fixed_length = v[self.fixed_path_length];
-        m
-    }
-}
-
-struct JointParameters {
-    segment_mass: Real,
-    centre_of_mass_distance: Real,
-    inertia: Real,
-    gravity: Real,
-    lower_limit: Real,
-    upper_limit: Real,
-    limit_stiffness: Real,
-    limit_damping: Real,
-    limit_width: Real,
-}
-
-pub struct ElbowPlant {
+pub struct ElbowPlantFmu {
     flexor_excitation: Real,
     extensor_excitation: Real,
-    flexor: MuscleParameters,
-    extensor: MuscleParameters,
-    joint: JointParameters,
+    /// The Table 2 parameters of both muscles and the joint, with the range stops.
+    elbow: ElbowParameterHandles,
     initial_angle: Real,
     relative_tolerance: Real,
     absolute_tolerance: Real,
@@ -220,24 +49,9 @@ fn policy(code: i32) -> HistoryPolicy {
     }
 }
 
-impl ElbowPlant {
+impl ElbowPlantFmu {
     fn parameters(&self, v: &Values) -> ElbowParameters {
-        let mut p = ElbowParameters {
-            flexor: self.flexor.read(v, JointSide::Flexor),
-            extensor: self.extensor.read(v, JointSide::Extensor),
-            ..ElbowParameters::default()
-        };
-        let j = &self.joint;
-        p.joint.segment_mass = v[j.segment_mass];
-        p.joint.centre_of_mass_distance = v[j.centre_of_mass_distance];
-        p.joint.inertia_about_centre_of_mass = v[j.inertia];
-        p.joint.gravity = v[j.gravity];
-        p.joint.limit.lower_angle = v[j.lower_limit];
-        p.joint.limit.upper_angle = v[j.upper_limit];
-        p.joint.limit.stiffness = v[j.limit_stiffness];
-        p.joint.limit.damping = v[j.limit_damping];
-        p.joint.limit.transition_width = v[j.limit_width];
-        p
+        self.elbow.read(v)
     }
 
     fn new_simulation(
@@ -343,7 +157,7 @@ constants > 0, dampings >= 0, c < 0, angles in [0, pi)); values outside it, and 
 the values stay readable, and the instance enters the error phase (fmi2SetFMUstate or fmi2Reset
 go on from there). A failed BDF step returns fmi2Discard with the solver's message.";
 
-impl Model for ElbowPlant {
+impl Model for ElbowPlantFmu {
     type Snapshot = Option<ElbowSnapshot>;
 
     fn info() -> ModelInfo {
@@ -371,73 +185,7 @@ impl Model for ElbowPlant {
         };
         let flexor_excitation = excitation(d, "u_f", "Excitation of the flexor");
         let extensor_excitation = excitation(d, "u_e", "Excitation of the extensor");
-        let flexor = MuscleParameters::declare(d, JointSide::Flexor);
-        let extensor = MuscleParameters::declare(d, JointSide::Extensor);
-        let j = ElbowParameters::default().joint;
-        // As plant::single_joint validates: m, K_limit, w_limit > 0; l_com, Theta, D_limit >= 0;
-        // the stops inside [0, pi) (that alpha_min < alpha_max is checked at initialization).
-        let mut p = |name: &str, unit: &str, start: f64, what: &str| -> Real {
-            let b = d.real(name, what).parameter().unit(unit);
-            let b = match name {
-                "m" | "K_limit" | "w_limit" => b.positive(),
-                "l_com" | "Theta" | "D_limit" => b.min(0.0),
-                "alpha_min" => b.min(0.0).below(std::f64::consts::PI),
-                "alpha_max" => b.positive().below(std::f64::consts::PI),
-                _ => b,
-            };
-            b.start(start).into()
-        };
-        let joint = JointParameters {
-            segment_mass: p("m", "kg", j.segment_mass, "Mass m of the forearm (eq. 1)"),
-            centre_of_mass_distance: p(
-                "l_com",
-                "m",
-                j.centre_of_mass_distance,
-                "Distance l_com of the forearm's centre of mass from the joint (eq. 1)",
-            ),
-            inertia: p(
-                "Theta",
-                "kg.m2",
-                j.inertia_about_centre_of_mass,
-                "Moment of inertia Theta about the centre of mass (eq. 1)",
-            ),
-            gravity: p(
-                "g",
-                "m/s2",
-                j.gravity,
-                "Signed gravitational acceleration g of eq. (1); negative pulls towards alpha = 0",
-            ),
-            lower_limit: p(
-                "alpha_min",
-                "rad",
-                j.limit.lower_angle,
-                "Angle below which the extension stop engages",
-            ),
-            upper_limit: p(
-                "alpha_max",
-                "rad",
-                j.limit.upper_angle,
-                "Angle above which the flexion stop engages",
-            ),
-            limit_stiffness: p(
-                "K_limit",
-                "N.m/rad",
-                j.limit.stiffness,
-                "Stiffness of the range stops",
-            ),
-            limit_damping: p(
-                "D_limit",
-                "N.m.s/rad",
-                j.limit.damping,
-                "Damping of the range stops",
-            ),
-            limit_width: p(
-                "w_limit",
-                "rad",
-                j.limit.transition_width,
-                "Width over which a range stop engages",
-            ),
-        };
+        let elbow = ElbowParameterHandles::declare(d, Owner::Plant);
         let initial_angle: Real = d
             .real("alpha_start", "Joint angle at the start; the muscles start relaxed with tendons in static equilibrium")
             .parameter()
@@ -509,9 +257,7 @@ impl Model for ElbowPlant {
         Self {
             flexor_excitation,
             extensor_excitation,
-            flexor,
-            extensor,
-            joint,
+            elbow,
             initial_angle,
             relative_tolerance,
             absolute_tolerance,
@@ -589,4 +335,4 @@ impl Model for ElbowPlant {
     }
 }
 
-fmu::export_fmu!(ElbowPlant);
+fmu::export_fmu!(ElbowPlantFmu);

@@ -1,9 +1,6 @@
 //! `OutputTracking.fmu`: asymptotic output tracking of the elbow angle (section 2.2.2 of the
 //! elbow paper, law (16), relative degree 3). See [`controllers::output_tracking`].
 
-#[path = "../../pole_placement_servo/src/elbow_model.rs"]
-mod elbow_model;
-
 use controllers::output_tracking::{
     OutputTrackingController, ReferenceDerivatives, TrackingDiscretization, TrackingGains,
 };
@@ -13,7 +10,7 @@ use fmu::{
 };
 use plant::elbow::{ElbowParameters, ElbowPlant};
 
-use elbow_model::{ElbowModel, MeasuredState};
+use elbow_declaration::{ElbowParameterHandles, MeasuredState, Owner};
 
 /// The posture the inputs start at (the holding state at this angle) [rad].
 const START_ANGLE: f64 = 0.5;
@@ -22,7 +19,7 @@ pub struct OutputTracking {
     /// y_R, y_R', y_R'', y_R'''.
     reference: [Real; 4],
     measured: MeasuredState,
-    model: ElbowModel,
+    model: ElbowParameterHandles,
     gains: [Real; 3],
     sample_and_hold: Boolean,
     flexor_excitation: Real,
@@ -208,7 +205,7 @@ impl Model for OutputTracking {
             .parameter()
             .start(true)
             .into();
-        let model = ElbowModel::declare(d);
+        let model = ElbowParameterHandles::declare(d, Owner::InternalModel);
         let inputs: Vec<usize> = (0..12).map(|i| i + reference[0].index()).collect();
         let mut out = |name: &str, unit: &str, what: &str| -> Real {
             d.real(name, what)

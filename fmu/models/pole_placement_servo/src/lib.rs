@@ -1,8 +1,6 @@
 //! `PolePlacementServo.fmu`: the pole-placement servo of section 2.2.1 of the elbow paper for
 //! the elbow of ElbowPlant.fmu. See [`controllers::servo`] for the design and the switching rule.
 
-mod elbow_model;
-
 use controllers::pole_placement::PoleRule;
 use controllers::servo::PolePlacementServo as Servo;
 use fmu::{
@@ -10,16 +8,16 @@ use fmu::{
 };
 use plant::elbow::{ElbowParameters, ElbowPlant};
 
-use elbow_model::{ElbowModel, MeasuredState};
+use elbow_declaration::{ElbowParameterHandles, MeasuredState, Owner};
 
 /// The posture the inputs start at (the holding state at this angle, so that the FMU runs with
 /// its start values alone) [rad].
 const START_ANGLE: f64 = 0.5;
 
-pub struct PolePlacementServo {
+pub struct PolePlacementServoFmu {
     reference: Real,
     measured: MeasuredState,
-    model: ElbowModel,
+    model: ElbowParameterHandles,
     unstable_pole: Real,
     slowest_pole: Real,
     flexor_excitation: Real,
@@ -71,7 +69,7 @@ fn error(e: impl std::fmt::Display) -> ModelError {
     ModelError::Error(e.to_string())
 }
 
-impl PolePlacementServo {
+impl PolePlacementServoFmu {
     fn rule(&self, v: &Values) -> PoleRule {
         let floor = v[self.slowest_pole];
         PoleRule {
@@ -93,7 +91,7 @@ impl PolePlacementServo {
 /// gains as in the run that was never rolled back.
 type ServoState = (f64, Option<f64>);
 
-impl Model for PolePlacementServo {
+impl Model for PolePlacementServoFmu {
     type Snapshot = ServoState;
 
     fn info() -> ModelInfo {
@@ -145,7 +143,7 @@ impl Model for PolePlacementServo {
             .max(0.0)
             .start(-5.0)
             .into();
-        let model = ElbowModel::declare(d);
+        let model = ElbowParameterHandles::declare(d, Owner::InternalModel);
         let inputs: Vec<usize> = (0..=8).map(|i| i + reference.index()).collect();
         let mut out = |name: &str, unit: &str, what: &str| -> Real {
             d.real(name, what)
@@ -226,4 +224,4 @@ impl Model for PolePlacementServo {
     }
 }
 
-fmu::export_fmu!(PolePlacementServo);
+fmu::export_fmu!(PolePlacementServoFmu);
