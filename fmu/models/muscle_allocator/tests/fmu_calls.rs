@@ -222,6 +222,49 @@ fn arm26_random_frames_never_fail() {
 }
 
 #[test]
+fn the_frames_of_issue_15_never_fail() {
+    // As reported: elbow 0.1-2 rad, the other coordinates within +-0.6 rad (as far as their
+    // declared ranges go: wrist deviation's is -0.52..0.35 rad, and postures outside a range are
+    // now refused by fmi2SetReal), f between 1 and 40 N per muscle, alpha between 0.3 and 1.5
+    // (167 of 1500 doSteps used to fail).
+    let mut i = instance(None);
+    let mut io = inputs(&i, vec![(1.0, 40.0); 18]);
+    for (k, angle) in io.angles.iter_mut().enumerate() {
+        let (lo, hi) = if k == 0 { (0.1, 2.0) } else { (-0.6, 0.6) };
+        (angle.1, angle.2) = (angle.1.max(lo), angle.2.min(hi));
+    }
+    let mut rng = Rng(1500);
+    let h = 1e-3;
+    for k in 0..1500 {
+        let q: Vec<f64> = io
+            .angles
+            .iter()
+            .map(|&(_, lo, hi)| rng.uniform(lo, hi))
+            .collect();
+        let vrs: Vec<_> = io.angles.iter().map(|a| a.0).collect();
+        i.set_real(&vrs, &q).unwrap();
+        let f: Vec<f64> = io
+            .force_bounds
+            .iter()
+            .map(|&(lo, hi)| rng.uniform(lo, hi))
+            .collect();
+        let mut tau = vec![0.0; io.torques.len()];
+        for (c, row) in io.moment_arms.iter().enumerate() {
+            let mut r = vec![0.0; row.len()];
+            i.get_real(row, &mut r).unwrap();
+            tau[c] = r.iter().zip(&f).map(|(a, f)| a * f).sum();
+        }
+        i.set_real(&io.torques, &tau).unwrap();
+        let alpha: Vec<f64> = io.ratios.iter().map(|_| rng.uniform(0.3, 1.5)).collect();
+        i.set_real(&io.ratios, &alpha).unwrap();
+        if let Err(e) = i.do_step(k as f64 * h, h) {
+            panic!("doStep {k} failed: {}", e.message);
+        }
+        assert!(i.values().reals.iter().all(|x| x.is_finite()));
+    }
+}
+
+#[test]
 fn small_changes_and_returns_to_rest_never_fail() {
     // Issue 15: inputs within 3 % of their start values (here: within 0.03 of them), changing
     // every step, back at tau = 0 and alpha = 1 every eighth step (Step 2 then has b = 0).
