@@ -7,7 +7,7 @@
 //! Every parameter declares the sign `plant` validates (lengths, masses, stiffnesses and time
 //! constants > 0, dampings >= 0, c < 0), so that fmi2SetReal refuses a bad value by name.
 use fmu::variable::Sign;
-use fmu::{Declaration, Real, Values};
+use fmu::{Declaration, Handle, Real, Values, VariableId};
 use plant::elbow::ElbowParameters;
 use plant::geometry::JointSide;
 use plant::muscle_tendon::MuscleTendonParameters;
@@ -351,5 +351,10 @@ impl MeasuredState {
 
     pub fn read(&self, v: &Values) -> [f64; 8] {
         std::array::from_fn(|i| v[self.states[i]])
+    }
+
+    /// The eight inputs, for dependencies.
+    pub fn ids(&self) -> impl Iterator<Item = VariableId> + '_ {
+        self.states.iter().map(Handle::id)
     }
 }

@@ -14,6 +14,6 @@ pub use fmi2::{description, export, uri};
 pub mod variable;
 
 pub use model::{Context, DefaultExperiment, Model, ModelError, ModelInfo};
-pub use variable::{Boolean, Declaration, Handle, Integer, Real, Str, Values};
+pub use variable::{Boolean, Declaration, Handle, Integer, Real, Str, Values, VariableId};
 #[cfg(test)]
 mod tests;

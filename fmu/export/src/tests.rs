@@ -455,7 +455,7 @@ impl Model for Lazy {
             sum: d
                 .real("sum", "x + u")
                 .output()
-                .feedthrough(&[u.index])
+                .feedthrough(&[u.id()])
                 .into(),
             evaluations: d
                 .integer("evaluations", "on-demand evaluations")

@@ -119,36 +119,42 @@ pub enum SetPhase {
 /// Handle to a Real variable: indexes [`Values`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Real {
-    pub slot: usize,
-    pub index: usize,
+    pub(crate) slot: usize,
+    pub(crate) index: usize,
 }
 /// Handle to an Integer variable.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Integer {
-    pub slot: usize,
-    pub index: usize,
+    pub(crate) slot: usize,
+    pub(crate) index: usize,
 }
 /// Handle to a Boolean variable.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Boolean {
-    pub slot: usize,
-    pub index: usize,
+    pub(crate) slot: usize,
+    pub(crate) index: usize,
 }
 /// Handle to a String variable.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Str {
-    pub slot: usize,
-    pub index: usize,
+    pub(crate) slot: usize,
+    pub(crate) index: usize,
 }
 
-/// Anything that names a declared variable (used for dependencies).
+/// A declared variable of any type, as dependencies name it ([`VariableBuilder::feedthrough`],
+/// [`VariableBuilder::initial_dependencies`]): from a handle's [`Handle::id`], never from an
+/// index computed by hand.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct VariableId(pub(crate) usize);
+
+/// Anything that names a declared variable.
 pub trait Handle: Copy {
-    /// Position of the variable in the declaration (0-based).
-    fn index(&self) -> usize;
+    /// The variable, for dependencies.
+    fn id(&self) -> VariableId;
 }
 macro_rules! handle_impl {
     ($($t:ty),*) => {$(
-        impl Handle for $t { fn index(&self) -> usize { self.index } }
+        impl Handle for $t { fn id(&self) -> VariableId { VariableId(self.index) } }
     )*};
 }
 handle_impl!(Real, Integer, Boolean, Str);
@@ -476,8 +482,8 @@ impl<H> VariableBuilder<'_, H> {
         self.max(bound.next_down())
     }
     /// Inputs whose values reach this output without a doStep.
-    pub fn feedthrough(self, inputs: &[usize]) -> Self {
-        let inputs = inputs.to_vec();
+    pub fn feedthrough(self, inputs: &[VariableId]) -> Self {
+        let inputs = inputs.iter().map(|id| id.0).collect();
         self.with(|v| v.feedthrough = inputs)
     }
     /// An output computed only when an fmi2Get reads it, by
@@ -487,8 +493,8 @@ impl<H> VariableBuilder<'_, H> {
         self.with(|v| v.on_demand = true)
     }
     /// Known variables the initial value depends on.
-    pub fn initial_dependencies(self, known: &[usize]) -> Self {
-        let known = known.to_vec();
+    pub fn initial_dependencies(self, known: &[VariableId]) -> Self {
+        let known = known.iter().map(|id| id.0).collect();
         self.with(|v| v.initial_dependencies = Some(known))
     }
 }

@@ -87,7 +87,7 @@ impl Model for Activation {
             .real("q", "Muscle activation")
             .output()
             .unit("1")
-            .initial_dependencies(&[fmu::Handle::index(&initial_activation)])
+            .initial_dependencies(&[fmu::Handle::id(&initial_activation)])
             .into();
         Self {
             excitation,

@@ -5,7 +5,8 @@
 
 use elbow_declaration::{ElbowParameterHandles, Owner};
 use fmu::{
-    Context, Declaration, DefaultExperiment, Integer, Model, ModelError, ModelInfo, Real, Values,
+    Context, Declaration, DefaultExperiment, Handle, Integer, Model, ModelError, ModelInfo, Real,
+    Values,
 };
 use plant::elbow::{ElbowParameters, ElbowSimulation, ElbowSnapshot};
 use plant::simulation::{HistoryPolicy, Integrator};
@@ -226,7 +227,7 @@ impl Model for ElbowPlantFmu {
             .range(0.0, 1.0)
             .start(1)
             .into();
-        let initial = [initial_angle.index];
+        let initial = [initial_angle.id()];
         let mut out = |name: &str, unit: &str, what: &str| -> Real {
             d.real(name, what)
                 .output()

@@ -3,7 +3,10 @@
 //! et al. and the actuators' lengths l(q), which the pneumatic model needs (Step 4).
 //! See [`plant::arm`].
 
-use fmu::{Context, Declaration, DefaultExperiment, Model, ModelError, ModelInfo, Real, Values};
+use fmu::{
+    Context, Declaration, DefaultExperiment, Handle, Model, ModelError, ModelInfo, Real, Values,
+    VariableId,
+};
 use nalgebra::DVector;
 use plant::arm::ArmModel;
 
@@ -112,11 +115,11 @@ impl Model for Exoskeleton {
                     .into()
             })
             .collect();
-        let angle_inputs: Vec<usize> = angles.iter().map(|h| h.index).collect();
-        let all_inputs: Vec<usize> = angle_inputs
+        let angle_inputs: Vec<VariableId> = angles.iter().map(Handle::id).collect();
+        let all_inputs: Vec<VariableId> = angle_inputs
             .iter()
             .copied()
-            .chain(forces.iter().map(|h| h.index))
+            .chain(forces.iter().map(Handle::id))
             .collect();
         let assist_torques = coordinates
             .iter()

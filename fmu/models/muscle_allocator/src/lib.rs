@@ -8,7 +8,8 @@ use controllers::allocation::{
     Actuators, AllocationError, Allocator, AllocatorSettings, BoxQp, BoxQpData, Frame, Muscles,
 };
 use fmu::{
-    Boolean, Context, Declaration, DefaultExperiment, Model, ModelError, ModelInfo, Real, Values,
+    Boolean, Context, Declaration, DefaultExperiment, Handle, Model, ModelError, ModelInfo, Real,
+    Values,
 };
 use nalgebra::{DMatrix, DVector};
 use plant::arm::ArmModel;
@@ -455,8 +456,8 @@ impl MuscleAllocator {
                     .unit("N.m")
                     .start(0.0)
                     .into();
-                inputs.push(angle.index);
-                inputs.push(torque.index);
+                inputs.push(angle.id());
+                inputs.push(torque.id());
                 let (velocity, acceleration) = if has_dynamics {
                     let qd: Real = d
                         .real(
@@ -476,8 +477,8 @@ impl MuscleAllocator {
                         .unit("rad/s2")
                         .start(0.0)
                         .into();
-                    inputs.push(qd.index);
-                    inputs.push(qdd.index);
+                    inputs.push(qd.id());
+                    inputs.push(qdd.id());
                     (Some(qd), Some(qdd))
                 } else {
                     (None, None)
@@ -505,7 +506,7 @@ impl MuscleAllocator {
                     .range(0.0, 100.0)
                     .start(1.0)
                     .into();
-                inputs.push(r.index);
+                inputs.push(r.id());
                 r
             })
             .collect();

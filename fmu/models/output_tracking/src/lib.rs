@@ -6,7 +6,7 @@ use controllers::output_tracking::{
 };
 use fmu::{
     Boolean, Context, Declaration, DefaultExperiment, Handle, Model, ModelError, ModelInfo, Real,
-    Values,
+    Values, VariableId,
 };
 use plant::elbow::{ElbowParameters, ElbowPlant};
 
@@ -206,7 +206,9 @@ impl Model for OutputTracking {
             .start(true)
             .into();
         let model = ElbowParameterHandles::declare(d, Owner::InternalModel);
-        let inputs: Vec<usize> = (0..12).map(|i| i + reference[0].index()).collect();
+        let inputs: Vec<VariableId> = (reference.iter().map(Handle::id))
+            .chain(measured.ids())
+            .collect();
         let mut out = |name: &str, unit: &str, what: &str| -> Real {
             d.real(name, what)
                 .output()

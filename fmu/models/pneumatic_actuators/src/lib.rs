@@ -4,7 +4,8 @@
 //! See [`plant::pneumatic`].
 
 use fmu::{
-    Boolean, Context, Declaration, DefaultExperiment, Model, ModelError, ModelInfo, Real, Values,
+    Boolean, Context, Declaration, DefaultExperiment, Handle, Model, ModelError, ModelInfo, Real,
+    Values, VariableId,
 };
 use plant::arm::ArmModel;
 use plant::pneumatic::{McKibben, PneumaticError, PressureDynamics};
@@ -226,7 +227,7 @@ impl Model for PneumaticActuators {
                 mck.rest_length,
             );
             let max_pressure = param(d, "P_max", "Largest gauge pressure", "Pa", mck.max_pressure);
-            let inputs = [desired_force.index, length.index];
+            let inputs = [desired_force.id(), length.id()];
             let command: Real = d
                 .real(
                     &format!("P_cmd_{name}"),
@@ -260,7 +261,7 @@ impl Model for PneumaticActuators {
                 )
                 .output()
                 .unit("N")
-                .feedthrough(&[length.index])
+                .feedthrough(&[length.id()])
                 .into();
             actuators.push(ActuatorVars {
                 name: name.to_string(),
@@ -276,9 +277,9 @@ impl Model for PneumaticActuators {
                 saturated,
             });
         }
-        let all_inputs: Vec<usize> = actuators
+        let all_inputs: Vec<VariableId> = actuators
             .iter()
-            .flat_map(|a| [a.desired_force.index, a.length.index])
+            .flat_map(|a| [a.desired_force.id(), a.length.id()])
             .collect();
         let all_feasible: Boolean = d
             .boolean(

@@ -5,6 +5,7 @@ use controllers::pole_placement::PoleRule;
 use controllers::servo::PolePlacementServo as Servo;
 use fmu::{
     Context, Declaration, DefaultExperiment, Handle, Model, ModelError, ModelInfo, Real, Values,
+    VariableId,
 };
 use plant::elbow::{ElbowParameters, ElbowPlant};
 
@@ -144,7 +145,9 @@ impl Model for PolePlacementServoFmu {
             .start(-5.0)
             .into();
         let model = ElbowParameterHandles::declare(d, Owner::InternalModel);
-        let inputs: Vec<usize> = (0..=8).map(|i| i + reference.index()).collect();
+        let inputs: Vec<VariableId> = std::iter::once(reference.id())
+            .chain(measured.ids())
+            .collect();
         let mut out = |name: &str, unit: &str, what: &str| -> Real {
             d.real(name, what)
                 .output()
