@@ -4,6 +4,7 @@
 //! modelDescription.xml and the instance's GUID come from one code path.
 
 use crate::error::Result;
+use export_settings::AllocatorSettings;
 use std::path::{Path, PathBuf};
 
 /// The library `make fmus` builds for MuscleAllocator.fmu.
@@ -14,22 +15,6 @@ fn default_library() -> Result<PathBuf> {
         std::env::current_exe().map_err(|e| crate::err!("cannot locate cosim itself: {e}"))?;
     let dir = exe.parent().unwrap_or(Path::new("."));
     Ok(dir.join(ALLOCATOR_LIBRARY))
-}
-
-fn toml_string(s: &str) -> String {
-    let mut out = String::from("\"");
-    for c in s.chars() {
-        match c {
-            '"' => out.push_str("\\\""),
-            '\\' => out.push_str("\\\\"),
-            c if (c as u32) < 0x20 || c == '\u{7f}' => {
-                out.push_str(&format!("\\u{:04X}", c as u32))
-            }
-            c => out.push(c),
-        }
-    }
-    out.push('"');
-    out
 }
 
 /// Writes the allocator FMU for `model` to `output`; returns its path.
@@ -87,15 +72,18 @@ pub fn allocator(
             library.display()
         ));
     }
-    let settings = format!(
-        "# Written by cosim export allocator from {}\nmodel_identifier = {}\nmodel_file = {}\nlocked = [{}]\n",
+    let settings = AllocatorSettings {
+        model_identifier: identifier,
+        model_file: model_file.to_string(),
+        locked: locked.to_vec(),
+    };
+    let text = format!(
+        "# Written by cosim export allocator from {}\n{}",
         model.display(),
-        toml_string(&identifier),
-        toml_string(model_file),
-        locked.iter().map(|c| toml_string(c)).collect::<Vec<_>>().join(", ")
+        settings.to_toml()
     );
     let resources = vec![
-        ("allocator.toml".to_string(), settings.into_bytes()),
+        (AllocatorSettings::FILE.to_string(), text.into_bytes()),
         (model_file.to_string(), model_bytes),
     ];
     let out_dir = match output.parent() {

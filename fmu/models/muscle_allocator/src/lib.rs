@@ -14,23 +14,12 @@ use fmu::{
 use nalgebra::{DMatrix, DVector};
 use plant::arm::ArmModel;
 use plant::opensim::OsimModel;
-use serde::{Deserialize, Serialize};
 use std::path::Path;
 
 /// `resources/allocator.toml`, written by `cosim export allocator`.
-#[derive(Debug, Clone, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct ExportSettings {
-    /// The FMU's modelIdentifier (its file name and library name).
-    pub model_identifier: String,
-    /// The model file in `resources/` (`.toml`: this project's format; `.osim`: OpenSim).
-    pub model_file: String,
-    /// Coordinates held at their default values (no `q_`/`tau_` variables).
-    #[serde(default)]
-    pub locked: Vec<String>,
-}
+pub use export_settings::AllocatorSettings as ExportSettings;
 
-pub const SETTINGS_FILE: &str = "allocator.toml";
+pub const SETTINGS_FILE: &str = ExportSettings::FILE;
 
 /// Where moment arms, bounds and (for the project's format) actuators and inverse dynamics come
 /// from.
@@ -57,10 +46,7 @@ impl Kinematics {
                 vec![],
             ));
         };
-        let text = std::fs::read_to_string(&settings_path)
-            .map_err(|e| format!("{}: {e}", settings_path.display()))?;
-        let settings: ExportSettings =
-            toml::from_str(&text).map_err(|e| format!("{}: {e}", settings_path.display()))?;
+        let settings = ExportSettings::read(&settings_path)?;
         let model_path = settings_path.with_file_name(&settings.model_file);
         let kinematics = if settings.model_file.ends_with(".osim") {
             let model = OsimModel::from_file(&model_path).map_err(|e| e.to_string())?;

@@ -65,7 +65,7 @@ fn arm26_resources() -> Option<PathBuf> {
         model_file: "arm26.osim".into(),
         locked: vec![],
     };
-    std::fs::write(dir.join(SETTINGS_FILE), toml::to_string(&settings).unwrap()).unwrap();
+    std::fs::write(dir.join(SETTINGS_FILE), settings.to_toml()).unwrap();
     Some(dir)
 }
 
