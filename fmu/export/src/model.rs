@@ -17,6 +17,22 @@ pub struct ModelInfo {
     pub default_experiment: DefaultExperiment,
 }
 
+impl ModelInfo {
+    pub fn new(
+        model_identifier: impl Into<Cow<'static, str>>,
+        description: impl Into<Cow<'static, str>>,
+        documentation: impl Into<Cow<'static, str>>,
+        default_experiment: DefaultExperiment,
+    ) -> Self {
+        ModelInfo {
+            model_identifier: model_identifier.into(),
+            description: description.into(),
+            documentation: documentation.into(),
+            default_experiment,
+        }
+    }
+}
+
 /// `DefaultExperiment` of modelDescription.xml.
 #[derive(Debug, Clone, Copy)]
 pub struct DefaultExperiment {
@@ -24,6 +40,26 @@ pub struct DefaultExperiment {
     pub stop_time: f64,
     pub step_size: f64,
     pub tolerance: Option<f64>,
+}
+
+impl DefaultExperiment {
+    /// From 0 s to `stop_time` in steps of `step_size`, no tolerance.
+    pub const fn until(stop_time: f64, step_size: f64) -> Self {
+        DefaultExperiment {
+            start_time: 0.0,
+            stop_time,
+            step_size,
+            tolerance: None,
+        }
+    }
+
+    /// The same with a tolerance for the model's integrator.
+    pub const fn with_tolerance(self, tolerance: f64) -> Self {
+        DefaultExperiment {
+            tolerance: Some(tolerance),
+            ..self
+        }
+    }
 }
 
 /// Why a step or an initialization failed.

@@ -25,10 +25,10 @@ impl Model for Activation {
     type Snapshot = ();
 
     fn info() -> ModelInfo {
-        ModelInfo {
-            model_identifier: "Activation".into(),
-            description: "First-order muscle activation dynamics (Fazekas et al., eq. 4)".into(),
-            documentation: "dq/dt = -(1/tau_act) (beta + (1 - beta) u) q + u / tau_act\n\n\
+        ModelInfo::new(
+            "Activation",
+            "First-order muscle activation dynamics (Fazekas et al., eq. 4)",
+            "dq/dt = -(1/tau_act) (beta + (1 - beta) u) q + u / tau_act\n\n\
                 q: activation [1], u: excitation in [0, 1] held over each step,\n\
                 tau_act: activation time constant (fully excited muscle),\n\
                 tau_act / beta: deactivation time constant (u = 0).\n\n\
@@ -36,15 +36,9 @@ impl Model for Activation {
                 q(t+h) = q_inf + (q(t) - q_inf) exp(-k h), k = (beta + (1 - beta) u) / tau_act,\n\
                 q_inf = u / (beta + (1 - beta) u); the result does not depend on the step size.\n\
                 Source: C. Fazekas, G. Szederkenyi, K.M. Hangos, Linear and nonlinear control of\n\
-                musculoskeletal systems, eq. (4), after Zajac (1989); defaults from its Table 2."
-                .into(),
-            default_experiment: DefaultExperiment {
-                start_time: 0.0,
-                stop_time: 0.2,
-                step_size: 1e-3,
-                tolerance: None,
-            },
-        }
+                musculoskeletal systems, eq. (4), after Zajac (1989); defaults from its Table 2.",
+            DefaultExperiment::until(0.2, 1e-3),
+        )
     }
 
     fn declare(d: &mut Declaration) -> Self {

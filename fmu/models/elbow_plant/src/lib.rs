@@ -162,17 +162,12 @@ impl Model for ElbowPlantFmu {
     type Snapshot = Option<ElbowSnapshot>;
 
     fn info() -> ModelInfo {
-        ModelInfo {
-            model_identifier: "ElbowPlant".into(),
-            description: "1-DOF elbow with a flexor and an extensor Hill muscle and second-order tendons (8 states), diffsol ESDIRK34 or BDF".into(),
-            documentation: DOCUMENTATION.into(),
-            default_experiment: DefaultExperiment {
-                start_time: 0.0,
-                stop_time: 2.0,
-                step_size: 1e-3,
-                tolerance: Some(1e-6),
-            },
-        }
+        ModelInfo::new(
+            "ElbowPlant",
+            "1-DOF elbow with a flexor and an extensor Hill muscle and second-order tendons (8 states), diffsol ESDIRK34 or BDF",
+            DOCUMENTATION,
+            DefaultExperiment::until(2.0, 1e-3).with_tolerance(1e-6),
+        )
     }
 
     fn declare(d: &mut Declaration) -> Self {

@@ -67,17 +67,12 @@ impl Model for Exoskeleton {
     type Snapshot = ();
 
     fn info() -> ModelInfo {
-        ModelInfo {
-            model_identifier: "Exoskeleton".into(),
-            description: "Exoskeleton kinematics (Ueda et al.): assist torques E(q) F and actuator lengths l(q) on the right-forearm model".into(),
-            documentation: DOCUMENTATION.into(),
-            default_experiment: DefaultExperiment {
-                start_time: 0.0,
-                stop_time: 1.0,
-                step_size: 1e-3,
-                tolerance: None,
-            },
-        }
+        ModelInfo::new(
+            "Exoskeleton",
+            "Exoskeleton kinematics (Ueda et al.): assist torques E(q) F and actuator lengths l(q) on the right-forearm model",
+            DOCUMENTATION,
+            DefaultExperiment::until(1.0, 1e-3),
+        )
     }
 
     fn declare(d: &mut Declaration) -> Self {

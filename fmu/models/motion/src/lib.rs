@@ -63,17 +63,12 @@ impl Model for Motion {
     type Snapshot = ();
 
     fn info() -> ModelInfo {
-        ModelInfo {
-            model_identifier: "Motion".into(),
-            description: "Raised-cosine joint motion with velocities and accelerations (default: elbow flexion 0 -> 90 deg -> 0 in 4 s, Fig. 7 of Ueda et al.)".into(),
-            documentation: DOCUMENTATION.into(),
-            default_experiment: DefaultExperiment {
-                start_time: 0.0,
-                stop_time: 4.0,
-                step_size: 1e-2,
-                tolerance: None,
-            },
-        }
+        ModelInfo::new(
+            "Motion",
+            "Raised-cosine joint motion with velocities and accelerations (default: elbow flexion 0 -> 90 deg -> 0 in 4 s, Fig. 7 of Ueda et al.)",
+            DOCUMENTATION,
+            DefaultExperiment::until(4.0, 1e-2),
+        )
     }
 
     fn declare(d: &mut Declaration) -> Self {

@@ -583,12 +583,12 @@ impl Model for MuscleAllocator {
     type Snapshot = WarmStarts;
 
     fn info() -> ModelInfo {
-        ModelInfo {
-            model_identifier: "MuscleAllocator".into(),
-            description: "Three-step muscle force control (Ueda et al.): nominal forces, actuator driving forces, re-estimation".into(),
-            documentation: DOCUMENTATION.into(),
-            default_experiment: DefaultExperiment { start_time: 0.0, stop_time: 1.0, step_size: 1e-3, tolerance: None },
-        }
+        ModelInfo::new(
+            "MuscleAllocator",
+            "Three-step muscle force control (Ueda et al.): nominal forces, actuator driving forces, re-estimation",
+            DOCUMENTATION,
+            DefaultExperiment::until(1.0, 1e-3),
+        )
     }
 
     fn declare(d: &mut Declaration) -> Self {

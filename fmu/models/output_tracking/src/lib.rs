@@ -131,17 +131,12 @@ impl Model for OutputTracking {
     type Snapshot = ();
 
     fn info() -> ModelInfo {
-        ModelInfo {
-            model_identifier: "OutputTracking".into(),
-            description: "Elbow asymptotic output tracking: input-output linearisation, relative degree 3, law (16)".into(),
-            documentation: DOCUMENTATION.into(),
-            default_experiment: DefaultExperiment {
-                start_time: 0.0,
-                stop_time: 1.0,
-                step_size: 1e-3,
-                tolerance: None,
-            },
-        }
+        ModelInfo::new(
+            "OutputTracking",
+            "Elbow asymptotic output tracking: input-output linearisation, relative degree 3, law (16)",
+            DOCUMENTATION,
+            DefaultExperiment::until(1.0, 1e-3),
+        )
     }
 
     fn declare(d: &mut Declaration) -> Self {

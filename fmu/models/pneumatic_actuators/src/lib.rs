@@ -136,17 +136,12 @@ impl Model for PneumaticActuators {
     type Snapshot = ();
 
     fn info() -> ModelInfo {
-        ModelInfo {
-            model_identifier: "PneumaticActuators".into(),
-            description: "McKibben actuators of the exoskeleton (Ueda et al., Step 4): pressures for desired driving forces, first-order pressure dynamics, delivered forces".into(),
-            documentation: DOCUMENTATION.into(),
-            default_experiment: DefaultExperiment {
-                start_time: 0.0,
-                stop_time: 1.0,
-                step_size: 1e-3,
-                tolerance: None,
-            },
-        }
+        ModelInfo::new(
+            "PneumaticActuators",
+            "McKibben actuators of the exoskeleton (Ueda et al., Step 4): pressures for desired driving forces, first-order pressure dynamics, delivered forces",
+            DOCUMENTATION,
+            DefaultExperiment::until(1.0, 1e-3),
+        )
     }
 
     fn declare(d: &mut Declaration) -> Self {

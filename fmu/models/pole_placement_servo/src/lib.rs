@@ -96,17 +96,12 @@ impl Model for PolePlacementServoFmu {
     type Snapshot = ServoState;
 
     fn info() -> ModelInfo {
-        ModelInfo {
-            model_identifier: "PolePlacementServo".into(),
-            description: "Elbow pole-placement servo: linearised at the reference angle, integral-augmented (11), state feedback (12)".into(),
-            documentation: DOCUMENTATION.into(),
-            default_experiment: DefaultExperiment {
-                start_time: 0.0,
-                stop_time: 1.0,
-                step_size: 1e-3,
-                tolerance: None,
-            },
-        }
+        ModelInfo::new(
+            "PolePlacementServo",
+            "Elbow pole-placement servo: linearised at the reference angle, integral-augmented (11), state feedback (12)",
+            DOCUMENTATION,
+            DefaultExperiment::until(1.0, 1e-3),
+        )
     }
 
     fn declare(d: &mut Declaration) -> Self {

@@ -80,17 +80,12 @@ impl Model for ReferenceSignal {
     type Snapshot = ();
 
     fn info() -> ModelInfo {
-        ModelInfo {
-            model_identifier: "ReferenceSignal".into(),
-            description: "Piecewise constant or piecewise linear joint-angle reference with its derivatives (Figs. 2 and 4)".into(),
-            documentation: DOCUMENTATION.into(),
-            default_experiment: DefaultExperiment {
-                start_time: 0.0,
-                stop_time: 4.0,
-                step_size: 1e-3,
-                tolerance: None,
-            },
-        }
+        ModelInfo::new(
+            "ReferenceSignal",
+            "Piecewise constant or piecewise linear joint-angle reference with its derivatives (Figs. 2 and 4)",
+            DOCUMENTATION,
+            DefaultExperiment::until(4.0, 1e-3),
+        )
     }
 
     fn declare(d: &mut Declaration) -> Self {
