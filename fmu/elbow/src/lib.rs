@@ -358,3 +358,27 @@ impl MeasuredState {
         self.states.iter().map(Handle::id)
     }
 }
+
+/// A controller's output whose initial value depends on `inputs` (its reference and the
+/// measured state).
+pub fn controller_output(
+    d: &mut Declaration,
+    inputs: &[VariableId],
+    name: &str,
+    unit: &str,
+    what: &str,
+) -> Real {
+    d.real(name, what)
+        .output()
+        .unit(unit)
+        .initial_dependencies(inputs)
+        .into()
+}
+
+/// The excitations `u_f`, `u_e` a controller commands, named like ElbowPlant.fmu's inputs.
+pub fn excitation_outputs(d: &mut Declaration, inputs: &[VariableId]) -> [Real; 2] {
+    [
+        controller_output(d, inputs, "u_f", "1", "Excitation of the flexor"),
+        controller_output(d, inputs, "u_e", "1", "Excitation of the extensor"),
+    ]
+}

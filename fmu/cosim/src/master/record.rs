@@ -138,15 +138,8 @@ impl Recorder {
             }
         }
         if let Some(writer) = &mut self.writer {
-            let io = |e: csv::Error| {
-                crate::err!(
-                    "{}: cannot write results: {e}",
-                    self.output
-                        .as_ref()
-                        .map(|p| p.display().to_string())
-                        .unwrap_or_default()
-                )
-            };
+            let output = &self.output;
+            let io = |e: csv::Error| cannot_write(output, e);
             // ryu prints the shortest text that parses back to the same f64, like numpy's str.
             let mut number = ryu::Buffer::new();
             writer.write_field(number.format(time)).map_err(io)?;
@@ -171,16 +164,14 @@ impl Recorder {
 
     pub(super) fn finish(&mut self) -> Result<()> {
         if let Some(writer) = &mut self.writer {
-            writer.flush().map_err(|e| {
-                crate::err!(
-                    "{}: cannot write results: {e}",
-                    self.output
-                        .as_ref()
-                        .map(|p| p.display().to_string())
-                        .unwrap_or_default()
-                )
-            })?;
+            writer.flush().map_err(|e| cannot_write(&self.output, e))?;
         }
         Ok(())
     }
+}
+
+/// The error of a results file that cannot be written.
+fn cannot_write(output: &Option<PathBuf>, e: impl std::fmt::Display) -> crate::error::Error {
+    let file = output.as_ref().map(|p| p.display().to_string());
+    crate::err!("{}: cannot write results: {e}", file.unwrap_or_default())
 }

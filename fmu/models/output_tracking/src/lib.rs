@@ -10,7 +10,9 @@ use fmu::{
 };
 use plant::elbow::{ElbowParameters, ElbowPlant};
 
-use elbow_declaration::{ElbowParameterHandles, MeasuredState, Owner};
+use elbow_declaration::{
+    controller_output, excitation_outputs, ElbowParameterHandles, MeasuredState, Owner,
+};
 
 /// The posture the inputs start at (the holding state at this angle) [rad].
 const START_ANGLE: f64 = 0.5;
@@ -204,16 +206,10 @@ impl Model for OutputTracking {
         let inputs: Vec<VariableId> = (reference.iter().map(Handle::id))
             .chain(measured.ids())
             .collect();
-        let mut out = |name: &str, unit: &str, what: &str| -> Real {
-            d.real(name, what)
-                .output()
-                .unit(unit)
-                .initial_dependencies(&inputs)
-                .into()
-        };
-        let flexor_excitation = out("u_f", "1", "Excitation of the flexor");
-        let extensor_excitation = out("u_e", "1", "Excitation of the extensor");
-        let jerk_demand = out(
+        let [flexor_excitation, extensor_excitation] = excitation_outputs(d, &inputs);
+        let jerk_demand = controller_output(
+            d,
+            &inputs,
             "v",
             "rad/s3",
             "Jerk v the muscles must add (numerator of (16))",

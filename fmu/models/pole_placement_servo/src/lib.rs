@@ -9,7 +9,9 @@ use fmu::{
 };
 use plant::elbow::{ElbowParameters, ElbowPlant};
 
-use elbow_declaration::{ElbowParameterHandles, MeasuredState, Owner};
+use elbow_declaration::{
+    controller_output, excitation_outputs, ElbowParameterHandles, MeasuredState, Owner,
+};
 
 /// The posture the inputs start at (the holding state at this angle, so that the FMU runs with
 /// its start values alone) [rad].
@@ -143,16 +145,10 @@ impl Model for PolePlacementServoFmu {
         let inputs: Vec<VariableId> = std::iter::once(reference.id())
             .chain(measured.ids())
             .collect();
-        let mut out = |name: &str, unit: &str, what: &str| -> Real {
-            d.real(name, what)
-                .output()
-                .unit(unit)
-                .initial_dependencies(&inputs)
-                .into()
-        };
-        let flexor_excitation = out("u_f", "1", "Excitation of the flexor");
-        let extensor_excitation = out("u_e", "1", "Excitation of the extensor");
-        let integral_output = out(
+        let [flexor_excitation, extensor_excitation] = excitation_outputs(d, &inputs);
+        let integral_output = controller_output(
+            d,
+            &inputs,
             "z",
             "rad.s",
             "Integral state z of (11), the integral of alpha_ref - alpha",
