@@ -6,6 +6,7 @@
 //! modelDescription.xml and documentation.
 pub use fmu_types::fmi2 as ffi;
 pub mod fmi2;
+pub mod harness;
 pub mod instance;
 pub mod model;
 pub mod units;

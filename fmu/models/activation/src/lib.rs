@@ -112,3 +112,25 @@ impl Model for Activation {
 }
 
 fmu::export_fmu!(Activation);
+
+#[cfg(test)]
+mod tests {
+    use super::Activation;
+    use fmu::harness::Harness;
+
+    #[test]
+    fn the_fmu_steps_the_exact_solution_and_refuses_an_excitation_above_one() {
+        let mut fmu = Harness::<Activation>::new().unwrap();
+        fmu.set("tau_act", 0.02).unwrap();
+        fmu.initialize(0.0).unwrap();
+        fmu.set("u", 1.0).unwrap();
+        for _ in 0..10 {
+            fmu.step(1e-3).unwrap();
+        }
+        // q' = (u - q) / tau_act for u = 1 from q = 0 (beta does not enter when u = 1).
+        let expected = 1.0 - (-0.01f64 / 0.02).exp();
+        assert!((fmu.get("q").unwrap() - expected).abs() < 1e-12);
+        let refused = fmu.set("u", 1.5).unwrap_err();
+        assert!(refused.message.contains("'u'"), "{}", refused.message);
+    }
+}
