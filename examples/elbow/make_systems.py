@@ -6,10 +6,12 @@ The systems refer to the FMUs that `make fmus` writes to target/fmu (relative pa
 them with `cosim run examples/elbow/<system>.ssd --algorithm gauss-seidel ...`.
 """
 import pathlib
-from xml.sax.saxutils import quoteattr
+import sys
+
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1]))
+from ssd_writer import component  # noqa: E402
 
 HERE = pathlib.Path(__file__).resolve().parent
-FMUS = "../../target/fmu"
 NS = ('xmlns:ssd="http://ssp-standard.org/SSP1/SystemStructureDescription" '
       'xmlns:ssc="http://ssp-standard.org/SSP1/SystemStructureCommon" '
       'xmlns:ssv="http://ssp-standard.org/SSP1/SystemStructureParameterValues"')
@@ -21,35 +23,6 @@ FIGURE_4 = {"shape": 1, "segments": 5, "alpha_start": 0.5,
             "t_0": 0.0, "t_1": 0.25, "t_2": 1.25, "t_3": 1.5, "t_4": 2.25,
             "slope_0": 0.0, "slope_1": 1.0, "slope_2": 0.0, "slope_3": -1.0, "slope_4": 0.0}
 PLANT = {"alpha_start": 0.5}
-
-
-def literal(value):
-    if isinstance(value, int):
-        return "Integer", str(value)
-    return "Real", repr(float(value))
-
-
-def component(name, fmu, connectors, parameters):
-    lines = [f'      <ssd:Component name="{name}" type="application/x-fmu-sharedlibrary" '
-             f'source="{FMUS}/{fmu}.fmu">', '        <ssd:Connectors>']
-    for cname, kind in connectors:
-        lines.append(f'          <ssd:Connector name="{cname}" kind="{kind}"><ssc:Real/></ssd:Connector>')
-    lines.append('        </ssd:Connectors>')
-    if parameters:
-        lines += ['        <ssd:ParameterBindings>',
-                  '          <ssd:ParameterBinding type="application/x-ssp-parameter-set">',
-                  '            <ssd:ParameterValues>',
-                  f'              <ssv:ParameterSet version="1.0" name="{name}_parameters">',
-                  '                <ssv:Parameters>']
-        for pname, value in parameters.items():
-            kind, text = literal(value)
-            lines.append(f'                  <ssv:Parameter name={quoteattr(pname)}>'
-                         f'<ssv:{kind} value={quoteattr(text)}/></ssv:Parameter>')
-        lines += ['                </ssv:Parameters>', '              </ssv:ParameterSet>',
-                  '            </ssd:ParameterValues>', '          </ssd:ParameterBinding>',
-                  '        </ssd:ParameterBindings>']
-    lines.append('      </ssd:Component>')
-    return lines
 
 
 def system(name, controller, reference_parameters, stop_time):

@@ -31,10 +31,12 @@ near 90 deg, where the slower motion's deceleration helps less against gravity: 
 infeasible there.)
 """
 import pathlib
-from xml.sax.saxutils import quoteattr
+import sys
+
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1]))
+from ssd_writer import component  # noqa: E402
 
 HERE = pathlib.Path(__file__).resolve().parent
-FMUS = "../../target/fmu"
 NS = ('xmlns:ssd="http://ssp-standard.org/SSP1/SystemStructureDescription" '
       'xmlns:ssc="http://ssp-standard.org/SSP1/SystemStructureCommon" '
       'xmlns:ssv="http://ssp-standard.org/SSP1/SystemStructureParameterValues"')
@@ -50,37 +52,6 @@ SETTINGS = {
     "elbow_x0": (0.0, 2.0),    # Experiment 1 (Table I)
     "elbow_x2": (2.0, 2.0),    # Experiment 2 (Table II)
 }
-
-
-def literal(value):
-    if isinstance(value, bool):
-        return "Boolean", "true" if value else "false"
-    if isinstance(value, int):
-        return "Integer", str(value)
-    return "Real", repr(float(value))
-
-
-def component(name, fmu, connectors, parameters):
-    lines = [f'      <ssd:Component name="{name}" type="application/x-fmu-sharedlibrary" '
-             f'source="{FMUS}/{fmu}.fmu">', '        <ssd:Connectors>']
-    for cname, kind in connectors:
-        lines.append(f'          <ssd:Connector name="{cname}" kind="{kind}"><ssc:Real/></ssd:Connector>')
-    lines.append('        </ssd:Connectors>')
-    if parameters:
-        lines += ['        <ssd:ParameterBindings>',
-                  '          <ssd:ParameterBinding type="application/x-ssp-parameter-set">',
-                  '            <ssd:ParameterValues>',
-                  f'              <ssv:ParameterSet version="1.0" name="{name}_parameters">',
-                  '                <ssv:Parameters>']
-        for pname, value in parameters.items():
-            kind, text = literal(value)
-            lines.append(f'                  <ssv:Parameter name={quoteattr(pname)}>'
-                         f'<ssv:{kind} value={quoteattr(text)}/></ssv:Parameter>')
-        lines += ['                </ssv:Parameters>', '              </ssv:ParameterSet>',
-                  '            </ssd:ParameterValues>', '          </ssd:ParameterBinding>',
-                  '        </ssd:ParameterBindings>']
-    lines.append('      </ssd:Component>')
-    return lines
 
 
 def system(name, ratio, period):
