@@ -49,54 +49,23 @@ pub struct MuscleParameterHandles {
 }
 
 /// (symbol, unit, description) of each muscle parameter, in the order of the fields.
+#[rustfmt::skip]
 const MUSCLE_PARAMETERS: [(&str, &str, &str); 15] = [
     ("tau_act", "s", "Activation time constant tau_act (eq. 4)"),
-    (
-        "beta",
-        "1",
-        "Activation/deactivation time-constant ratio beta (eq. 4)",
-    ),
+    ("beta", "1", "Activation/deactivation time-constant ratio beta (eq. 4)"),
     ("c", "1", "Force-length shape constant c (eq. 5)"),
     ("l_CE_opt", "m", "Optimal fibre length l_CE_opt (eq. 5)"),
     ("F_max", "N", "Maximal isometric force F_max (eq. 3)"),
-    (
-        "F_PE_max",
-        "1",
-        "Ratio F_PE_max of the maximal passive to the maximal active force (eq. 3)",
-    ),
-    (
-        "eps0_PE",
-        "1",
-        "Fibre strain at which the passive force reaches F_PE_max (Thelen 2003)",
-    ),
-    (
-        "k_PE",
-        "1",
-        "Exponential shape factor of the passive force (Thelen 2003)",
-    ),
+    ("F_PE_max", "1", "Ratio F_PE_max of the maximal passive to the maximal active force (eq. 3)"),
+    ("eps0_PE", "1", "Fibre strain at which the passive force reaches F_PE_max (Thelen 2003)"),
+    ("k_PE", "1", "Exponential shape factor of the passive force (Thelen 2003)"),
     ("l_T_slack", "m", "Tendon slack length l_T_slack (eq. 8)"),
-    (
-        "k_T",
-        "N/m",
-        "Tendon stiffness k_T = F_max / (0.04 l_T_slack) (eq. 8)",
-    ),
+    ("k_T", "N/m", "Tendon stiffness k_T = F_max / (0.04 l_T_slack) (eq. 8)"),
     ("s_T", "N.s/m", "Tendon damping s_T (eq. 8)"),
     ("z_T", "kg", "Tendon mass-like constant z_T (eq. 8)"),
-    (
-        "d_prox",
-        "m",
-        "Distance d_prox of the via point on the upper arm from the joint",
-    ),
-    (
-        "d_dist",
-        "m",
-        "Distance d_dist of the insertion on the forearm from the joint",
-    ),
-    (
-        "l_fixed",
-        "m",
-        "Constant path length from the true origin to the via point (gap choice)",
-    ),
+    ("d_prox", "m", "Distance d_prox of the via point on the upper arm from the joint"),
+    ("d_dist", "m", "Distance d_dist of the insertion on the forearm from the joint"),
+    ("l_fixed", "m", "Constant path length from the true origin to the via point (gap choice)"),
 ];
 
 impl MuscleParameterHandles {
