@@ -1,0 +1,181 @@
+//! OpenSim's kinematics of a model: the body frames at a posture, each muscle's path over its
+//! points and wrap objects (`path`, with the wrap algorithms in [`wrap`]), its length,
+//! and moment arms.
+//!
+//! Moment arms follow OpenSim's `MomentArmSolver`: r = -dl/dq for each independent coordinate,
+//! with dependent coordinates moved through their couplings. They are computed as OpenSim's
+//! virtual-work method does: the path found at the posture is held (its points fixed on their
+//! bodies, moving path points moving with their coordinate), and the rate of its length is the sum
+//! over straight segments of the unit direction dotted with the relative velocity of the segment
+//! ends, the body point velocities from central differences of the (smooth) kinematics with
+//! h = 1e-6. No derivative is taken through a wrap algorithm's branches. As in OpenSim's
+//! `GeometryPath::addInEquivalentForces`, a segment with both ends on one body contributes
+//! nothing, even when an end is a moving path point (so OpenSim's moment arm, and this one, can
+//! differ from the length derivative where a moving point's neighbour is on its own body).
+//! Where a moving path point's function has a kink (a PiecewiseLinearFunction knot) at the
+//! posture, the moment arm jumps; the central difference gives the mean of the two one-sided
+//! values, where OpenSim gives one of them. OpenSim 4's `PiecewiseLinearFunction::calcDerivative`
+//! returns the slope of the segment its binary search stops at, the first one visited with
+//! x_k <= q <= x_{k+1}: just off a knot the side q is on; exactly on an interior knot the
+//! right-hand segment for some knots and the left-hand one for others (of three knots, the middle
+//! one: right; of five, the fourth: left). So OpenSim's value at a knot follows the sign of the
+//! round-off its assembler leaves in the coordinate, which is not a function of the posture: for
+//! MoBL's BIClong and BICshort about pro_sup at pro_sup = 0 (one-sided values up to 1.6 mm apart),
+//! OpenSim 4.6 gives the left value at some frames and the right at others depending on how the
+//! state was assembled (see `plant/tests/opensim.rs`), so no one-sided rule here would reproduce
+//! it; the mean is within half the jump of either.
+mod path;
+pub mod wrap;
+
+use nalgebra::{DMatrix, Matrix3, Rotation3, Unit, Vector3};
+
+use super::model::{JointMotion, OsimModel, Transform, TransformAxis};
+use super::OsimError;
+use path::{Node, PathState};
+
+/// Body frames in ground at a posture (index 0 = ground).
+struct Pose {
+    /// Every coordinate's value, dependent ones included.
+    coordinates: Vec<f64>,
+    bodies: Vec<Transform>,
+}
+
+/// The coordinate step of the central differences that give the body point velocities.
+const DERIVATIVE_STEP: f64 = 1e-6;
+
+impl OsimModel {
+    fn pose(&self, coordinates: Vec<f64>) -> Pose {
+        let mut bodies = vec![Transform::identity(); self.bodies.len()];
+        for joint in &self.joints {
+            let motion = match &joint.motion {
+                JointMotion::Weld => Transform::identity(),
+                JointMotion::Pin(c) => Transform {
+                    rotation: *Rotation3::from_axis_angle(&Vector3::z_axis(), coordinates[*c])
+                        .matrix(),
+                    translation: Vector3::zeros(),
+                },
+                JointMotion::Custom(axes) => {
+                    let value = |a: &TransformAxis| {
+                        a.function
+                            .value(a.coordinate.map_or(0.0, |c| coordinates[c]))
+                    };
+                    let mut rotation = Matrix3::identity();
+                    for a in &axes[..3] {
+                        let angle = value(a);
+                        if angle != 0.0 {
+                            rotation *=
+                                *Rotation3::from_axis_angle(&Unit::new_normalize(a.axis), angle)
+                                    .matrix();
+                        }
+                    }
+                    let mut translation = Vector3::zeros();
+                    for a in &axes[3..] {
+                        translation += value(a) * a.axis;
+                    }
+                    Transform {
+                        rotation,
+                        translation,
+                    }
+                }
+            };
+            let parent = bodies[joint.parent.body].compose(&joint.parent.offset);
+            bodies[joint.child.body] = parent
+                .compose(&motion)
+                .compose(&joint.child.offset.inverse());
+        }
+        Pose {
+            coordinates,
+            bodies,
+        }
+    }
+
+    pub fn muscle_lengths(&self, q_independent: &[f64]) -> Result<Vec<f64>, OsimError> {
+        let pose = self.pose(self.all_coordinates(q_independent)?);
+        Ok(self
+            .paths
+            .iter()
+            .map(|path| {
+                let state = self.compute_path(path, &pose);
+                self.path_length(path, &state, &pose)
+            })
+            .collect())
+    }
+
+    /// The path of muscle `muscle` at a posture: each active point and wrap tangent point
+    /// (named `<wrap object>/1` and `/2`) with its location in ground.
+    pub fn path_in_ground(
+        &self,
+        q_independent: &[f64],
+        muscle: usize,
+    ) -> Result<Vec<(String, Vector3<f64>)>, OsimError> {
+        let pose = self.pose(self.all_coordinates(q_independent)?);
+        let path = &self.paths[muscle];
+        let state = self.compute_path(path, &pose);
+        Ok(state
+            .nodes
+            .iter()
+            .map(|&n| {
+                let name = match n {
+                    Node::Point(i) => path.points[i].name.clone(),
+                    Node::Tangent { wrap, second } => format!(
+                        "{}/{}",
+                        self.wrap_names[path.wraps[wrap].wrap_object],
+                        if second { 2 } else { 1 }
+                    ),
+                };
+                (name, self.node_reported(path, &state, n, &pose))
+            })
+            .collect())
+    }
+
+    /// Moment arms at a posture: n_independent x n_muscles, OpenSim's sign (r = -dl/dq).
+    pub fn moment_arms(&self, q_independent: &[f64]) -> Result<DMatrix<f64>, OsimError> {
+        let pose = self.pose(self.all_coordinates(q_independent)?);
+        let states: Vec<PathState> = self
+            .paths
+            .iter()
+            .map(|p| self.compute_path(p, &pose))
+            .collect();
+        let mut arms = DMatrix::zeros(self.independent.len(), self.paths.len());
+        for j in 0..self.independent.len() {
+            let shifted = |delta: f64| -> Result<Pose, OsimError> {
+                let mut q = q_independent.to_vec();
+                q[j] += delta;
+                Ok(self.pose(self.all_coordinates(&q)?))
+            };
+            let plus = shifted(DERIVATIVE_STEP)?;
+            let minus = shifted(-DERIVATIVE_STEP)?;
+            for (m, (path, state)) in self.paths.iter().zip(&states).enumerate() {
+                let mut rate = 0.0;
+                for pair in state.nodes.windows(2) {
+                    let (a, b) = (pair[0], pair[1]);
+                    if let (Node::Tangent { wrap: wa, .. }, Node::Tangent { wrap: wb, .. }) = (a, b)
+                    {
+                        if wa == wb {
+                            continue;
+                        }
+                    }
+                    // As OpenSim's GeometryPath::addInEquivalentForces: a segment whose ends
+                    // are on one body does no work, even when an end is a moving path point.
+                    if self.node_body(path, a) == self.node_body(path, b) {
+                        continue;
+                    }
+                    // The direction from the reported locations, the velocities at the points
+                    // where the force acts (the tangent points' current locations), as in
+                    // OpenSim's GeometryPath::addInEquivalentForces.
+                    let direction = (self.node_reported(path, state, b, &pose)
+                        - self.node_reported(path, state, a, &pose))
+                    .normalize();
+                    let velocity = |n: Node| {
+                        (self.node_ground(path, state, n, &plus)
+                            - self.node_ground(path, state, n, &minus))
+                            / (2.0 * DERIVATIVE_STEP)
+                    };
+                    rate += direction.dot(&(velocity(b) - velocity(a)));
+                }
+                arms[(j, m)] = -rate;
+            }
+        }
+        Ok(arms)
+    }
+}

@@ -1,0 +1,190 @@
+//! The ForceSet's muscles (`Thelen2003Muscle`, `Millard2012EquilibriumMuscle`,
+//! `Schutte1993Muscle_Deprecated`, `DeGrooteFregly2016Muscle`) with their parameters and their
+//! `GeometryPath`s: path points (`PathPoint`, `ConditionalPathPoint`, `MovingPathPoint`) and the
+//! PathWraps over the wrap objects. Other forces are reported.
+
+use nalgebra::Vector3;
+
+use super::dom::Element;
+use super::frames::Frames;
+use super::wrap_objects::WrapObjects;
+use super::{Index, OsimError, Reader};
+use crate::models::opensim::function::Function;
+use crate::models::opensim::model::{
+    GeometryPath, MovingLocation, Muscle, MuscleModel, PathPoint, PathWrap, PointKind,
+};
+use crate::models::opensim::wrap::EllipsoidMethod;
+
+impl Reader<'_> {
+    /// The muscles in ForceSet order, with their paths in the same order.
+    pub(super) fn muscles(
+        &mut self,
+        model: &Element,
+        frames: &Frames,
+        coordinates: &Index,
+        wraps: &WrapObjects,
+    ) -> Result<(Vec<Muscle>, Vec<GeometryPath>), OsimError> {
+        let mut muscles = Vec::new();
+        let mut paths = Vec::new();
+        for f in model.set_objects("ForceSet") {
+            let Some(kind) = MuscleModel::from_tag(&f.tag) else {
+                self.report(
+                    f,
+                    format!("/forceset/{}", f.name),
+                    "force type not imported (only muscles are)",
+                );
+                continue;
+            };
+            let gp = f
+                .child("GeometryPath")
+                .ok_or_else(|| self.invalid(f, "muscle without a GeometryPath"))?;
+            let points = gp
+                .set_objects("PathPointSet")
+                .into_iter()
+                .map(|p| self.path_point(p, frames, coordinates))
+                .collect::<Result<Vec<_>, _>>()?;
+            if points.len() < 2 {
+                return Err(self.invalid(f, "a muscle path needs at least 2 points"));
+            }
+            let mut path_wraps = Vec::new();
+            for w in gp.set_objects("PathWrapSet") {
+                if let Some(path_wrap) = self.path_wrap(f, w, wraps)? {
+                    path_wraps.push(path_wrap);
+                }
+            }
+            muscles.push(Muscle {
+                name: f.name.clone(),
+                model: kind,
+                max_isometric_force: self.number(f, "max_isometric_force")?,
+                optimal_fiber_length: self.number(f, "optimal_fiber_length")?,
+                tendon_slack_length: self.number(f, "tendon_slack_length")?,
+                pennation_angle_at_optimal: self.number_or(f, "pennation_angle_at_optimal", 0.0)?,
+            });
+            paths.push(GeometryPath {
+                points,
+                wraps: path_wraps,
+            });
+        }
+        Ok((muscles, paths))
+    }
+
+    /// One point of a path, on the frame it names.
+    fn path_point(
+        &self,
+        p: &Element,
+        frames: &Frames,
+        coordinates: &Index,
+    ) -> Result<PathPoint, OsimError> {
+        let frame_path = p
+            .child_text("socket_parent_frame")
+            .ok_or_else(|| self.invalid(p, "missing <socket_parent_frame>"))?;
+        let frame = frames.resolve(self, p, frame_path, None)?;
+        let kind = match p.tag.as_str() {
+            "PathPoint" => PointKind::Fixed,
+            "ConditionalPathPoint" => {
+                let c = p
+                    .child_text("socket_coordinate")
+                    .ok_or_else(|| self.invalid(p, "missing <socket_coordinate>"))?;
+                let range = self.numbers(p, "range")?;
+                if range.len() != 2 {
+                    return Err(self.invalid(p, "<range> should hold 2 numbers"));
+                }
+                PointKind::Conditional {
+                    coordinate: self.coordinate(coordinates, p, c)?,
+                    range: (range[0], range[1]),
+                }
+            }
+            "MovingPathPoint" => PointKind::Moving {
+                location: self.moving_location(p, coordinates)?,
+            },
+            other => {
+                return Err(self.invalid(p, format!("path point type {other} is not supported")));
+            }
+        };
+        let location = match kind {
+            PointKind::Moving { .. } => Vector3::zeros(),
+            _ => self.vec3(p, "location")?,
+        };
+        Ok(PathPoint {
+            name: p.name.clone(),
+            frame,
+            location,
+            kind,
+        })
+    }
+
+    /// A MovingPathPoint's x, y and z, each a function of the coordinate it names (or constant).
+    fn moving_location(
+        &self,
+        p: &Element,
+        coordinates: &Index,
+    ) -> Result<MovingLocation, OsimError> {
+        let mut location = Vec::new();
+        for axis in ["x", "y", "z"] {
+            let function = match p.child(&format!("{axis}_location")) {
+                Some(e) => self.function_in(e)?,
+                None => Function::Constant(0.0),
+            };
+            let coordinate = match p.child_text(&format!("socket_{axis}_coordinate")) {
+                Some(c) if !c.is_empty() => Some(self.coordinate(coordinates, p, c)?),
+                _ => None,
+            };
+            if coordinate.is_none() && !function.is_constant() {
+                return Err(
+                    self.invalid(p, format!("{axis}_location varies but names no coordinate"))
+                );
+            }
+            location.push((function, coordinate));
+        }
+        Ok(Box::new(location.try_into().expect("three axes")))
+    }
+
+    /// Muscle `f`'s PathWrap `w`, or `None` (reported) when it wraps over a wrap object of an
+    /// unsupported type.
+    fn path_wrap(
+        &mut self,
+        f: &Element,
+        w: &Element,
+        wraps: &WrapObjects,
+    ) -> Result<Option<PathWrap>, OsimError> {
+        let object_name = w
+            .child_text("wrap_object")
+            .ok_or_else(|| self.invalid(w, "missing <wrap_object>"))?;
+        let Some(&wrap_object) = wraps.index.get(object_name) else {
+            if self
+                .unsupported
+                .elements
+                .iter()
+                .any(|u| u.name == object_name)
+            {
+                self.report(
+                    w,
+                    format!("/forceset/{}/path/{}", f.name, w.name),
+                    format!("wraps over unsupported {object_name}: ignored"),
+                );
+                return Ok(None);
+            }
+            return Err(self.invalid(w, format!("wrap object {object_name:?} not found")));
+        };
+        let method = match w.child_text("method").unwrap_or("hybrid") {
+            "hybrid" | "Hybrid" => EllipsoidMethod::Hybrid,
+            "midpoint" | "Midpoint" => EllipsoidMethod::Midpoint,
+            "axial" | "Axial" => EllipsoidMethod::Axial,
+            other => return Err(self.invalid(w, format!("wrap method {other:?} is not valid"))),
+        };
+        let range = if w.child("range").is_some() {
+            let r = self.numbers(w, "range")?;
+            if r.len() != 2 {
+                return Err(self.invalid(w, "<range> should hold 2 numbers"));
+            }
+            (r[0] as i64, r[1] as i64)
+        } else {
+            (-1, -1)
+        };
+        Ok(Some(PathWrap {
+            wrap_object,
+            method,
+            range,
+        }))
+    }
+}
