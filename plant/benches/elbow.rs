@@ -7,8 +7,6 @@
 use std::time::Instant;
 
 use plant::elbow::{ElbowParameters, ElbowPlant, ElbowSimulation, ANGLE};
-use plant::geometry::JointSide;
-use plant::muscle_tendon::MuscleTendonParameters;
 use plant::simulation::{
     HistoryPolicy, Integrator, SingleJointSimulation, TENDON_VELOCITY_ATOL_FACTOR,
 };
@@ -105,25 +103,12 @@ fn time_method(
 }
 
 fn many_muscles(n: usize) -> SingleJointPlant {
-    let muscles = (0..n)
-        .map(|i| {
-            let side = if i % 2 == 0 {
-                JointSide::Flexor
-            } else {
-                JointSide::Extensor
-            };
-            let mut m = MuscleTendonParameters::table_2(side);
-            // The same total force as the elbow's two muscles, spread over n.
-            m.contractile.max_isometric_force = 2000.0 / n as f64;
-            m.tendon.stiffness = m.contractile.max_isometric_force / (0.04 * m.tendon.slack_length);
-            m.path.insertion_distance = 0.04 + 0.02 * i as f64 / n as f64;
-            m
-        })
-        .collect();
-    SingleJointPlant::new(SingleJointParameters {
-        muscles,
-        joint: Default::default(),
-    })
+    SingleJointPlant::new(SingleJointParameters::alternating(n, |i, m| {
+        // The same total force as the elbow's two muscles, spread over n.
+        m.contractile.max_isometric_force = 2000.0 / n as f64;
+        m.tendon.stiffness = m.contractile.max_isometric_force / (0.04 * m.tendon.slack_length);
+        m.path.insertion_distance = 0.04 + 0.02 * i as f64 / n as f64;
+    }))
     .unwrap()
 }
 

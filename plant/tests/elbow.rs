@@ -4,8 +4,6 @@ use plant::elbow::{
     ElbowParameters, ElbowPlant, ElbowSimulation, ANGLE, FLEXOR_TENDON_LENGTH,
     FLEXOR_TENDON_VELOCITY,
 };
-use plant::geometry::JointSide;
-use plant::muscle_tendon::MuscleTendonParameters;
 use plant::simulation::{HistoryPolicy, Integrator, SingleJointSimulation};
 use plant::single_joint::{SingleJointParameters, SingleJointPlant};
 use plant::PlantError;
@@ -15,6 +13,21 @@ const ATOL: f64 = 1e-8;
 
 fn plant() -> ElbowPlant {
     ElbowPlant::new(ElbowParameters::default()).unwrap()
+}
+
+/// The default elbow at rest at `angle` (tendons in balance), from t = 0.
+fn simulation_at(angle: f64, rtol: f64, atol: f64) -> ElbowSimulation {
+    let x0 = plant().equilibrium_state(angle).unwrap();
+    ElbowSimulation::new(ElbowParameters::default(), x0, 0.0, rtol, atol).unwrap()
+}
+
+/// Advances `sim` over the milliseconds `steps` under [`excitation`]; the state reached.
+fn advance(sim: &mut ElbowSimulation, steps: std::ops::Range<usize>) -> [f64; 8] {
+    for k in steps {
+        sim.advance_to((k + 1) as f64 * 1e-3, excitation(k))
+            .unwrap();
+    }
+    sim.state()
 }
 
 /// States across the range: at rest, active and moving, on both stops, tendons off balance.
@@ -220,6 +233,17 @@ fn rk4(
     out
 }
 
+/// The movement the integrators are checked on: the default elbow from rest at 0.4 rad under
+/// [`excitation`] for this many milliseconds.
+const REFERENCE_MS: usize = 400;
+
+/// The start of the reference movement and its fine RK4 solution at every millisecond.
+fn reference_movement() -> ([f64; 8], Vec<[f64; 8]>) {
+    let p = plant();
+    let x0 = p.equilibrium_state(0.4).unwrap();
+    (x0, rk4_reference(&p, x0, 100, REFERENCE_MS))
+}
+
 /// [`rk4`] of the elbow under [`excitation`].
 fn rk4_reference(p: &ElbowPlant, x0: [f64; 8], steps_per_ms: usize, ms: usize) -> Vec<[f64; 8]> {
     let f = |x: &[f64], u: &[f64], d: &mut [f64]| {
@@ -238,20 +262,11 @@ fn spread_muscles(
     n: usize,
     max_force: (f64, f64),
     insertion_distance: (f64, f64),
-) -> Vec<MuscleTendonParameters> {
-    (0..n)
-        .map(|i| {
-            let side = if i % 2 == 0 {
-                JointSide::Flexor
-            } else {
-                JointSide::Extensor
-            };
-            let mut m = MuscleTendonParameters::table_2(side);
-            m.contractile.max_isometric_force = max_force.0 + max_force.1 * i as f64;
-            m.path.insertion_distance = insertion_distance.0 + insertion_distance.1 * i as f64;
-            m
-        })
-        .collect()
+) -> SingleJointParameters {
+    SingleJointParameters::alternating(n, |i, m| {
+        m.contractile.max_isometric_force = max_force.0 + max_force.1 * i as f64;
+        m.path.insertion_distance = insertion_distance.0 + insertion_distance.1 * i as f64;
+    })
 }
 
 /// Advances `sim` under [`excitation`] over the reference's milliseconds; the largest angle
@@ -267,10 +282,7 @@ fn largest_angle_error(sim: &mut ElbowSimulation, reference: &[[f64; 8]]) -> f64
 
 #[test]
 fn bdf_matches_a_fine_rk4_reference() {
-    let p = plant();
-    let x0 = p.equilibrium_state(0.4).unwrap();
-    let ms = 400;
-    let reference = rk4_reference(&p, x0, 100, ms);
+    let (x0, reference) = reference_movement();
     // The global error is about 20 rtol rad, so rtol = 1e-7 for a 1e-5 rad bound.
     let mut sim = ElbowSimulation::new(ElbowParameters::default(), x0, 0.0, 1e-7, 1e-9).unwrap();
     let worst = largest_angle_error(&mut sim, &reference);
@@ -285,10 +297,7 @@ fn bdf_matches_a_fine_rk4_reference() {
 #[test]
 fn every_history_policy_matches_the_rk4_reference() {
     // The policies differ in how BDF crosses the input changes: rtol 1e-6, atol 1e-8.
-    let p = plant();
-    let x0 = p.equilibrium_state(0.4).unwrap();
-    let ms = 400;
-    let reference = rk4_reference(&p, x0, 100, ms);
+    let (x0, reference) = reference_movement();
     for policy in [
         HistoryPolicy::KeepAcrossCalls,
         HistoryPolicy::RestartOnInputChange,
@@ -311,14 +320,7 @@ fn every_history_policy_matches_the_rk4_reference() {
 #[test]
 fn activations_follow_the_exact_solution_of_eq_4() {
     let p = plant();
-    let mut sim = ElbowSimulation::new(
-        ElbowParameters::default(),
-        p.equilibrium_state(0.5).unwrap(),
-        0.0,
-        RTOL,
-        ATOL,
-    )
-    .unwrap();
+    let mut sim = simulation_at(0.5, RTOL, ATOL);
     let dynamics = [
         p.parameters().flexor.activation,
         p.parameters().extensor.activation,
@@ -373,15 +375,7 @@ fn flexor_flexes_and_extensor_extends() {
 
 #[test]
 fn stops_keep_the_joint_in_range() {
-    let p = plant();
-    let mut sim = ElbowSimulation::new(
-        ElbowParameters::default(),
-        p.equilibrium_state(1.5).unwrap(),
-        0.0,
-        RTOL,
-        ATOL,
-    )
-    .unwrap();
+    let mut sim = simulation_at(1.5, RTOL, ATOL);
     let (mut lo, mut hi) = (f64::MAX, f64::MIN);
     for k in 0..600 {
         let u = if k < 300 { [1.0, 0.0] } else { [0.0, 1.0] };
@@ -397,76 +391,41 @@ fn stops_keep_the_joint_in_range() {
 fn esdirk34_at_its_defaults_matches_the_rk4_reference() {
     // ElbowPlant.fmu's defaults: ESDIRK34 with rtol 1e-5, atol 3e-7 (the accuracy BDF has at
     // rtol 1e-6, atol 1e-8; see the simulation module).
-    let p = plant();
-    let x0 = p.equilibrium_state(0.4).unwrap();
-    let ms = 400;
-    let reference = rk4_reference(&p, x0, 100, ms);
+    let (x0, reference) = reference_movement();
     let mut sim = ElbowSimulation::new(ElbowParameters::default(), x0, 0.0, 1e-5, 3e-7).unwrap();
     sim.set_integrator(Integrator::Esdirk34);
     let worst = largest_angle_error(&mut sim, &reference);
     let stats = sim.statistics();
     assert!(worst < 1e-5, "largest angle error {worst} rad");
     // One step per communication interval or a few: the reason it is cheap.
-    assert!(stats.steps < 3 * ms, "{stats:?}");
+    assert!(stats.steps < 3 * REFERENCE_MS, "{stats:?}");
 }
 
 #[test]
 fn esdirk34_snapshots_continue_bit_identically() {
-    let p = plant();
-    let mut sim = ElbowSimulation::new(
-        ElbowParameters::default(),
-        p.equilibrium_state(0.5).unwrap(),
-        0.0,
-        1e-5,
-        3e-7,
-    )
-    .unwrap();
+    let mut sim = simulation_at(0.5, 1e-5, 3e-7);
     sim.set_integrator(Integrator::Esdirk34);
-    let run = |sim: &mut ElbowSimulation, from: usize, to: usize| {
-        for k in from..to {
-            sim.advance_to((k + 1) as f64 * 1e-3, excitation(k))
-                .unwrap();
-        }
-        sim.state()
-    };
-    run(&mut sim, 0, 50);
+    advance(&mut sim, 0..50);
     let snap = sim.snapshot();
     let json = serde_json::to_string(&snap).unwrap();
     // Inputs held across the snapshot's time too: a one-step method has no history to lose.
-    let uninterrupted = run(&mut sim, 50, 120);
+    let uninterrupted = advance(&mut sim, 50..120);
     sim.restore(&serde_json::from_str(&json).unwrap()).unwrap();
     assert_eq!(
-        run(&mut sim, 50, 120).map(f64::to_bits),
+        advance(&mut sim, 50..120).map(f64::to_bits),
         uninterrupted.map(f64::to_bits)
     );
 }
 
 #[test]
 fn restoring_a_snapshot_is_bit_reproducible() {
-    let p = plant();
-    let mut sim = ElbowSimulation::new(
-        ElbowParameters::default(),
-        p.equilibrium_state(0.5).unwrap(),
-        0.0,
-        RTOL,
-        ATOL,
-    )
-    .unwrap();
+    let mut sim = simulation_at(0.5, RTOL, ATOL);
     // Restarting at input changes makes (t, x, h) the whole integrator state at those points.
     sim.set_history_policy(HistoryPolicy::RestartOnInputChange);
-    for k in 0..50 {
-        sim.advance_to((k + 1) as f64 * 1e-3, excitation(k))
-            .unwrap();
-    }
+    advance(&mut sim, 0..50);
     let snap = sim.snapshot();
     let json = serde_json::to_string(&snap).unwrap();
-    let run = |sim: &mut ElbowSimulation| {
-        for k in 50..120 {
-            sim.advance_to((k + 1) as f64 * 1e-3, excitation(k))
-                .unwrap();
-        }
-        sim.state()
-    };
+    let run = |sim: &mut ElbowSimulation| advance(sim, 50..120);
     let uninterrupted = run(&mut sim);
     sim.restore(&snap).unwrap();
     let first = run(&mut sim);
@@ -536,15 +495,11 @@ fn bad_inputs_give_named_errors() {
 fn many_muscles_integrate_like_a_fine_rk4() {
     // Six muscles: the Newton systems go through the block elimination (block_lu), for both
     // integrators; the result must follow a classical RK4 reference of the same equations.
-    let mut muscles = spread_muscles(6, (300.0, 40.0), (0.04, 0.003));
-    for m in &mut muscles {
+    let mut parameters = spread_muscles(6, (300.0, 40.0), (0.04, 0.003));
+    for m in &mut parameters.muscles {
         m.tendon.stiffness = m.contractile.max_isometric_force / (0.04 * m.tendon.slack_length);
     }
-    let p = SingleJointPlant::new(SingleJointParameters {
-        muscles,
-        joint: Default::default(),
-    })
-    .unwrap();
+    let p = SingleJointPlant::new(parameters).unwrap();
     let x0 = p.equilibrium_state(0.6).unwrap();
     let inputs = |k: usize| -> Vec<f64> {
         (0..6)
@@ -587,12 +542,7 @@ fn many_muscles_integrate_like_a_fine_rk4() {
 #[test]
 fn many_muscles_reuse_the_same_components() {
     // Five flexors and five extensors with spread parameters; the JVP is exact here too.
-    let muscles = spread_muscles(10, (200.0, 50.0), (0.03, 0.003));
-    let p = SingleJointPlant::new(SingleJointParameters {
-        muscles,
-        joint: Default::default(),
-    })
-    .unwrap();
+    let p = SingleJointPlant::new(spread_muscles(10, (200.0, 50.0), (0.03, 0.003))).unwrap();
     let n = p.state_dimension();
     assert_eq!(n, 32);
     let mut x = p
@@ -670,14 +620,7 @@ fn a_failed_step_keeps_the_state_and_the_next_step_recovers() {
     // ESDIRK34 bit for bit: each call starts from (t, x, h) alone).
     for integrator in [Integrator::Bdf, Integrator::Esdirk34] {
         let new = || {
-            let mut sim = ElbowSimulation::new(
-                ElbowParameters::default(),
-                plant().equilibrium_state(1.0).unwrap(),
-                0.0,
-                1e-5,
-                3e-7,
-            )
-            .unwrap();
+            let mut sim = simulation_at(1.0, 1e-5, 3e-7);
             sim.set_integrator(integrator);
             sim
         };
@@ -685,8 +628,7 @@ fn a_failed_step_keeps_the_state_and_the_next_step_recovers() {
         let both = |failing: &mut ElbowSimulation, clean: &mut ElbowSimulation, steps| {
             for k in steps {
                 for sim in [&mut *failing, &mut *clean] {
-                    sim.advance_to((k + 1) as f64 * 1e-3, excitation(k))
-                        .unwrap();
+                    advance(sim, k..k + 1);
                 }
             }
         };

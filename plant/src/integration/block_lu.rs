@@ -296,26 +296,11 @@ mod tests {
     #[test]
     fn the_plants_newton_matrix_is_an_arrowhead() {
         use crate::models::single_joint::{SingleJointParameters, SingleJointPlant};
-        use crate::muscle::path::JointSide;
-        use crate::muscle::unit::MuscleTendonParameters;
-        let muscles: Vec<_> = (0..6)
-            .map(|i| {
-                let side = if i % 2 == 0 {
-                    JointSide::Flexor
-                } else {
-                    JointSide::Extensor
-                };
-                let mut m = MuscleTendonParameters::table_2(side);
-                m.path.insertion_distance = 0.04 + 0.003 * i as f64;
-                m
-            })
-            .collect();
+        let parameters = SingleJointParameters::alternating(6, |i, m| {
+            m.path.insertion_distance = 0.04 + 0.003 * i as f64;
+        });
         let activations = [0.3, 0.1, 0.5, 0.05, 0.2, 0.4];
-        let plant = SingleJointPlant::new(SingleJointParameters {
-            muscles,
-            joint: Default::default(),
-        })
-        .unwrap();
+        let plant = SingleJointPlant::new(parameters).unwrap();
         let mut x = plant.static_state(1.1, &activations).unwrap();
         x[7] = 0.8; // ω
         let jacobian = plant.jacobian(&x, &activations);

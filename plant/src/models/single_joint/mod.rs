@@ -24,6 +24,7 @@ mod statics;
 use serde::{Deserialize, Serialize};
 
 use crate::error::PlantError;
+use crate::muscle::path::JointSide;
 use crate::muscle::unit::{MuscleTendonCurves, MuscleTendonEvaluation, MuscleTendonParameters};
 use joint::{validate_joint, HingeJoint};
 
@@ -54,6 +55,30 @@ impl SingleJointParameters {
             m.validate(&format!("muscles[{i}]"))?;
         }
         validate_joint(&self.joint, "joint")
+    }
+
+    /// `n` of Table 2's muscles, flexors at even positions and extensors at odd ones, on the
+    /// default joint, each changed by `adjust(i, muscle)`: an N-muscle plant to try things on.
+    pub fn alternating(
+        n: usize,
+        mut adjust: impl FnMut(usize, &mut MuscleTendonParameters),
+    ) -> Self {
+        let muscles = (0..n)
+            .map(|i| {
+                let side = if i % 2 == 0 {
+                    JointSide::Flexor
+                } else {
+                    JointSide::Extensor
+                };
+                let mut m = MuscleTendonParameters::table_2(side);
+                adjust(i, &mut m);
+                m
+            })
+            .collect();
+        Self {
+            muscles,
+            joint: HingeJoint::default(),
+        }
     }
 }
 
