@@ -205,7 +205,7 @@ impl LinearSolver<Mat> for SingleJointLu {
         self.n = if rows == cols { rows } else { 0 };
         self.matrix = Self::arrow_candidate(self.n)
             .then(|| Mat::new_from_sparsity(rows, cols, op.sparsity(), *op.context()));
-        // The dense solver is set up only when it is needed (a fresh solver each doStep).
+        // The dense solver is set up only when it is needed (BDF builds a solver in every call).
         self.dense_ready = self.matrix.is_none();
         if self.dense_ready {
             self.dense.set_sparsity(op);

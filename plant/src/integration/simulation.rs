@@ -171,7 +171,7 @@ pub struct SingleJointSimulation {
     bdf: Option<BdfState<Vect>>,
     /// A correctly shaped BDF state to restart from.
     blank: BdfState<Vect>,
-    /// ESDIRK34's Butcher tableau, computed once rather than in every doStep.
+    /// ESDIRK34's Butcher tableau, computed once rather than in every call.
     esdirk34: Tableau<f64>,
     integrator: Integrator,
     time: f64,
