@@ -100,232 +100,321 @@ pub fn solve(
     b: &DVector<f64>,
     max_iterations: usize,
 ) -> ActiveSetOutcome {
-    let (l, n) = g.shape();
+    let n = g.ncols();
     if weights.iter().any(|w| !(w.is_finite() && *w > 0.0)) {
         return ActiveSetOutcome::Failed("a weight is not positive and finite".into());
     }
     if (0..n).any(|i| lower[i] > upper[i]) {
         return ActiveSetOutcome::Infeasible;
     }
-    let s: Vec<f64> = weights.iter().map(|w| (2.0 * w).sqrt()).collect();
-    let y_lower: Vec<f64> = (0..n).map(|i| s[i] * lower[i]).collect();
-    let y_upper: Vec<f64> = (0..n).map(|i| s[i] * upper[i]).collect();
-
-    // Rows equilibrated first (ρ_k = ‖row k of G diag(1/s)‖), so that the rank decision below
-    // is about the rows' directions, not their sizes (a coordinate the muscles barely reach).
-    let gy = DMatrix::from_fn(l, n, |k, i| g[(k, i)] / s[i]);
-    let row_norms: Vec<f64> = (0..l).map(|k| gy.row(k).norm()).collect();
-    let torque_scale = (0..l)
-        .map(|k| {
-            (0..n)
-                .map(|i| (g[(k, i)] * finite_magnitude(lower[i], upper[i])).abs())
-                .sum::<f64>()
-        })
-        .fold(b.amax(), f64::max)
-        .max(f64::MIN_POSITIVE);
-    for k in 0..l {
-        // A row no variable acts on: only a zero (round-off) request is consistent with it.
-        if row_norms[k] == 0.0 && b[k].abs() > CONSISTENCY_TOLERANCE * torque_scale {
-            return ActiveSetOutcome::Infeasible;
-        }
-    }
-    let rho = |k: usize| {
-        if row_norms[k] > 0.0 {
-            row_norms[k]
-        } else {
-            1.0
-        }
+    let reduced = match Reduced::new(weights, lower, upper, g, b) {
+        Ok(r) => r,
+        Err(outcome) => return outcome,
     };
-    let gy = DMatrix::from_fn(l, n, |k, i| gy[(k, i)] / rho(k));
-    let b_scaled = DVector::from_fn(l, |k, _| {
-        if row_norms[k] > 0.0 {
-            b[k] / rho(k)
-        } else {
-            0.0
-        }
-    });
-    // Orthonormal rows: diag(1/ρ) G diag(1/s) = U Σ Vᵀ.
-    let svd = gy.clone().svd(true, false);
-    let Some(u) = svd.u.as_ref() else {
-        return ActiveSetOutcome::Failed("the SVD of the constraint rows failed".into());
-    };
-    let sigma_max = svd.singular_values.iter().fold(0.0f64, |m, &x| m.max(x));
-    let kept: Vec<usize> = (0..svd.singular_values.len())
-        .filter(|&k| svd.singular_values[k] > RANK_TOLERANCE * sigma_max && sigma_max > 0.0)
-        .collect();
-    let r = kept.len();
-    // b's part outside the range of the rows must vanish (relative to the largest scaled
-    // request or what a unit row can produce).
-    let mut in_range = DVector::zeros(l);
-    for &k in &kept {
-        let coefficient = u.column(k).dot(&b_scaled);
-        in_range.axpy(coefficient, &u.column(k), 1.0);
-    }
-    let scaled_request = (0..l)
-        .map(|k| {
-            (0..n)
-                .map(|i| (gy[(k, i)] * s[i] * finite_magnitude(lower[i], upper[i])).abs())
-                .sum::<f64>()
-        })
-        .fold(b_scaled.amax(), f64::max)
-        .max(f64::MIN_POSITIVE);
-    let outside = (&b_scaled - &in_range).amax();
-    if outside > CONSISTENCY_TOLERANCE * scaled_request && outside > 0.0 {
-        return ActiveSetOutcome::Infeasible;
-    }
-    // A = Σ_r⁻¹ U_rᵀ G diag(1/s) (r x n; = V_rᵀ, computed so that a zero column of G, a
-    // muscle that crosses none of the coordinates, stays exactly zero), c (r).
-    let a = DMatrix::from_fn(r, n, |row, i| {
-        u.column(kept[row]).dot(&gy.column(i)) / svd.singular_values[kept[row]]
-    });
-    let c = DVector::from_fn(r, |row, _| {
-        u.column(kept[row]).dot(&b_scaled) / svd.singular_values[kept[row]]
-    });
-
+    let a = &reduced.a;
     let mut state = State {
-        a: &a,
-        c: &c,
-        y_lower: &y_lower,
-        y_upper: &y_upper,
+        a,
+        c: &reduced.c,
+        y_lower: &reduced.y_lower,
+        y_upper: &reduced.y_upper,
         held: vec![Held::Free; n],
         ignored: vec![false; n],
         multipliers: vec![0.0; n],
-        y: a.tr_mul(&c),
-        nu: c.clone(),
+        y: a.tr_mul(&reduced.c),
+        nu: reduced.c.clone(),
     };
     let mut iterations = 0usize;
     while let Some((p, side)) = state.most_violated() {
-        // Add bound p, dropping held bounds as their multipliers reach zero.
-        let sign = side.sign();
-        let bound = if side == Held::Lower {
-            y_lower[p]
-        } else {
-            y_upper[p]
-        };
-        let mut added_multiplier = 0.0;
-        loop {
-            iterations += 1;
-            if iterations > max_iterations {
-                return ActiveSetOutcome::Failed(format!(
-                    "no solution after {max_iterations} active-set steps"
-                ));
-            }
-            let Some(factor) = FreeFactor::new(&a, &state.held) else {
-                return ActiveSetOutcome::Failed(
-                    "the free columns no longer span the constraint rows".into(),
-                );
-            };
-            let (alpha, kappa) = factor.direction(p);
-            let alpha = alpha * sign;
-            let alpha_norm = alpha.norm().max(1.0);
-            let violation = sign * (state.y[p] - bound); // < 0 while violated
-            let full_step = if kappa > DEPENDENCE_TOLERANCE {
-                -violation / kappa
-            } else {
-                f64::INFINITY
-            };
-            // β_j for the held bounds and the partial step.
-            let mut partial_step = f64::INFINITY;
-            let mut drop = None;
-            let mut beta = vec![0.0; n];
-            for (j, beta_j) in beta.iter_mut().enumerate() {
-                if state.held[j] == Held::Free {
-                    continue;
-                }
-                *beta_j = -state.held[j].sign() * a.column(j).dot(&alpha);
-                // |β_j| ≤ ‖α‖ (unit columns): smaller positive values are round-off.
-                if *beta_j > DEPENDENCE_TOLERANCE * alpha_norm {
-                    let t = state.multipliers[j] / *beta_j;
-                    if t < partial_step {
-                        partial_step = t;
-                        drop = Some(j);
-                    }
-                }
-            }
-            if !full_step.is_finite() && drop.is_none() {
-                // A bound that depends on the active ones and is exceeded by round-off only
-                // (a request on the boundary of what the variables can produce, where the
-                // bounds leave a single admissible point) is left to the final clamp and the
-                // caller's KKT check; a real excess proves infeasibility.
-                if -violation <= ROUND_OFF_EXCESS * state.width(p) {
-                    state.ignored[p] = true;
-                    break;
-                }
-                return ActiveSetOutcome::Infeasible;
-            }
-            let t = full_step.min(partial_step);
-            if full_step.is_finite() {
-                // Primal step along z (z is zero on the held bounds).
-                let at_alpha = a.tr_mul(&alpha);
-                for i in 0..n {
-                    if state.held[i] == Held::Free {
-                        let z = if i == p { sign } else { 0.0 } - at_alpha[i];
-                        state.y[i] += t * z;
-                    }
-                }
-            }
-            state.nu.axpy(-t, &alpha, 1.0);
-            for (j, beta_j) in beta.iter().enumerate() {
-                if state.held[j] != Held::Free {
-                    state.multipliers[j] = (state.multipliers[j] - t * beta_j).max(0.0);
-                }
-            }
-            added_multiplier += t;
-            if t == full_step {
-                state.held[p] = side;
-                state.multipliers[p] = added_multiplier;
-                state.y[p] = bound;
-                // The point is now optimal for the active set: recompute it from the set so
-                // that the updates' round-off does not accumulate into false violations.
-                if let Some(exact) = state.recomputed(false) {
-                    state = exact;
-                }
-                break;
-            }
-            let k = drop.expect("a partial step drops a bound");
-            state.held[k] = Held::Free;
-            state.multipliers[k] = 0.0;
+        if let Err(outcome) = add_bound(&mut state, p, side, &mut iterations, max_iterations) {
+            return outcome;
         }
     }
     if let Some(polished) = state.recomputed(true) {
         state = polished;
     }
-    // x and the multipliers of the original problem.
-    // Held variables sit exactly at their bounds (y / s could miss them by an ulp).
-    let x = DVector::from_fn(n, |i, _| match state.held[i] {
-        Held::Lower => lower[i],
-        Held::Upper => upper[i],
-        Held::Free => (state.y[i] / s[i]).clamp(lower[i], upper[i]),
-    });
-    // Gᵀμ = Aᵀν scaled back: μ = diag(1/ρ) U_r Σ_r⁻¹ ν.
-    let mut mu = DVector::zeros(l);
-    for (row, &k) in kept.iter().enumerate() {
-        mu.axpy(state.nu[row] / svd.singular_values[k], &u.column(k), 1.0);
-    }
-    for k in 0..l {
-        mu[k] = if row_norms[k] > 0.0 {
-            mu[k] / rho(k)
-        } else {
-            0.0
+    ActiveSetOutcome::Solved(reduced.solution(&state, lower, upper, iterations))
+}
+
+/// The problem in y = diag(s) x (s_i = √(2 w_i), so the cost is ‖y‖²/2 up to a constant) with
+/// its constraint rows equilibrated and reduced to r orthonormal rows A y = c.
+struct Reduced {
+    s: Vec<f64>,
+    y_lower: Vec<f64>,
+    y_upper: Vec<f64>,
+    row_norms: Vec<f64>,
+    /// U of diag(1/ρ) G diag(1/s) = U Σ Vᵀ, its singular values, the rows kept.
+    u: DMatrix<f64>,
+    singular_values: DVector<f64>,
+    kept: Vec<usize>,
+    a: DMatrix<f64>,
+    c: DVector<f64>,
+}
+
+impl Reduced {
+    /// `Err` with the outcome when the request is already known infeasible or the SVD fails.
+    // The outcome is returned once per solve: its size does not matter.
+    #[allow(clippy::result_large_err)]
+    fn new(
+        weights: &[f64],
+        lower: &[f64],
+        upper: &[f64],
+        g: &DMatrix<f64>,
+        b: &DVector<f64>,
+    ) -> Result<Self, ActiveSetOutcome> {
+        let (l, n) = g.shape();
+        let s: Vec<f64> = weights.iter().map(|w| (2.0 * w).sqrt()).collect();
+        let y_lower: Vec<f64> = (0..n).map(|i| s[i] * lower[i]).collect();
+        let y_upper: Vec<f64> = (0..n).map(|i| s[i] * upper[i]).collect();
+
+        // Rows equilibrated first (ρ_k = ‖row k of G diag(1/s)‖), so that the rank decision below
+        // is about the rows' directions, not their sizes (a coordinate the muscles barely reach).
+        let gy = DMatrix::from_fn(l, n, |k, i| g[(k, i)] / s[i]);
+        let row_norms: Vec<f64> = (0..l).map(|k| gy.row(k).norm()).collect();
+        let torque_scale = (0..l)
+            .map(|k| {
+                (0..n)
+                    .map(|i| (g[(k, i)] * finite_magnitude(lower[i], upper[i])).abs())
+                    .sum::<f64>()
+            })
+            .fold(b.amax(), f64::max)
+            .max(f64::MIN_POSITIVE);
+        for k in 0..l {
+            // A row no variable acts on: only a zero (round-off) request is consistent with it.
+            if row_norms[k] == 0.0 && b[k].abs() > CONSISTENCY_TOLERANCE * torque_scale {
+                return Err(ActiveSetOutcome::Infeasible);
+            }
+        }
+        let rho = |k: usize| {
+            if row_norms[k] > 0.0 {
+                row_norms[k]
+            } else {
+                1.0
+            }
         };
+        let gy = DMatrix::from_fn(l, n, |k, i| gy[(k, i)] / rho(k));
+        let b_scaled = DVector::from_fn(l, |k, _| {
+            if row_norms[k] > 0.0 {
+                b[k] / rho(k)
+            } else {
+                0.0
+            }
+        });
+        // Orthonormal rows: diag(1/ρ) G diag(1/s) = U Σ Vᵀ.
+        let svd = gy.clone().svd(true, false);
+        let Some(u) = svd.u.as_ref() else {
+            return Err(ActiveSetOutcome::Failed(
+                "the SVD of the constraint rows failed".into(),
+            ));
+        };
+        let sigma_max = svd.singular_values.iter().fold(0.0f64, |m, &x| m.max(x));
+        let kept: Vec<usize> = (0..svd.singular_values.len())
+            .filter(|&k| svd.singular_values[k] > RANK_TOLERANCE * sigma_max && sigma_max > 0.0)
+            .collect();
+        let r = kept.len();
+        // b's part outside the range of the rows must vanish (relative to the largest scaled
+        // request or what a unit row can produce).
+        let mut in_range = DVector::zeros(l);
+        for &k in &kept {
+            let coefficient = u.column(k).dot(&b_scaled);
+            in_range.axpy(coefficient, &u.column(k), 1.0);
+        }
+        let scaled_request = (0..l)
+            .map(|k| {
+                (0..n)
+                    .map(|i| (gy[(k, i)] * s[i] * finite_magnitude(lower[i], upper[i])).abs())
+                    .sum::<f64>()
+            })
+            .fold(b_scaled.amax(), f64::max)
+            .max(f64::MIN_POSITIVE);
+        let outside = (&b_scaled - &in_range).amax();
+        if outside > CONSISTENCY_TOLERANCE * scaled_request && outside > 0.0 {
+            return Err(ActiveSetOutcome::Infeasible);
+        }
+        // A = Σ_r⁻¹ U_rᵀ G diag(1/s) (r x n; = V_rᵀ, computed so that a zero column of G, a
+        // muscle that crosses none of the coordinates, stays exactly zero), c (r).
+        let a = DMatrix::from_fn(r, n, |row, i| {
+            u.column(kept[row]).dot(&gy.column(i)) / svd.singular_values[kept[row]]
+        });
+        let c = DVector::from_fn(r, |row, _| {
+            u.column(kept[row]).dot(&b_scaled) / svd.singular_values[kept[row]]
+        });
+
+        Ok(Reduced {
+            s,
+            y_lower,
+            y_upper,
+            row_norms,
+            u: u.clone(),
+            singular_values: svd.singular_values.clone(),
+            kept,
+            a,
+            c,
+        })
     }
-    let mut lam = DVector::zeros(n);
-    let mut upper_multipliers = DVector::zeros(n);
-    for i in 0..n {
-        match state.held[i] {
-            Held::Lower => lam[i] = s[i] * state.multipliers[i],
-            Held::Upper => upper_multipliers[i] = s[i] * state.multipliers[i],
-            Held::Free => {}
+
+    /// The row scale ρ_k (1 for a row no variable acts on).
+    fn rho(&self, k: usize) -> f64 {
+        if self.row_norms[k] > 0.0 {
+            self.row_norms[k]
+        } else {
+            1.0
         }
     }
-    ActiveSetOutcome::Solved(BoxQpSolution {
-        x,
-        equality_multipliers: mu,
-        lower_bound_multipliers: lam,
-        upper_bound_multipliers: upper_multipliers,
-        method: SolveMethod::ActiveSet,
-        iterations: iterations.min(u32::MAX as usize) as u32,
-    })
+
+    /// x and the multipliers of the original problem from the active-set state.
+    fn solution(
+        &self,
+        state: &State,
+        lower: &[f64],
+        upper: &[f64],
+        iterations: usize,
+    ) -> BoxQpSolution {
+        let (s, kept, u) = (&self.s, &self.kept, &self.u);
+        let (l, n) = (u.nrows(), s.len());
+        // x and the multipliers of the original problem.
+        // Held variables sit exactly at their bounds (y / s could miss them by an ulp).
+        let x = DVector::from_fn(n, |i, _| match state.held[i] {
+            Held::Lower => lower[i],
+            Held::Upper => upper[i],
+            Held::Free => (state.y[i] / s[i]).clamp(lower[i], upper[i]),
+        });
+        // Gᵀμ = Aᵀν scaled back: μ = diag(1/ρ) U_r Σ_r⁻¹ ν.
+        let mut mu = DVector::zeros(l);
+        for (row, &k) in kept.iter().enumerate() {
+            mu.axpy(state.nu[row] / self.singular_values[k], &u.column(k), 1.0);
+        }
+        for k in 0..l {
+            mu[k] = if self.row_norms[k] > 0.0 {
+                mu[k] / self.rho(k)
+            } else {
+                0.0
+            };
+        }
+        let mut lam = DVector::zeros(n);
+        let mut upper_multipliers = DVector::zeros(n);
+        for i in 0..n {
+            match state.held[i] {
+                Held::Lower => lam[i] = s[i] * state.multipliers[i],
+                Held::Upper => upper_multipliers[i] = s[i] * state.multipliers[i],
+                Held::Free => {}
+            }
+        }
+        BoxQpSolution {
+            x,
+            equality_multipliers: mu,
+            lower_bound_multipliers: lam,
+            upper_bound_multipliers: upper_multipliers,
+            method: SolveMethod::ActiveSet,
+            iterations: iterations.min(u32::MAX as usize) as u32,
+        }
+    }
+}
+
+/// Adds bound `p` (held at `side`), dropping held bounds as their multipliers reach zero;
+/// `Err` with the outcome when the iteration cap is reached, a factorisation fails or the
+/// request proves infeasible.
+#[allow(clippy::result_large_err)] // as for Reduced::new
+fn add_bound(
+    state: &mut State,
+    p: usize,
+    side: Held,
+    iterations: &mut usize,
+    max_iterations: usize,
+) -> Result<(), ActiveSetOutcome> {
+    let a = state.a;
+    let n = state.held.len();
+    // Add bound p, dropping held bounds as their multipliers reach zero.
+    let sign = side.sign();
+    let bound = if side == Held::Lower {
+        state.y_lower[p]
+    } else {
+        state.y_upper[p]
+    };
+    let mut added_multiplier = 0.0;
+    loop {
+        *iterations += 1;
+        if *iterations > max_iterations {
+            return Err(ActiveSetOutcome::Failed(format!(
+                "no solution after {max_iterations} active-set steps"
+            )));
+        }
+        let Some(factor) = FreeFactor::new(a, &state.held) else {
+            return Err(ActiveSetOutcome::Failed(
+                "the free columns no longer span the constraint rows".into(),
+            ));
+        };
+        let (alpha, kappa) = factor.direction(p);
+        let alpha = alpha * sign;
+        let alpha_norm = alpha.norm().max(1.0);
+        let violation = sign * (state.y[p] - bound); // < 0 while violated
+        let full_step = if kappa > DEPENDENCE_TOLERANCE {
+            -violation / kappa
+        } else {
+            f64::INFINITY
+        };
+        // β_j for the held bounds and the partial step.
+        let mut partial_step = f64::INFINITY;
+        let mut drop = None;
+        let mut beta = vec![0.0; n];
+        for (j, beta_j) in beta.iter_mut().enumerate() {
+            if state.held[j] == Held::Free {
+                continue;
+            }
+            *beta_j = -state.held[j].sign() * a.column(j).dot(&alpha);
+            // |β_j| ≤ ‖α‖ (unit columns): smaller positive values are round-off.
+            if *beta_j > DEPENDENCE_TOLERANCE * alpha_norm {
+                let t = state.multipliers[j] / *beta_j;
+                if t < partial_step {
+                    partial_step = t;
+                    drop = Some(j);
+                }
+            }
+        }
+        if !full_step.is_finite() && drop.is_none() {
+            // A bound that depends on the active ones and is exceeded by round-off only
+            // (a request on the boundary of what the variables can produce, where the
+            // bounds leave a single admissible point) is left to the final clamp and the
+            // caller's KKT check; a real excess proves infeasibility.
+            if -violation <= ROUND_OFF_EXCESS * state.width(p) {
+                state.ignored[p] = true;
+                break;
+            }
+            return Err(ActiveSetOutcome::Infeasible);
+        }
+        let t = full_step.min(partial_step);
+        if full_step.is_finite() {
+            // Primal step along z (z is zero on the held bounds).
+            let at_alpha = a.tr_mul(&alpha);
+            for i in 0..n {
+                if state.held[i] == Held::Free {
+                    let z = if i == p { sign } else { 0.0 } - at_alpha[i];
+                    state.y[i] += t * z;
+                }
+            }
+        }
+        state.nu.axpy(-t, &alpha, 1.0);
+        for (j, beta_j) in beta.iter().enumerate() {
+            if state.held[j] != Held::Free {
+                state.multipliers[j] = (state.multipliers[j] - t * beta_j).max(0.0);
+            }
+        }
+        added_multiplier += t;
+        if t == full_step {
+            state.held[p] = side;
+            state.multipliers[p] = added_multiplier;
+            state.y[p] = bound;
+            // The point is now optimal for the active set: recompute it from the set so
+            // that the updates' round-off does not accumulate into false violations.
+            if let Some(exact) = state.recomputed(false) {
+                *state = exact;
+            }
+            break;
+        }
+        let k = drop.expect("a partial step drops a bound");
+        state.held[k] = Held::Free;
+        state.multipliers[k] = 0.0;
+    }
+    Ok(())
 }
 
 /// The largest finite magnitude of a variable's bounds (0 when both are infinite).

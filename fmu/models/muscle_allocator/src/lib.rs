@@ -9,7 +9,7 @@ use controllers::allocation::{
 };
 use fmu::{
     Boolean, Context, Declaration, DefaultExperiment, Handle, Model, ModelError, ModelInfo, Real,
-    Values,
+    Values, VariableId,
 };
 use nalgebra::{DMatrix, DVector};
 use plant::arm::ArmModel;
@@ -194,6 +194,84 @@ struct CoordinateVars {
     torque: Real,
     velocity: Option<Real>,
     acceleration: Option<Real>,
+}
+
+impl CoordinateVars {
+    /// The inputs of one free coordinate: its angle (within its range where it has one) and
+    /// torque, and with inverse dynamics its velocity and acceleration.
+    fn declare(
+        d: &mut Declaration,
+        name: &str,
+        range: [f64; 2],
+        default: f64,
+        bounded: bool,
+        has_dynamics: bool,
+    ) -> Self {
+        let mut angle = d
+            .real(
+                &format!("q_{name}"),
+                &format!("Coordinate {name} (range {} to {})", range[0], range[1]),
+            )
+            .input()
+            .unit("rad")
+            .start(default);
+        // The declared range refuses postures outside it in fmi2SetReal; it holds the
+        // default even where a model's default lies outside its own range.
+        if bounded && range[0] <= range[1] {
+            angle = angle.range(range[0].min(default), range[1].max(default));
+        }
+        let angle: Real = angle.into();
+        let torque: Real = d
+            .real(
+                &format!("tau_{name}"),
+                &format!("Joint torque tau0 about {name} the actuation must supply"),
+            )
+            .input()
+            .unit("N.m")
+            .start(0.0)
+            .into();
+        let (velocity, acceleration) = if has_dynamics {
+            let qd: Real = d
+                .real(
+                    &format!("qd_{name}"),
+                    &format!("Velocity of {name} (inverse dynamics)"),
+                )
+                .input()
+                .unit("rad/s")
+                .start(0.0)
+                .into();
+            let qdd: Real = d
+                .real(
+                    &format!("qdd_{name}"),
+                    &format!("Acceleration of {name} (inverse dynamics)"),
+                )
+                .input()
+                .unit("rad/s2")
+                .start(0.0)
+                .into();
+            (Some(qd), Some(qdd))
+        } else {
+            (None, None)
+        };
+        CoordinateVars {
+            angle,
+            torque,
+            velocity,
+            acceleration,
+        }
+    }
+
+    fn ids(&self) -> impl Iterator<Item = VariableId> {
+        [
+            Some(self.angle),
+            Some(self.torque),
+            self.velocity,
+            self.acceleration,
+        ]
+        .into_iter()
+        .flatten()
+        .map(|h| h.id())
+    }
 }
 
 struct MuscleVars {
@@ -419,62 +497,9 @@ impl MuscleAllocator {
             .free_coordinates()
             .into_iter()
             .map(|(name, range, default, bounded)| {
-                let mut angle = d
-                    .real(
-                        &format!("q_{name}"),
-                        &format!("Coordinate {name} (range {} to {})", range[0], range[1]),
-                    )
-                    .input()
-                    .unit("rad")
-                    .start(default);
-                // The declared range refuses postures outside it in fmi2SetReal; it holds the
-                // default even where a model's default lies outside its own range.
-                if bounded && range[0] <= range[1] {
-                    angle = angle.range(range[0].min(default), range[1].max(default));
-                }
-                let angle: Real = angle.into();
-                let torque: Real = d
-                    .real(
-                        &format!("tau_{name}"),
-                        &format!("Joint torque tau0 about {name} the actuation must supply"),
-                    )
-                    .input()
-                    .unit("N.m")
-                    .start(0.0)
-                    .into();
-                inputs.push(angle.id());
-                inputs.push(torque.id());
-                let (velocity, acceleration) = if has_dynamics {
-                    let qd: Real = d
-                        .real(
-                            &format!("qd_{name}"),
-                            &format!("Velocity of {name} (inverse dynamics)"),
-                        )
-                        .input()
-                        .unit("rad/s")
-                        .start(0.0)
-                        .into();
-                    let qdd: Real = d
-                        .real(
-                            &format!("qdd_{name}"),
-                            &format!("Acceleration of {name} (inverse dynamics)"),
-                        )
-                        .input()
-                        .unit("rad/s2")
-                        .start(0.0)
-                        .into();
-                    inputs.push(qd.id());
-                    inputs.push(qdd.id());
-                    (Some(qd), Some(qdd))
-                } else {
-                    (None, None)
-                };
-                CoordinateVars {
-                    angle,
-                    torque,
-                    velocity,
-                    acceleration,
-                }
+                let c = CoordinateVars::declare(d, &name, range, default, bounded, has_dynamics);
+                inputs.extend(c.ids());
+                c
             })
             .collect();
         let names = kinematics.free_coordinates();
