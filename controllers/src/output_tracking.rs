@@ -43,7 +43,7 @@
 //! the roots of (17). As h → 0, k_d → (c_0, c_1, c_2), i.e. the law becomes (16).
 //! [`TrackingDiscretization::Continuous`] applies (16) unchanged.
 
-use nalgebra::{Complex, Matrix3, RowVector3, Vector3};
+use nalgebra::{Complex, Matrix3, RowVector3, Schur, Vector3};
 use plant::elbow::{
     ElbowPlant, ANGLE, ANGULAR_VELOCITY, FLEXOR_TENDON_LENGTH, FLEXOR_TENDON_VELOCITY,
 };
@@ -253,15 +253,25 @@ impl Default for TrackingGains {
 }
 
 impl TrackingGains {
-    /// Roots of s³ + c_2 s² + c_1 s + c_0, the error poles of (17).
-    pub fn error_poles(&self) -> [Complex<f64>; 3] {
+    /// Roots of s³ + c_2 s² + c_1 s + c_0, the error poles of (17); an error when the Schur
+    /// iteration does not converge (gains far outside any useful range).
+    pub fn error_poles(&self) -> Result<[Complex<f64>; 3], ControllerError> {
         let companion = Matrix3::new(
             0.0, 1.0, 0.0, //
             0.0, 0.0, 1.0, //
             -self.c0, -self.c1, -self.c2,
         );
-        let e = companion.complex_eigenvalues();
-        [e[0], e[1], e[2]]
+        // Capped: nalgebra's `complex_eigenvalues` iterates without a bound.
+        let e = Schur::try_new(companion, f64::EPSILON, 3000)
+            .map(|schur| schur.complex_eigenvalues())
+            .filter(|e| e.iter().all(|p| p.re.is_finite() && p.im.is_finite()))
+            .ok_or_else(|| ControllerError::Design {
+                message: format!(
+                    "the roots of s^3 + {} s^2 + {} s + {} did not converge",
+                    self.c2, self.c1, self.c0
+                ),
+            })?;
+        Ok([e[0], e[1], e[2]])
     }
 
     fn validate(&self) -> Result<(), ControllerError> {
@@ -291,21 +301,35 @@ impl TrackingGains {
 
 /// Gains k_d of the held jerk w = -k_d · (e, e', e'') that give the triple integrator sampled
 /// with interval `h` the discrete poles exp(s_i h) (Ackermann's formula on the exact
-/// discretisation).
-fn sample_and_hold_gains(gains: &TrackingGains, h: f64) -> RowVector3<f64> {
+/// discretisation). An error where that is not computable in floating point: h³ underflows
+/// (h below about 1e-100 s) or the gains overflow.
+fn sample_and_hold_gains(
+    gains: &TrackingGains,
+    h: f64,
+) -> Result<RowVector3<f64>, ControllerError> {
     let phi = Matrix3::new(1.0, h, h * h / 2.0, 0.0, 1.0, h, 0.0, 0.0, 1.0);
     let gamma = Vector3::new(h * h * h / 6.0, h * h / 2.0, h);
-    let z: Vec<Complex<f64>> = gains.error_poles().iter().map(|s| (s * h).exp()).collect();
+    let z: Vec<Complex<f64>> = gains.error_poles()?.iter().map(|s| (s * h).exp()).collect();
     // Desired characteristic polynomial Π (λ - z_i) = λ³ + a2 λ² + a1 λ + a0 (real).
     let a2 = -(z[0] + z[1] + z[2]).re;
     let a1 = (z[0] * z[1] + z[0] * z[2] + z[1] * z[2]).re;
     let a0 = -(z[0] * z[1] * z[2]).re;
     let phi_of = phi * phi * phi + phi * phi * a2 + phi * a1 + Matrix3::identity() * a0;
     let controllability = Matrix3::from_columns(&[gamma, phi * gamma, phi * phi * gamma]);
-    let inverse = controllability
-        .try_inverse()
-        .expect("the sampled triple integrator is controllable for h > 0");
-    RowVector3::new(0.0, 0.0, 1.0) * inverse * phi_of
+    let not_computable = || ControllerError::InvalidParameter {
+        name: "sampling interval".into(),
+        value: h,
+        expected: "a step whose sample-and-hold gains are finite (about 1e-100 s to 1e100 s)"
+            .into(),
+    };
+    // Controllable for every h > 0 in exact arithmetic; h³ / 6 underflows for tiny h.
+    let inverse = controllability.try_inverse().ok_or_else(not_computable)?;
+    let k = RowVector3::new(0.0, 0.0, 1.0) * inverse * phi_of;
+    if k.iter().all(|x| x.is_finite()) {
+        Ok(k)
+    } else {
+        Err(not_computable())
+    }
 }
 
 /// The asymptotic output tracking controller: law (16) and the switching rule.
@@ -349,7 +373,7 @@ impl OutputTrackingController {
                         expected: "a positive time [s]".into(),
                     });
                 }
-                sample_and_hold_gains(&gains, interval)
+                sample_and_hold_gains(&gains, interval)?
             }
         };
         Ok(Self {
@@ -446,6 +470,22 @@ mod tests {
     use plant::single_joint::MechanicalLinearisation;
     use plant::tendon::Tendon;
     use std::f64::consts::PI;
+
+    #[test]
+    fn a_sampling_interval_too_small_for_the_gains_is_an_error_not_a_panic() {
+        // h = 1e-200 s: h³ underflows and the controllability matrix is singular (found by
+        // make fuzz through OutputTracking.fmu's doStep).
+        let plant = ElbowPlant::new(ElbowParameters::default()).unwrap();
+        for interval in [1e-200, 5e-324] {
+            let e = OutputTrackingController::new(
+                plant.clone(),
+                TrackingGains::default(),
+                TrackingDiscretization::SampleAndHold { interval },
+            )
+            .unwrap_err();
+            assert!(e.to_string().contains("sampling interval"), "{e}");
+        }
+    }
 
     /// The Lie derivatives as the plant's generic API gives them: f from `drift`, g from
     /// `input_jacobian`, the three products from one linearisation and three mechanical JVPs

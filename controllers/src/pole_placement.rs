@@ -16,9 +16,32 @@
 //! right eigenvector v, W v = 0, so (A - b K) v = λ v and that pole stays where it was. The
 //! left eigenvectors come from inverse iteration in complex arithmetic.
 
-use nalgebra::{Complex, DMatrix, DVector};
+use nalgebra::{Complex, DMatrix, DVector, Schur};
 
 use crate::error::ControllerError;
+
+/// The eigenvalues of `a`, or an error when they cannot be computed. nalgebra's
+/// `complex_eigenvalues` iterates its Schur decomposition without a bound: on a matrix with a
+/// NaN or an infinity (a linearisation at parameters far outside the model's numerical range)
+/// it never returns. Here the iterations are capped.
+pub(crate) fn eigenvalues(a: &DMatrix<f64>) -> Result<Vec<Complex<f64>>, ControllerError> {
+    if !a.iter().all(|x| x.is_finite()) {
+        return Err(ControllerError::Design {
+            message: "the linearised model has a non-finite entry (parameters outside the \
+                      model's numerical range)"
+                .into(),
+        });
+    }
+    let max_iterations = 1000 * a.nrows().max(1);
+    Schur::try_new(a.clone(), f64::EPSILON, max_iterations)
+        .map(|schur| schur.complex_eigenvalues().iter().copied().collect())
+        .filter(|e: &Vec<Complex<f64>>| e.iter().all(|p| p.re.is_finite() && p.im.is_finite()))
+        .ok_or_else(|| ControllerError::Design {
+            message: format!(
+                "the eigenvalues of the linearised model did not converge in {max_iterations} Schur iterations"
+            ),
+        })
+}
 
 /// The pole rule of section 2.3, with an optional floor on the slowest closed-loop pole.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -163,8 +186,7 @@ pub fn place_by_rule(
     rule.validate()?;
     let n = a.nrows();
     let zero_tolerance = 1e-9 * a.amax().max(1.0);
-    let eig = a.clone().complex_eigenvalues();
-    let open_loop_poles: Vec<Complex<f64>> = eig.iter().copied().collect();
+    let open_loop_poles = eigenvalues(a)?;
     let mut rows: Vec<DVector<f64>> = Vec::new();
     let mut targets: Vec<f64> = Vec::new();
     let mut closed_loop_poles = Vec::new();
@@ -249,6 +271,17 @@ mod tests {
         for (g, w) in got.iter().zip(want) {
             // Repeated poles split by about sqrt(round-off) relative to the matrix scale.
             assert!((g.0 - w).abs() < 1e-3 && g.1.abs() < 1e-3, "{got:?}");
+        }
+    }
+
+    #[test]
+    fn a_model_with_a_nan_or_an_infinity_is_refused_not_iterated_forever() {
+        // nalgebra's complex_eigenvalues never returns on such a matrix (found by make fuzz).
+        let b = DVector::from_element(2, 1.0);
+        for bad in [f64::NAN, f64::INFINITY] {
+            let a = DMatrix::from_row_slice(2, 2, &[0.0, 1.0, bad, -1.0]);
+            let e = place_by_rule(&a, &b, &PoleRule::paper(-5.0)).unwrap_err();
+            assert!(e.to_string().contains("non-finite entry"), "{e}");
         }
     }
 

@@ -650,3 +650,150 @@ fn exclusive_bounds_refuse_the_bound_itself_and_name_the_variable() {
     );
     assert!(xml.contains(&format!("max=\"{:?}\"", std::f64::consts::PI.next_down())));
 }
+
+/// y = gain · 1e300 in each step (an infinity for |gain| > 1.8e8); a negative gain is refused
+/// at initialization and by restore; `segments` an Integer parameter in 1..8, as
+/// ReferenceSignal's. What `make fuzz` (tests/fuzz/fmi2_fuzz.c) found in the FMUs.
+struct Blowup {
+    gain: Real,
+    y: Real,
+    _segments: Integer,
+}
+
+impl Model for Blowup {
+    type Snapshot = ();
+    fn info() -> ModelInfo {
+        test_info("Blowup", "test model", "y = 1e300 gain")
+    }
+    fn declare(d: &mut Declaration) -> Self {
+        Blowup {
+            gain: d.real("gain", "gain").input().unit("1").start(0.0).into(),
+            y: d.real("y", "output").output().unit("1").into(),
+            _segments: d
+                .integer("segments", "segments used")
+                .parameter()
+                .range(1.0, 8.0)
+                .start(3)
+                .into(),
+        }
+    }
+    fn initialize(&mut self, v: &mut Values, _: &Context) -> Result<(), ModelError> {
+        self.restore(v, &())?;
+        v[self.y] = 0.0;
+        Ok(())
+    }
+    fn do_step(&mut self, v: &mut Values, _: f64, _: f64, _: &Context) -> Result<(), ModelError> {
+        v[self.y] = v[self.gain] * 1e300;
+        Ok(())
+    }
+    fn snapshot(&self) {}
+    fn restore(&mut self, v: &Values, _: &()) -> Result<(), ModelError> {
+        if v[self.gain] < 0.0 {
+            return Err(ModelError::Error("a negative gain".into()));
+        }
+        Ok(())
+    }
+}
+
+#[test]
+fn a_state_saved_before_initialization_restores_although_the_model_would_refuse_its_values() {
+    let mut i = instance_of::<Blowup>();
+    i.set_real(&[0], &[-1.0]).unwrap();
+    let s = i.get_state(std::ptr::null_mut()).unwrap();
+    i.set_real(&[0], &[0.0]).unwrap();
+    i.setup_experiment(None, 0.0, None).unwrap();
+    i.enter_initialization_mode().unwrap();
+    i.exit_initialization_mode().unwrap();
+    i.do_step(0.0, 0.1).unwrap();
+    // Each value was accepted when the state was saved: restoring it is no time to refuse.
+    i.set_state(s).unwrap();
+    assert_eq!(i.phase(), Phase::Instantiated);
+    i.enter_initialization_mode().unwrap();
+    let e = i.exit_initialization_mode().unwrap_err();
+    assert!(e.message.contains("a negative gain"), "{}", e.message);
+    i.free_state(s).unwrap();
+}
+
+#[test]
+fn a_step_that_computes_an_infinity_fails_by_name_and_saved_states_stay_restorable() {
+    let mut i = initialized_of::<Blowup>(10.0);
+    let s = i.get_state(std::ptr::null_mut()).unwrap();
+    let bytes = i.serialize_state(s).unwrap();
+    i.set_real(&[0], &[1e10]).unwrap();
+    let e = i.do_step(0.0, 0.1).unwrap_err();
+    assert_eq!(e.status, crate::instance::Status::Error);
+    assert!(
+        e.message.contains("the model computed 'y' = inf"),
+        "{}",
+        e.message
+    );
+    assert_eq!(i.time(), 0.0);
+    // Every state the instance saved before deserializes (the states hold finite values only).
+    i.enter_error_phase();
+    let restored = i.deserialize_state(&bytes, std::ptr::null_mut()).unwrap();
+    i.set_state(restored).unwrap();
+    assert_eq!(i.phase(), Phase::StepComplete);
+    i.free_state(s).unwrap();
+    i.free_state(restored).unwrap();
+}
+
+#[test]
+fn a_step_whose_end_is_not_a_finite_time_is_refused() {
+    let mut i = instance();
+    i.setup_experiment(None, 1e308, None).unwrap();
+    i.enter_initialization_mode().unwrap();
+    i.exit_initialization_mode().unwrap();
+    let e = i.do_step(1e308, 1e308).unwrap_err();
+    assert!(e.message.contains("not a finite time"), "{}", e.message);
+    assert_eq!(i.time(), 1e308);
+}
+
+#[test]
+fn a_huge_step_does_not_widen_the_check_of_the_communication_point() {
+    let mut i = instance();
+    i.setup_experiment(None, 0.0, None).unwrap();
+    i.enter_initialization_mode().unwrap();
+    i.exit_initialization_mode().unwrap();
+    let e = i.do_step(1e290, 1e300).unwrap_err();
+    assert!(
+        e.message.contains("is not the FMU's time 0"),
+        "{}",
+        e.message
+    );
+    // Round-off of t_k = t_0 + k h is still accepted.
+    i.do_step(0.0, 0.1).unwrap();
+    i.do_step(0.1 + 1e-12, 0.1).unwrap();
+}
+
+#[test]
+fn a_forged_state_with_an_integer_outside_its_range_is_refused() {
+    let mut i = initialized_of::<Blowup>(10.0);
+    let s = i.get_state(std::ptr::null_mut()).unwrap();
+    let mut bytes = i.serialize_state(s).unwrap();
+    // Header (28), phase (4), time (8), initialized (1), start time (8), stop time Some(10)
+    // (9), tolerance None (1), the reals (length 8, 'gain' and 'y' 16), the integers' length
+    // (8): then 'segments'.
+    let first_integer = 28 + 4 + 8 + 1 + 8 + 9 + 1 + 8 + 16 + 8;
+    assert_eq!(
+        i32::from_le_bytes(bytes[first_integer..first_integer + 4].try_into().unwrap()),
+        3
+    );
+    bytes[first_integer..first_integer + 4].copy_from_slice(&67i32.to_le_bytes());
+    let body = bytes.len() - 8;
+    let mut hash: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in &bytes[..body] {
+        hash ^= u64::from(*b);
+        hash = hash.wrapping_mul(0x0000_0100_0000_01b3);
+    }
+    bytes[body..].copy_from_slice(&hash.to_le_bytes());
+    let e = i
+        .deserialize_state(&bytes, std::ptr::null_mut())
+        .unwrap_err();
+    assert!(
+        e.message
+            .contains("'segments' = 67 is not a finite value in its range"),
+        "{}",
+        e.message
+    );
+    i.free_state(s).unwrap();
+}

@@ -75,6 +75,7 @@ impl<M: Model> Instance<M> {
                             "{function}: the outputs cannot follow the new inputs: {e}"
                         ))
                     })?;
+                    self.check_results(function)?;
                     self.dirty = false;
                 }
                 _ => {}
@@ -142,6 +143,7 @@ impl<M: Model> Instance<M> {
             self.model
                 .compute_on_demand(&mut self.values)
                 .map_err(|e| Failure::error(format!("{function}: {e}")))?;
+            self.check_results(function)?;
             self.on_demand_stale = false;
         }
         Ok(())
@@ -300,7 +302,7 @@ impl<M: Model> Instance<M> {
 
 /// A declared range as a person reads it: `[lo, hi]`, with the exclusive bounds that
 /// [`crate::variable::VariableBuilder::positive`] and `negative` declare shown as `(0` and `0)`.
-fn range_text(min: Option<f64>, max: Option<f64>) -> String {
+pub(super) fn range_text(min: Option<f64>, max: Option<f64>) -> String {
     let lower = match min {
         None => "(-inf".to_string(),
         Some(lo) if lo == crate::variable::POSITIVE_MIN => "(0".to_string(),

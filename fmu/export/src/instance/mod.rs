@@ -10,7 +10,7 @@
 
 use crate::ffi::*;
 use crate::model::{Context, Model, ModelError, ModelInfo};
-use crate::variable::{Declaration, Values};
+use crate::variable::{Causality, Declaration, Values, VarType};
 use serde::{Deserialize, Serialize};
 use std::collections::HashSet;
 use std::ffi::CString;
@@ -104,6 +104,8 @@ pub struct Instance<M: Model> {
     string_results: Vec<CString>,
     /// FMU states this instance handed out and has not freed (address of the box).
     live_states: HashSet<usize>,
+    /// Computed Real variables (not inputs or parameters) that declare a min or max.
+    ranged_results: Vec<usize>,
 }
 impl<M: Model> Instance<M> {
     /// A new instance, configured by the files of `resource_directory`. `accept` is the
@@ -120,6 +122,17 @@ impl<M: Model> Instance<M> {
         let start_values = declaration.start_values();
         let has_on_demand = declaration.variables.iter().any(|v| v.on_demand);
         let real_access = declaration.variables.iter().map(RealAccess::of).collect();
+        let ranged_results = declaration
+            .variables
+            .iter()
+            .enumerate()
+            .filter(|(_, v)| {
+                v.var_type == VarType::Real
+                    && (v.min.is_some() || v.max.is_some())
+                    && !matches!(v.causality, Causality::Input | Causality::Parameter)
+            })
+            .map(|(i, _)| i)
+            .collect();
         Ok(Self {
             values: start_values.clone(),
             start_values,
@@ -140,6 +153,7 @@ impl<M: Model> Instance<M> {
             real_access,
             string_results: Vec::new(),
             live_states: HashSet::new(),
+            ranged_results,
         })
     }
 
@@ -218,10 +232,46 @@ impl<M: Model> Instance<M> {
         Ok(())
     }
 
+    /// What the model computed: every Real finite, and the computed ones within their declared
+    /// range. That is the test fmi2DeSerializeFMUstate applies, so every state this instance
+    /// saves can be restored from its bytes; and a NaN or an infinity fails the call that
+    /// computed it, by name, instead of reaching the importer as a value.
+    fn check_results(&self, function: &str) -> CallResult {
+        if all_finite(&self.values.reals) && self.ranged_results.is_empty() {
+            return Ok(());
+        }
+        for v in &self.declaration.variables {
+            let x = match v.var_type {
+                VarType::Real => self.values.reals[v.slot],
+                _ => continue,
+            };
+            if !x.is_finite() {
+                return Err(Failure::error(format!(
+                    "{function}: the model computed '{}' = {x} (a {}), not a finite number",
+                    v.name,
+                    v.kind_phrase()
+                )));
+            }
+        }
+        for &i in &self.ranged_results {
+            let v = &self.declaration.variables[i];
+            let x = self.values.reals[v.slot];
+            if v.min.is_some_and(|lo| x < lo) || v.max.is_some_and(|hi| x > hi) {
+                return Err(Failure::error(format!(
+                    "{function}: the model computed '{}' = {x}, outside its declared range {}",
+                    v.name,
+                    access::range_text(v.min, v.max)
+                )));
+            }
+        }
+        Ok(())
+    }
+
     fn run_initialize(&mut self, function: &str) -> CallResult {
         self.model
             .initialize(&mut self.values, &self.context)
             .map_err(|e| Failure::error(format!("{function}: initialization failed: {e}")))?;
+        self.check_results(function)?;
         self.dirty = false;
         self.on_demand_stale = false;
         Ok(())
@@ -270,7 +320,9 @@ impl<M: Model> Instance<M> {
                 "{F}: currentCommunicationPoint {current_time} and communicationStepSize {step} must be finite, the step positive"
             )));
         }
-        let slack = 1e-9 * self.time.abs().max(step).max(1.0);
+        // Round-off of a master's t_k = t_0 + k h, relative to the time (not to the step: a
+        // huge step must not make any currentCommunicationPoint acceptable).
+        let slack = 1e-9 * self.time.abs().max(1.0);
         if (current_time - self.time).abs() > slack {
             return Err(Failure::error(format!(
                 "{F}: currentCommunicationPoint {current_time} is not the FMU's time {}",
@@ -278,6 +330,11 @@ impl<M: Model> Instance<M> {
             )));
         }
         let end = current_time + step;
+        if !end.is_finite() {
+            return Err(Failure::error(format!(
+                "{F}: the step of {step} from {current_time} ends at {end}, not a finite time"
+            )));
+        }
         if let Some(stop) = self.context.stop_time {
             if end > stop + slack {
                 return Err(Failure::error(format!(
@@ -290,16 +347,21 @@ impl<M: Model> Instance<M> {
             .do_step(&mut self.values, current_time, step, &self.context)
         {
             Ok(()) => {
+                self.check_results(F)?;
                 self.time = end;
                 self.dirty = false;
                 self.on_demand_stale = self.has_on_demand;
                 Ok(())
             }
             Err(ModelError::Discard(m)) => {
+                let message =
+                    format!("{F}: the step from {current_time} to {end} was discarded: {m}");
+                // A discarded step may be rolled back from here, and its state saved: its
+                // values must pass the same test.
+                self.check_results(F)
+                    .map_err(|f| Failure::error(format!("{message}; {}", f.message)))?;
                 self.phase = Phase::StepFailed;
-                Err(Failure::discard(format!(
-                    "{F}: the step from {current_time} to {end} was discarded: {m}"
-                )))
+                Err(Failure::discard(message))
             }
             Err(ModelError::Error(m)) => Err(Failure::error(format!(
                 "{F}: the step from {current_time} to {end} failed: {m}"
@@ -322,6 +384,20 @@ impl<M: Model> Instance<M> {
         )?;
         Ok(false)
     }
+}
+
+/// Whether every value is finite: x * 0 is 0 for a finite x and NaN for NaN and the
+/// infinities; four running sums without an early exit let the compiler vectorise the loop.
+fn all_finite(xs: &[f64]) -> bool {
+    let mut sums = [0.0f64; 4];
+    let mut chunks = xs.chunks_exact(4);
+    for c in &mut chunks {
+        for k in 0..4 {
+            sums[k] += c[k] * 0.0;
+        }
+    }
+    let rest: f64 = chunks.remainder().iter().map(|x| x * 0.0).sum();
+    sums[0] + sums[1] + sums[2] + sums[3] + rest == 0.0
 }
 
 impl<M: Model> Drop for Instance<M> {

@@ -101,6 +101,12 @@ impl<M: Model> Instance<M> {
         self.values.clone_from(&saved.values);
         self.dirty = saved.dirty;
         self.on_demand_stale = saved.on_demand_stale;
+        if !saved.initialized {
+            // Saved before fmi2ExitInitializationMode: the model is built from these values
+            // when the instance next initializes, which may refuse a combination of them; the
+            // restore must not (each value was accepted when the state was saved).
+            return Ok(());
+        }
         self.model.restore(&self.values, &saved.model).map_err(|e| {
             Failure::error(format!(
                 "fmi2SetFMUstate: the model cannot restore the state: {e}"
@@ -194,10 +200,12 @@ impl<M: Model> Instance<M> {
             return Err(bad("its time is not a finite number"));
         }
         for v in &self.declaration.variables {
-            if v.var_type != VarType::Real {
-                continue;
-            }
-            let x = saved.values.reals[v.slot];
+            // Integers too: a model may index by one (ReferenceSignal's `segments`).
+            let x = match v.var_type {
+                VarType::Real => saved.values.reals[v.slot],
+                VarType::Integer => f64::from(saved.values.integers[v.slot]),
+                _ => continue,
+            };
             let outside = v.min.is_some_and(|lo| x < lo) || v.max.is_some_and(|hi| x > hi);
             if !x.is_finite() || outside {
                 return Err(bad(&format!(

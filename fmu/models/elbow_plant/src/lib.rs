@@ -303,8 +303,12 @@ impl Model for ElbowPlantFmu {
             // fmi2SetFMUstate and retry.
             return Err(ModelError::Discard(e.to_string()));
         }
+        // The integrator may carry the state out of the model's domain (the joint past
+        // [0, π) where weak stops let it): fmi2SetFMUstate would refuse such a state, so the
+        // step is an error, after which a saved state or fmi2Reset continues.
+        let in_domain = simulation.plant().check_state(&simulation.state());
         self.write_states(v);
-        Ok(())
+        in_domain.map_err(|e| ModelError::Error(format!("the step left the model's domain: {e}")))
     }
 
     fn compute_on_demand(&mut self, v: &mut Values) -> Result<(), ModelError> {
