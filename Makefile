@@ -9,7 +9,7 @@ APT_PACKAGES := pkg-config libfontconfig1-dev libfreetype6-dev gcc fonts-dejavu-
 # Only `make bench` needs these: SUNDIALS CVODE, the reference integrator of cvode-bench.
 BENCH_APT_PACKAGES := libsundials-dev
 
-.PHONY: all deps venv build fmus python-package test test-rust test-python demo bench bench-deps clean
+.PHONY: all deps venv build fmus python-package test test-rust test-python demo bench bench-deps fuzz clean
 
 all: fmus
 
@@ -74,6 +74,24 @@ bench: venv fmus python-package bench-deps
 	$(PY) tests/bench/allocation_vs_opensim.py --no-cargo
 	$(PY) tests/bench/sweep_vs_fmpy.py
 	$(PY) tests/bench/allocator_dostep.py
+	$(MAKE) fuzz
+
+# Random calls into every FMU's C ABI (tests/fuzz/fmi2_fuzz.c: 1e6 per FMU, each FMU in a child
+# process; FUZZ_ARGS="--seed N" repeats a run), then a valgrind memcheck of 3000 calls per FMU.
+fuzz: fmus
+	@missing=""; for p in valgrind unzip; do dpkg -s $$p >/dev/null 2>&1 || missing="$$missing $$p"; done; \
+	if [ -n "$$missing" ]; then \
+	  echo "installing Debian packages:$$missing"; \
+	  SUDO=$$( [ "$$(id -u)" = 0 ] || echo sudo ); \
+	  $$SUDO apt-get update -qq && DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq $$missing; \
+	fi
+	mkdir -p target/fuzz
+	gcc -std=gnu11 -O2 -g -Wall -Wextra -Werror -Wno-format-truncation -o target/fuzz/fmi2_fuzz tests/fuzz/fmi2_fuzz.c -ldl -lm
+	target/fuzz/fmi2_fuzz --calls 1000000 $(FUZZ_ARGS) target/fmu/*.fmu
+	for f in target/fmu/*.fmu; do \
+	  valgrind -q --error-exitcode=1 --leak-check=full \
+	    target/fuzz/fmi2_fuzz --in-process --calls 3000 $(FUZZ_ARGS) $$f || exit 1; \
+	done
 
 clean:
 	$(CARGO) clean
