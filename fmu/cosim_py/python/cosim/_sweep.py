@@ -7,8 +7,11 @@ input file beside it), Dask broadcasts them once to every worker (`Client.scatte
 worker process writes them to a temporary directory of its own once. With `upload=False` the
 workers open the path they are given, which every worker must then see (a shared file system).
 
-Points are batched into tasks (about four per worker) so that Dask's cost per task stays small
-beside the runs; each worker thread loads the system's FMUs once and reuses them for its points.
+Points are batched into tasks, by default one per worker: on a small machine the scheduler and
+the client share the cores with the workers, and every task costs them a round trip (on 2 cores,
+64 points of 4 ms ran 1.67x faster on 2 workers than on 1 in one task per worker, 1.4x in four).
+`batch_size` sets smaller tasks, for finer progress and retries. Each worker thread loads the
+system's FMUs once and reuses them for its points.
 A point that fails becomes a row whose `status` is the error; a worker lost mid-sweep has its
 task rerun by Dask on another worker; a task that kills every worker it runs on gives rows whose
 status says so. The sweep is never lost.
@@ -198,7 +201,7 @@ def sweep(system, grid, stop_time=None, *, step=None, algorithm="jacobi", params
                 the column "metric"); it runs on the workers, so it must be picklable there
     client      a dask.distributed.Client or a concurrent.futures.Executor; without one a
                 LocalCluster with one single-threaded worker process per core is started and closed
-    batch_size  points per task [default: about four tasks per worker]
+    batch_size  points per task [default: one task per worker]
     upload      send the system to the workers (True) or let them open its path (False)
     progress    a progress bar on stderr
 
@@ -224,7 +227,7 @@ def sweep(system, grid, stop_time=None, *, step=None, algorithm="jacobi", params
         client = Client(own)
     try:
         workers = _workers(client)
-        size = batch_size or max(1, math.ceil(len(points) / (4 * workers)))
+        size = batch_size or max(1, math.ceil(len(points) / workers))
         indexed = list(enumerate(points))
         batches = [indexed[i:i + size] for i in range(0, len(indexed), size)]
         futures, completed, batch_of = _submit_all(client, system_package, input_package,
