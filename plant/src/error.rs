@@ -61,7 +61,10 @@ impl fmt::Display for PlantError {
                 found,
             } => write!(f, "{what} has {found} entries, expected {expected}"),
             PlantError::Solver { time, message } => {
-                write!(f, "the integrator (ESDIRK34 or BDF) failed after t = {time} s: {message}")
+                write!(
+                    f,
+                    "the integrator (ESDIRK34 or BDF) failed after t = {time} s: {message}"
+                )
             }
             PlantError::NoEquilibrium { message } => write!(f, "no equilibrium: {message}"),
         }

@@ -5,16 +5,16 @@ import concurrent.futures
 import os
 import pathlib
 
+import cosim  # installed by `make test` (make python-package)
+import distributed
 import numpy as np
+import pandas as pd
 import pytest
 
 from cosim_fixtures import c_fmus, cosim_bin  # noqa: F401 (pytest fixtures)
 from cosim_helpers import FMU_DIR, ROOT, read_results, run_cosim
 from ssp_builder import Component, write_system
 
-cosim = pytest.importorskip("cosim", reason="the cosim Python package: `make python-package`")
-distributed = pytest.importorskip("distributed")
-pd = pytest.importorskip("pandas")
 
 ELBOW = FMU_DIR / "ElbowPlant.fmu"
 GRID = {"u_f": [0.1, 0.25, 0.4, 0.55], "u_e": [0.0, 0.05, 0.2]}

@@ -71,7 +71,6 @@ impl Runtime {
             .set_boolean(&self.bool_set_vrs, &self.bool_set_buf)
     }
 
-    #[cold]
     fn set_file_inputs(
         &mut self,
         time: f64,

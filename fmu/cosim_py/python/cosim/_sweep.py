@@ -46,10 +46,10 @@ def _points(grid):
         names = list(grid)
         values = [list(grid[n]) for n in names]
         return [dict(zip(names, combination)) for combination in itertools.product(*values)]
-    points = [dict(p) for p in grid]
-    if not all(isinstance(p, dict) for p in grid):
+    points = list(grid)
+    if not all(isinstance(p, dict) for p in points):
         raise TypeError("grid: expected a dict of lists, a list of dicts or a DataFrame")
-    return points
+    return [dict(p) for p in points]
 
 
 def _ssd_as_ssp(ssd):
