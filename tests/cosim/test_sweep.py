@@ -3,7 +3,6 @@ on a 2-worker LocalCluster, an Executor and the command line's `cosim sweep`, wi
 points and a worker killed mid-sweep."""
 import concurrent.futures
 import os
-import pathlib
 
 import cosim  # installed by `make test` (make python-package)
 import distributed
