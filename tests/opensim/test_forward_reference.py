@@ -5,7 +5,6 @@ one held; the start values, locks and input samples. Skipped where OpenSim or ..
 About 10 s here (the 1e-10 run, 4 s, is most of it).
 """
 import functools
-import math
 import pathlib
 import sys
 
