@@ -7,6 +7,8 @@
 //!   pneumatic actuators (C, p_max);
 //! - [`three_step`]: Step 1 (3) nominal forces, Step 2 (4)-(5) actuator driving forces for
 //!   f_d = α f0, Step 3 (6) re-estimation, per frame, through a reusable [`Allocator`];
+//! - [`body`]: the allocation on a body model (TOML or OpenSim), with the solver its
+//!   actuators call for;
 //! - [`schedule`]: time-varying α(t) (Remark 2);
 //! - [`feasibility`]: section IV, the feasible set (19), the assist torque (20), whether a
 //!   requested α is feasible and the nearest feasible one;
@@ -21,6 +23,7 @@
 //! no result contains NaN.
 
 pub mod active_set;
+pub mod body;
 pub mod clarabel_qp;
 pub mod cost;
 pub mod dual_newton;
@@ -30,6 +33,7 @@ pub mod qp;
 pub mod schedule;
 pub mod three_step;
 
+pub use body::{body_muscles, BodyAllocation, BodyAllocator};
 pub use cost::{crowninshield_cost, Actuators, Muscles};
 pub use error::{AllocationError, AllocationStep};
 pub use feasibility::{assist_torque, FeasibleSet, RatioFeasibility};

@@ -1,9 +1,12 @@
 //! The plants and body models built from the parts: the paper's elbow ([`elbow`]) and its
 //! N-muscle generalisation ([`single_joint`], with the hinge joint), the musculoskeletal-
 //! exoskeletal arm read from TOML ([`arm`]), McKibben pneumatic actuators ([`pneumatic`]), and
-//! OpenSim 4 models with OpenSim's path geometry ([`opensim`]).
+//! OpenSim 4 models with OpenSim's path geometry ([`opensim`]), and either of the last two as a
+//! body with its free coordinates chosen ([`musculoskeletal`]).
 pub mod arm;
 pub mod elbow;
+pub mod multibody;
+pub mod musculoskeletal;
 pub mod opensim;
 pub mod pneumatic;
 pub mod single_joint;

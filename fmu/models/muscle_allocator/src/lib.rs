@@ -4,16 +4,13 @@
 //! model in the FMU's `resources/` (the project's TOML format or an OpenSim `.osim` file), as
 //! written by `cosim export allocator`. With no actuators it is static optimization (Step 1).
 
-use controllers::allocation::{
-    Actuators, AllocationError, Allocator, AllocatorSettings, BoxQp, BoxQpData, Frame, Muscles,
-};
+use controllers::allocation::{AllocationError, BodyAllocator};
 use fmu::{
     Boolean, Context, Declaration, DefaultExperiment, Handle, Model, ModelError, ModelInfo, Real,
     Values, VariableId,
 };
-use nalgebra::{DMatrix, DVector};
-use plant::arm::ArmModel;
-use plant::opensim::OsimModel;
+use nalgebra::DVector;
+use plant::models::musculoskeletal::{FreeCoordinate, Musculoskeletal};
 use std::path::Path;
 
 /// `resources/allocator.toml`, written by `cosim export allocator`.
@@ -21,172 +18,19 @@ pub use export_settings::AllocatorSettings as ExportSettings;
 
 pub const SETTINGS_FILE: &str = ExportSettings::FILE;
 
-/// Where moment arms, bounds and (for the project's format) actuators and inverse dynamics come
-/// from.
-enum Kinematics {
-    Arm(Box<ArmModel>),
-    OpenSim {
-        model: Box<OsimModel>,
-        /// Indices into the independent coordinates of those that are free.
-        free: Vec<usize>,
-        /// The independent posture with locked coordinates at their defaults.
-        posture: Vec<f64>,
-    },
-}
-
-impl Kinematics {
-    fn load(resources: Option<&Path>) -> Result<(String, Self, Vec<String>), String> {
-        let settings_path = resources
-            .map(|r| r.join(SETTINGS_FILE))
-            .filter(|p| p.exists());
-        let Some(settings_path) = settings_path else {
-            return Ok((
-                "MuscleAllocator".into(),
-                Kinematics::Arm(Box::new(ArmModel::default_forearm())),
-                vec![],
-            ));
-        };
-        let settings = ExportSettings::read(&settings_path)?;
-        let model_path = settings_path.with_file_name(&settings.model_file);
-        let kinematics = if settings.model_file.ends_with(".osim") {
-            let model = OsimModel::from_file(&model_path).map_err(|e| e.to_string())?;
-            let independent: Vec<String> = model
-                .independent_coordinates()
-                .iter()
-                .map(|c| c.name.clone())
-                .collect();
-            let posture = model.default_posture();
-            let free = (0..independent.len())
-                .filter(|&i| {
-                    let c = model.independent_coordinates()[i];
-                    !c.locked && !settings.locked.contains(&c.name)
-                })
-                .collect();
-            Kinematics::OpenSim {
-                model: Box::new(model),
-                free,
-                posture,
-            }
-        } else {
-            Kinematics::Arm(Box::new(
-                ArmModel::from_file(&model_path).map_err(|e| e.to_string())?,
-            ))
-        };
-        for name in &settings.locked {
-            if !kinematics.all_coordinate_names().contains(name) {
-                return Err(format!(
-                    "{}: locked coordinate '{name}' is not a coordinate of {}",
-                    settings_path.display(),
-                    settings.model_file
-                ));
-            }
-        }
-        if let Kinematics::Arm(_) = kinematics {
-            if !settings.locked.is_empty() {
-                return Err(format!(
-                    "{}: locking coordinates is supported for OpenSim models only",
-                    settings_path.display()
-                ));
-            }
-        }
-        Ok((settings.model_identifier, kinematics, settings.locked))
-    }
-
-    fn all_coordinate_names(&self) -> Vec<String> {
-        match self {
-            Kinematics::Arm(m) => m.coordinate_names().iter().map(|s| s.to_string()).collect(),
-            Kinematics::OpenSim { model, .. } => model
-                .independent_coordinates()
-                .iter()
-                .map(|c| c.name.clone())
-                .collect(),
-        }
-    }
-
-    /// (name, range, default, whether the range bounds the coordinate) of the free
-    /// coordinates: the project's models always bound them, OpenSim models where the
-    /// coordinate is `clamped` (an unclamped OpenSim range is a hint).
-    fn free_coordinates(&self) -> Vec<(String, [f64; 2], f64, bool)> {
-        match self {
-            Kinematics::Arm(m) => m
-                .coordinate_names()
-                .iter()
-                .zip(m.coordinate_ranges())
-                .map(|(n, r)| (n.to_string(), r, 0.0f64.clamp(r[0], r[1]), true))
-                .collect(),
-            Kinematics::OpenSim {
-                model,
-                free,
-                posture,
-            } => free
-                .iter()
-                .map(|&i| {
-                    let c = model.independent_coordinates()[i];
-                    (
-                        c.name.clone(),
-                        [c.range.0, c.range.1],
-                        posture[i],
-                        c.clamped,
-                    )
-                })
-                .collect(),
-        }
-    }
-
-    fn muscle_names(&self) -> Vec<String> {
-        match self {
-            Kinematics::Arm(m) => m.muscle_names().iter().map(|s| s.to_string()).collect(),
-            Kinematics::OpenSim { model, .. } => {
-                model.muscles().iter().map(|m| m.name.clone()).collect()
-            }
-        }
-    }
-
-    fn actuator_names(&self) -> Vec<String> {
-        match self {
-            Kinematics::Arm(m) => m.actuator_names().iter().map(|s| s.to_string()).collect(),
-            Kinematics::OpenSim { .. } => vec![],
-        }
-    }
-
-    /// Muscles of the allocation: the paper's bounds 0..sigma PCSA for the project's models,
-    /// OpenSim's static-optimization bounds min_ratio F0..F0 for OpenSim models.
-    fn muscles(&self, min_force_ratio: f64) -> Result<Muscles, AllocationError> {
-        match self {
-            Kinematics::Arm(m) => {
-                let max = m.max_muscle_forces();
-                let min = &max * min_force_ratio;
-                Muscles::with_bounds(self.muscle_names(), m.pcsa(), min, max)
-            }
-            Kinematics::OpenSim { model, .. } => {
-                let f0 = DVector::from_iterator(
-                    model.muscles().len(),
-                    model.muscles().iter().map(|m| m.max_isometric_force),
-                );
-                Muscles::from_max_isometric_force(self.muscle_names(), f0, min_force_ratio)
-            }
-        }
-    }
-
-    /// A (free coordinates x muscles) and E (free coordinates x actuators) at q (free).
-    fn moment_arms(&self, q: &[f64]) -> Result<(DMatrix<f64>, DMatrix<f64>), String> {
-        match self {
-            Kinematics::Arm(m) => Ok((m.moment_arms(q), m.actuator_moment_arms(q))),
-            Kinematics::OpenSim {
-                model,
-                free,
-                posture,
-            } => {
-                let mut full = posture.clone();
-                for (&i, &x) in free.iter().zip(q) {
-                    full[i] = x;
-                }
-                let all = model.moment_arms(&full).map_err(|e| e.to_string())?;
-                let rows = DMatrix::from_fn(free.len(), all.ncols(), |r, c| all[(free[r], c)]);
-                Ok((rows, DMatrix::zeros(free.len(), 0)))
-            }
-        }
-    }
+/// The model in `resources/` (as `cosim export allocator` writes it), or the shipped forearm.
+fn load_model(resources: Option<&Path>) -> Result<(String, Musculoskeletal), String> {
+    let settings_path = resources
+        .map(|r| r.join(SETTINGS_FILE))
+        .filter(|p| p.exists());
+    let Some(settings_path) = settings_path else {
+        return Ok(("MuscleAllocator".into(), Musculoskeletal::forearm()));
+    };
+    let settings = ExportSettings::read(&settings_path)?;
+    let model_path = settings_path.with_file_name(&settings.model_file);
+    let model = Musculoskeletal::load(&model_path, &settings.locked)
+        .map_err(|e| format!("{}: {e}", settings_path.display()))?;
+    Ok((settings.model_identifier, model))
 }
 
 struct CoordinateVars {
@@ -199,14 +43,8 @@ struct CoordinateVars {
 impl CoordinateVars {
     /// The inputs of one free coordinate: its angle (within its range where it has one) and
     /// torque, and with inverse dynamics its velocity and acceleration.
-    fn declare(
-        d: &mut Declaration,
-        name: &str,
-        range: [f64; 2],
-        default: f64,
-        bounded: bool,
-        has_dynamics: bool,
-    ) -> Self {
+    fn declare(d: &mut Declaration, c: &FreeCoordinate, has_dynamics: bool) -> Self {
+        let (name, range, default, bounded) = (&c.name, c.range, c.default, c.bounded);
         let mut angle = d
             .real(
                 &format!("q_{name}"),
@@ -282,13 +120,8 @@ struct MuscleVars {
     moment_arms: Vec<Real>,
 }
 
-enum Solver {
-    StaticOptimization(Box<BoxQp>),
-    ThreeStep(Box<Allocator>),
-}
-
 pub struct MuscleAllocator {
-    kinematics: Kinematics,
+    model: Musculoskeletal,
     coordinates: Vec<CoordinateVars>,
     muscles: Vec<MuscleVars>,
     actuators: Vec<Real>,
@@ -296,7 +129,7 @@ pub struct MuscleAllocator {
     min_force_ratio: Real,
     feasible: Boolean,
     residual: Real,
-    solver: Option<Solver>,
+    solver: Option<BodyAllocator>,
 }
 
 const DOCUMENTATION: &str = "\
@@ -340,7 +173,7 @@ impl MuscleAllocator {
             self.coordinates.len(),
             self.coordinates.iter().map(|c| v[c.torque]),
         );
-        if let (Some(flag), Kinematics::Arm(model)) = (self.inverse_dynamics, &self.kinematics) {
+        if let (Some(flag), Some(model)) = (self.inverse_dynamics, self.model.arm()) {
             if v[flag] {
                 let qd: Vec<f64> = self
                     .coordinates
@@ -358,43 +191,9 @@ impl MuscleAllocator {
         tau
     }
 
-    fn build_solver(&self, v: &Values) -> Result<Solver, ModelError> {
-        let error = |e: AllocationError| ModelError::Error(e.to_string());
-        let muscles = self
-            .kinematics
-            .muscles(v[self.min_force_ratio])
-            .map_err(error)?;
-        let settings = AllocatorSettings::default();
-        let l = self.coordinates.len();
-        if self.actuators.is_empty() {
-            let data = BoxQpData {
-                weights: muscles.cost_weights(),
-                lower: muscles.min_force().clone(),
-                upper: muscles.max_force().clone(),
-            };
-            Ok(Solver::StaticOptimization(Box::new(BoxQp::new(
-                controllers::allocation::AllocationStep::NominalForces,
-                data,
-                l,
-                settings.solver,
-                settings.dual_newton,
-            ))))
-        } else {
-            let Kinematics::Arm(model) = &self.kinematics else {
-                return Err(ModelError::Error(
-                    "actuators are supported for models in this project's format only".into(),
-                ));
-            };
-            let actuators = Actuators::new(
-                self.kinematics.actuator_names(),
-                model.actuator_cross_sections(),
-                model.max_actuator_forces(),
-            )
-            .map_err(error)?;
-            Ok(Solver::ThreeStep(Box::new(
-                Allocator::new(muscles, actuators, l, settings).map_err(error)?,
-            )))
-        }
+    fn build_solver(&self, v: &Values) -> Result<BodyAllocator, ModelError> {
+        BodyAllocator::new(&self.model, v[self.min_force_ratio])
+            .map_err(|e| ModelError::Error(e.to_string()))
     }
 
     fn compute(&mut self, v: &mut Values) -> Result<(), ModelError> {
@@ -402,12 +201,12 @@ impl MuscleAllocator {
             self.solver = Some(self.build_solver(v)?);
         }
         let q = self.q(v);
-        let (a, e) = self.kinematics.moment_arms(&q).map_err(ModelError::Error)?;
+        let (a, e) = self.model.moment_arms(&q).map_err(ModelError::Error)?;
         let tau = self.torque(v, &q);
         if let Some(i) = (0..tau.len()).find(|&i| !tau[i].is_finite()) {
             return Err(ModelError::Error(format!(
                 "the joint torque about {} is {} at this posture",
-                self.kinematics.free_coordinates()[i].0,
+                self.model.free_coordinates()[i].name,
                 tau[i]
             )));
         }
@@ -418,63 +217,30 @@ impl MuscleAllocator {
         }
         let ratios =
             DVector::from_iterator(self.muscles.len(), self.muscles.iter().map(|m| v[m.ratio]));
-        let mut residual = 0.0f64;
-        // An infeasible step yields its least-violating point; the next steps go on from it.
-        let mut settle =
-            |r: Result<DVector<f64>, AllocationError>| -> Result<DVector<f64>, ModelError> {
-                match r {
-                    Ok(x) => Ok(x),
-                    Err(AllocationError::Infeasible {
-                        residual: res,
-                        least_violating,
-                        ..
-                    }) => {
-                        residual = residual.max(res);
-                        Ok(least_violating.x)
-                    }
-                    Err(other) => Err(ModelError::Error(other.to_string())),
-                }
-            };
-        let (nominal, desired, actuation, controlled) =
-            match self.solver.as_mut().expect("built above") {
-                Solver::StaticOptimization(qp) => {
-                    let f0 = settle(qp.solve(&a, &tau).map(|s| s.x))?;
-                    let fd = f0.component_mul(&ratios);
-                    (f0.clone(), fd, DVector::zeros(0), f0)
-                }
-                Solver::ThreeStep(allocator) => {
-                    let frame = Frame {
-                        muscle_moment_arms: &a,
-                        actuator_moment_arms: &e,
-                        torque: &tau,
-                    };
-                    let f0 = settle(allocator.nominal_forces(&a, &tau).map(|s| s.x))?;
-                    let fd = allocator
-                        .desired_forces(&f0, &ratios)
-                        .map_err(|e| ModelError::Error(e.to_string()))?;
-                    let p = settle(allocator.actuator_forces(&frame, &fd).map(|s| s.x))?;
-                    let f = settle(allocator.controlled_forces(&frame, &p).map(|s| s.x))?;
-                    (f0, fd, p, f)
-                }
-            };
+        let s = self
+            .solver
+            .as_mut()
+            .expect("built above")
+            .solve(&a, &e, &tau, &ratios)
+            .map_err(|e| ModelError::Error(e.to_string()))?;
         for (j, m) in self.muscles.iter().enumerate() {
-            v[m.nominal] = nominal[j];
-            v[m.desired] = desired[j];
-            v[m.controlled] = controlled[j];
+            v[m.nominal] = s.nominal[j];
+            v[m.desired] = s.desired[j];
+            v[m.controlled] = s.controlled[j];
             for (i, r) in m.moment_arms.iter().enumerate() {
                 v[*r] = a[(i, j)];
             }
         }
         for (i, p) in self.actuators.iter().enumerate() {
-            v[*p] = actuation[i];
+            v[*p] = s.actuation[i];
         }
-        v[self.feasible] = residual == 0.0;
-        v[self.residual] = residual;
+        v[self.feasible] = s.residual == 0.0;
+        v[self.residual] = s.residual;
         Ok(())
     }
 
-    fn declare_for(d: &mut Declaration, kinematics: Kinematics) -> Self {
-        let has_dynamics = matches!(kinematics, Kinematics::Arm(_));
+    fn declare_for(d: &mut Declaration, model: Musculoskeletal) -> Self {
+        let has_dynamics = model.arm().is_some();
         let inverse_dynamics: Option<Boolean> = has_dynamics.then(|| {
             d.boolean(
                 "inverse_dynamics",
@@ -493,17 +259,16 @@ impl MuscleAllocator {
             .start(default_min)
             .into();
         let mut inputs = Vec::new();
-        let coordinates: Vec<CoordinateVars> = kinematics
-            .free_coordinates()
-            .into_iter()
-            .map(|(name, range, default, bounded)| {
-                let c = CoordinateVars::declare(d, &name, range, default, bounded, has_dynamics);
+        let free = model.free_coordinates();
+        let coordinates: Vec<CoordinateVars> = free
+            .iter()
+            .map(|c| {
+                let c = CoordinateVars::declare(d, c, has_dynamics);
                 inputs.extend(c.ids());
                 c
             })
             .collect();
-        let names = kinematics.free_coordinates();
-        let muscle_names = kinematics.muscle_names();
+        let muscle_names = model.muscle_names();
         let ratios: Vec<Real> = muscle_names
             .iter()
             .map(|m| {
@@ -548,9 +313,10 @@ impl MuscleAllocator {
                     "N",
                     format!("Step 3 controlled force of {m}"),
                 ),
-                moment_arms: names
+                moment_arms: free
                     .iter()
-                    .map(|(c, _, _, _)| {
+                    .map(|c| {
+                        let c = &c.name;
                         out(
                             format!("r_{c}_{m}"),
                             "m",
@@ -560,7 +326,7 @@ impl MuscleAllocator {
                     .collect(),
             })
             .collect();
-        let actuators = kinematics
+        let actuators = model
             .actuator_names()
             .iter()
             .map(|a| {
@@ -586,7 +352,7 @@ impl MuscleAllocator {
             .feedthrough(&inputs)
             .into();
         Self {
-            kinematics,
+            model,
             coordinates,
             muscles,
             actuators,
@@ -617,19 +383,19 @@ impl Model for MuscleAllocator {
     }
 
     fn declare(d: &mut Declaration) -> Self {
-        Self::declare_for(d, Kinematics::Arm(Box::new(ArmModel::default_forearm())))
+        Self::declare_for(d, Musculoskeletal::forearm())
     }
 
     fn configure(resources: Option<&Path>) -> Result<(ModelInfo, Declaration, Self), String> {
-        let (identifier, kinematics, _) = Kinematics::load(resources)?;
+        let (identifier, model) = load_model(resources)?;
         let mut info = Self::info();
         if identifier != info.model_identifier {
             info.description = format!("{} for {}", info.description, identifier).into();
             info.model_identifier = identifier.into();
         }
         let mut d = Declaration::new();
-        let model = Self::declare_for(&mut d, kinematics);
-        Ok((info, d, model))
+        let allocator = Self::declare_for(&mut d, model);
+        Ok((info, d, allocator))
     }
 
     fn initialize(&mut self, v: &mut Values, _: &Context) -> Result<(), ModelError> {
@@ -646,11 +412,10 @@ impl Model for MuscleAllocator {
     }
 
     fn snapshot(&self) -> WarmStarts {
-        let saved = |w: Option<&DVector<f64>>| w.map(|v| v.as_slice().to_vec());
-        self.solver.as_ref().map(|solver| match solver {
-            Solver::StaticOptimization(qp) => vec![saved(qp.warm_start())],
-            Solver::ThreeStep(a) => a.warm_starts().iter().map(|w| saved(w.as_ref())).collect(),
-        })
+        let saved = |w: Option<DVector<f64>>| w.map(|v| v.as_slice().to_vec());
+        self.solver
+            .as_ref()
+            .map(|solver| solver.warm_starts().into_iter().map(saved).collect())
     }
 
     fn restore(&mut self, v: &Values, snapshot: &WarmStarts) -> Result<(), ModelError> {
@@ -661,20 +426,15 @@ impl Model for MuscleAllocator {
             return Ok(());
         };
         let error = |e: AllocationError| ModelError::Error(format!("saved warm start: {e}"));
-        let vector = |w: &Option<Vec<f64>>| w.as_ref().map(|v| DVector::from_vec(v.clone()));
         let mut solver = self.build_solver(v)?;
-        match (&mut solver, saved.as_slice()) {
-            (Solver::StaticOptimization(qp), [w]) => qp.set_warm_start(vector(w)).map_err(error)?,
-            (Solver::ThreeStep(a), [w1, w2, w3]) => a
-                .set_warm_starts([vector(w1), vector(w2), vector(w3)])
-                .map_err(error)?,
-            _ => {
-                return Err(ModelError::Error(format!(
-                    "the saved state has {} warm starts, this allocator's solver another number",
-                    saved.len()
-                )))
-            }
-        }
+        solver
+            .set_warm_starts(
+                saved
+                    .iter()
+                    .map(|w| w.as_ref().map(|v| DVector::from_vec(v.clone())))
+                    .collect(),
+            )
+            .map_err(error)?;
         self.solver = Some(solver);
         Ok(())
     }

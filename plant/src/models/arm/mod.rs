@@ -18,7 +18,7 @@ pub mod lemay_crago;
 pub mod model;
 
 pub use kinematics::{Pose, WireKinematics};
-pub use model::{Actuator, ArmModel, ModelError, Muscle, PathPoint, RevoluteJoint, Segment};
+pub use model::{Actuator, ArmModel, ArmModelError, Muscle, PathPoint, RevoluteJoint, Segment};
 
 /// The exoskeleton's workspace as a grid: `per_axis` evenly spaced values of every coordinate
 /// over the inner 90 % of its range (the assisted range stops short of the anatomical limits).

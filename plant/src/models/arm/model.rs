@@ -22,14 +22,14 @@ use serde::{Deserialize, Serialize};
 
 /// Why a model file was refused: names the file (when read from one), the element and field.
 #[derive(Debug, Clone, PartialEq)]
-pub struct ModelError {
+pub struct ArmModelError {
     /// The file the model came from, if any.
     pub file: Option<String>,
     /// What is wrong, naming the element (`muscle BIClong`, `segment radius`) and field.
     pub message: String,
 }
 
-impl fmt::Display for ModelError {
+impl fmt::Display for ArmModelError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match &self.file {
             Some(file) => write!(f, "{file}: {}", self.message),
@@ -38,10 +38,10 @@ impl fmt::Display for ModelError {
     }
 }
 
-impl std::error::Error for ModelError {}
+impl std::error::Error for ArmModelError {}
 
-fn invalid(message: String) -> ModelError {
-    ModelError {
+fn invalid(message: String) -> ArmModelError {
+    ArmModelError {
         file: None,
         message,
     }
@@ -189,7 +189,7 @@ pub const FOREARM_TOML: &str = include_str!("../../../models/forearm.toml");
 
 impl ArmModel {
     /// Parses and validates a model from TOML text.
-    pub fn from_toml_str(text: &str) -> Result<Self, ModelError> {
+    pub fn from_toml_str(text: &str) -> Result<Self, ArmModelError> {
         let mut model: ArmModel =
             toml::from_str(text).map_err(|e| invalid(format!("cannot parse model: {e}")))?;
         model.validate()?;
@@ -197,10 +197,10 @@ impl ArmModel {
     }
 
     /// Reads, parses and validates a model file; errors name the file.
-    pub fn from_file(path: impl AsRef<Path>) -> Result<Self, ModelError> {
+    pub fn from_file(path: impl AsRef<Path>) -> Result<Self, ArmModelError> {
         let path = path.as_ref();
         let name = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|e| ModelError {
+        let text = std::fs::read_to_string(path).map_err(|e| ArmModelError {
             file: Some(name.clone()),
             message: format!("cannot read: {e}"),
         })?;
@@ -294,7 +294,7 @@ impl ArmModel {
 
     /// Checks names, references, finiteness and signs, normalizes the joint axes and resolves
     /// the names to indices.
-    pub fn validate(&mut self) -> Result<(), ModelError> {
+    pub fn validate(&mut self) -> Result<(), ArmModelError> {
         check_finite("gravity", &self.gravity)?;
         if !(self.max_muscle_stress > 0.0 && self.max_muscle_stress.is_finite()) {
             return Err(invalid(format!(
@@ -333,7 +333,7 @@ impl ArmModel {
 }
 
 /// Every value of `v` is finite, or the error naming `what`.
-fn check_finite(what: &str, v: &[f64]) -> Result<(), ModelError> {
+fn check_finite(what: &str, v: &[f64]) -> Result<(), ArmModelError> {
     if v.iter().all(|x| x.is_finite()) {
         Ok(())
     } else {
@@ -343,7 +343,7 @@ fn check_finite(what: &str, v: &[f64]) -> Result<(), ModelError> {
 
 /// Checks the segments in file order (each parent before its children), normalizes their joint
 /// axes and resolves parents, coordinates and ancestors; the wire paths are left empty.
-fn resolve_segments(segments: &mut [Segment]) -> Result<Resolved, ModelError> {
+fn resolve_segments(segments: &mut [Segment]) -> Result<Resolved, ArmModelError> {
     let mut r = Resolved::default();
     let mut names: Vec<&str> = Vec::new();
     let mut coordinates: Vec<String> = Vec::new();
@@ -402,7 +402,7 @@ fn resolve_segments(segments: &mut [Segment]) -> Result<Resolved, ModelError> {
 }
 
 /// A segment's centre of mass, mass and inertia: finite, mass and principal moments >= 0.
-fn check_inertia(seg: &Segment, what: &str) -> Result<(), ModelError> {
+fn check_inertia(seg: &Segment, what: &str) -> Result<(), ArmModelError> {
     check_finite(&format!("{what}.center_of_mass"), &seg.center_of_mass)?;
     check_finite(&format!("{what}.inertia"), &seg.inertia)?;
     if seg.mass < 0.0 || !seg.mass.is_finite() {
@@ -422,7 +422,7 @@ fn check_inertia(seg: &Segment, what: &str) -> Result<(), ModelError> {
 }
 
 /// Checks a joint's origin, axis and range, and normalizes its axis.
-fn normalize_joint(joint: &mut RevoluteJoint, what: &str) -> Result<(), ModelError> {
+fn normalize_joint(joint: &mut RevoluteJoint, what: &str) -> Result<(), ArmModelError> {
     check_finite(&format!("{what}.joint.origin"), &joint.origin)?;
     check_finite(&format!("{what}.joint.axis"), &joint.axis)?;
     let norm = joint.axis.iter().map(|a| a * a).sum::<f64>().sqrt();
@@ -441,7 +441,7 @@ fn normalize_joint(joint: &mut RevoluteJoint, what: &str) -> Result<(), ModelErr
 }
 
 /// A muscle's PCSA and, where given, its fibre and tendon slack lengths: finite and > 0.
-fn check_muscle(m: &Muscle, what: &str) -> Result<(), ModelError> {
+fn check_muscle(m: &Muscle, what: &str) -> Result<(), ArmModelError> {
     if !(m.pcsa > 0.0 && m.pcsa.is_finite()) {
         return Err(invalid(format!(
             "{what}.pcsa = {}: expected > 0 m²",
@@ -462,7 +462,7 @@ fn check_muscle(m: &Muscle, what: &str) -> Result<(), ModelError> {
 }
 
 /// An actuator's sizes, force and pressure (finite, > 0) and rated contraction (in [0, 0.5)).
-fn check_actuator(a: &Actuator, what: &str) -> Result<(), ModelError> {
+fn check_actuator(a: &Actuator, what: &str) -> Result<(), ArmModelError> {
     for (field, v, unit) in [
         ("cross_section_area", a.cross_section_area, "m²"),
         ("max_force", a.max_force, "N"),
@@ -489,7 +489,7 @@ fn resolve_path(
     segments: &[&str],
     what: &str,
     path: &[PathPoint],
-) -> Result<Vec<(usize, [f64; 3])>, ModelError> {
+) -> Result<Vec<(usize, [f64; 3])>, ArmModelError> {
     if path.len() < 2 {
         return Err(invalid(format!(
             "{what}.path has {} points: expected at least origin and insertion",
