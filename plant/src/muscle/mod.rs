@@ -2,10 +2,12 @@
 //! paper: activation dynamics (4) in [`activation`], the Hill contractile element (3), (5), (6)
 //! in [`contractile`], the passive element in [`passive`], the second-order tendon (7)-(8) in
 //! [`tendon`], the path over the joint in [`path`], and the unit that puts them in series
-//! ([`mod@unit`]), whose force and partial derivatives the plants integrate.
+//! ([`mod@unit`]), whose force and partial derivatives the plants integrate. [`thelen`] is
+//! OpenSim 4.6's `Thelen2003Muscle`, reproduced formula for formula for the OpenSim plants.
 pub mod activation;
 pub mod contractile;
 pub mod passive;
 pub mod path;
 pub mod tendon;
+pub mod thelen;
 pub mod unit;

@@ -11,6 +11,7 @@ use super::function::Function;
 use super::reader;
 use super::wrap::{EllipsoidMethod, Quadrant};
 use super::OsimError;
+use crate::muscle::thelen::ThelenParameters;
 
 /// One element of the file that this reader does not model.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -117,6 +118,10 @@ pub struct Muscle {
     pub tendon_slack_length: f64,
     /// rad
     pub pennation_angle_at_optimal: f64,
+    /// For a `Thelen2003Muscle`, all its properties: the file's values where it gives them,
+    /// OpenSim 4.6's defaults otherwise (`ThelenParameters::with_defaults`); `None` for the
+    /// other muscle models.
+    pub thelen: Option<ThelenParameters>,
 }
 
 /// An imported OpenSim model.

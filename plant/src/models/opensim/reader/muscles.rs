@@ -1,5 +1,6 @@
 //! The ForceSet's muscles (`Thelen2003Muscle`, `Millard2012EquilibriumMuscle`,
-//! `Schutte1993Muscle_Deprecated`, `DeGrooteFregly2016Muscle`) with their parameters and their
+//! `Schutte1993Muscle_Deprecated`, `DeGrooteFregly2016Muscle`) with their parameters (for
+//! `Thelen2003Muscle` all of them, OpenSim's defaults filling what the file omits) and their
 //! `GeometryPath`s: path points (`PathPoint`, `ConditionalPathPoint`, `MovingPathPoint`) and the
 //! PathWraps over the wrap objects. Other forces are reported.
 
@@ -14,6 +15,7 @@ use crate::models::opensim::model::{
     GeometryPath, MovingLocation, Muscle, MuscleModel, PathPoint, PathWrap, PointKind,
 };
 use crate::models::opensim::wrap::EllipsoidMethod;
+use crate::muscle::thelen::ThelenParameters;
 
 impl Reader<'_> {
     /// The muscles in ForceSet order, with their paths in the same order.
@@ -52,13 +54,31 @@ impl Reader<'_> {
                     path_wraps.push(path_wrap);
                 }
             }
+            let max_isometric_force = self.number(f, "max_isometric_force")?;
+            let optimal_fiber_length = self.number(f, "optimal_fiber_length")?;
+            let tendon_slack_length = self.number(f, "tendon_slack_length")?;
+            let pennation_angle_at_optimal =
+                self.number_or(f, "pennation_angle_at_optimal", 0.0)?;
+            let thelen = match kind {
+                MuscleModel::Thelen2003 => Some(self.thelen_parameters(
+                    f,
+                    ThelenParameters::with_defaults(
+                        max_isometric_force,
+                        optimal_fiber_length,
+                        tendon_slack_length,
+                        pennation_angle_at_optimal,
+                    ),
+                )?),
+                _ => None,
+            };
             muscles.push(Muscle {
                 name: f.name.clone(),
                 model: kind,
-                max_isometric_force: self.number(f, "max_isometric_force")?,
-                optimal_fiber_length: self.number(f, "optimal_fiber_length")?,
-                tendon_slack_length: self.number(f, "tendon_slack_length")?,
-                pennation_angle_at_optimal: self.number_or(f, "pennation_angle_at_optimal", 0.0)?,
+                max_isometric_force,
+                optimal_fiber_length,
+                tendon_slack_length,
+                pennation_angle_at_optimal,
+                thelen,
             });
             paths.push(GeometryPath {
                 points,
@@ -66,6 +86,54 @@ impl Reader<'_> {
             });
         }
         Ok((muscles, paths))
+    }
+
+    /// A `Thelen2003Muscle`'s other properties, each the file's value where it gives one and
+    /// `defaults`' (OpenSim 4.6's) otherwise. arm26 gives `max_contraction_velocity`,
+    /// `FmaxTendonStrain`, `FmaxMuscleStrain`, `KshapeActive`, `KshapePassive`, `Af`, `Flen` and
+    /// the two time constants, and leaves `fv_linear_extrap_threshold`, `minimum_activation` and
+    /// `maximum_pennation_angle` at their defaults.
+    fn thelen_parameters(
+        &self,
+        f: &Element,
+        defaults: ThelenParameters,
+    ) -> Result<ThelenParameters, OsimError> {
+        let d = defaults;
+        Ok(ThelenParameters {
+            max_contraction_velocity: self.number_or(
+                f,
+                "max_contraction_velocity",
+                d.max_contraction_velocity,
+            )?,
+            activation_time_constant: self.number_or(
+                f,
+                "activation_time_constant",
+                d.activation_time_constant,
+            )?,
+            deactivation_time_constant: self.number_or(
+                f,
+                "deactivation_time_constant",
+                d.deactivation_time_constant,
+            )?,
+            fmax_tendon_strain: self.number_or(f, "FmaxTendonStrain", d.fmax_tendon_strain)?,
+            fmax_muscle_strain: self.number_or(f, "FmaxMuscleStrain", d.fmax_muscle_strain)?,
+            kshape_active: self.number_or(f, "KshapeActive", d.kshape_active)?,
+            kshape_passive: self.number_or(f, "KshapePassive", d.kshape_passive)?,
+            af: self.number_or(f, "Af", d.af)?,
+            flen: self.number_or(f, "Flen", d.flen)?,
+            fv_linear_extrap_threshold: self.number_or(
+                f,
+                "fv_linear_extrap_threshold",
+                d.fv_linear_extrap_threshold,
+            )?,
+            minimum_activation: self.number_or(f, "minimum_activation", d.minimum_activation)?,
+            maximum_pennation_angle: self.number_or(
+                f,
+                "maximum_pennation_angle",
+                d.maximum_pennation_angle,
+            )?,
+            ..d
+        })
     }
 
     /// One point of a path, on the frame it names.
