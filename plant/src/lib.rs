@@ -19,7 +19,7 @@ pub use error::PlantError;
 // The module paths from before the role folders, which the other crates use.
 pub use integration::{block_lu, dense_lu, simulation};
 pub use models::single_joint::joint;
-pub use models::{arm, elbow, opensim, pneumatic, single_joint};
+pub use models::{arm, elbow, multibody, opensim, pneumatic, single_joint};
 pub use muscle::path as geometry;
 pub use muscle::unit as muscle_tendon;
 pub use muscle::{activation, contractile, passive, tendon};

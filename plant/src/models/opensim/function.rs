@@ -6,6 +6,12 @@
 //! three points the end second derivatives are zero; with two points it is the straight line.
 //! NaturalCubicSpline has zero second derivatives at both ends. Both, and the piecewise linear
 //! function, extrapolate outside the knots along the end slope.
+//!
+//! [`Function::derivatives`] gives the value with the first and second derivatives, as OpenSim's
+//! `calcDerivative` does: inside the knots a spline's polynomial piece differentiated (at the end
+//! knots the end piece's), outside them the end slope and a second derivative of 0; a piecewise
+//! linear function's slope of the interval its value uses and a second derivative of 0 (its
+//! kinks' impulses are left out).
 
 /// A function of one real argument, as OpenSim evaluates it.
 #[derive(Debug, Clone, PartialEq)]
@@ -153,6 +159,31 @@ impl CubicSpline {
         let dx = t - self.x[k];
         self.y[k] + dx * (self.b[k] + dx * (self.c[k] + dx * self.e[k]))
     }
+
+    /// [value, first derivative, second derivative] at `t`; the value is [`Self::value`]'s.
+    pub fn derivatives(&self, t: f64) -> [f64; 3] {
+        let n = self.x.len();
+        if t < self.x[0] {
+            return [self.value(t), self.b[0], 0.0];
+        }
+        if t > self.x[n - 1] {
+            return [self.value(t), self.b[n - 1], 0.0];
+        }
+        if (t - self.x[0]).abs() <= ROUNDOFF {
+            return [self.y[0], self.b[0], 2.0 * self.c[0]];
+        }
+        if (t - self.x[n - 1]).abs() <= ROUNDOFF {
+            return [self.y[n - 1], self.b[n - 1], 2.0 * self.c[n - 1]];
+        }
+        let k = interval(&self.x, t);
+        let dx = t - self.x[k];
+        let (b, c, e) = (self.b[k], self.c[k], self.e[k]);
+        [
+            self.y[k] + dx * (b + dx * (c + dx * e)),
+            b + dx * (2.0 * c + 3.0 * dx * e),
+            2.0 * c + 6.0 * dx * e,
+        ]
+    }
 }
 
 /// Index k with x[k] <= t <= x[k+1] (t inside the knot range).
@@ -203,6 +234,55 @@ impl Function {
         }
     }
 
+    /// [value, first derivative, second derivative] at `t` (see the module doc at knots and
+    /// outside them); the value is bit-identical to [`Self::value`]'s.
+    pub fn derivatives(&self, t: f64) -> [f64; 3] {
+        match self {
+            Function::Constant(v) => [*v, 0.0, 0.0],
+            Function::Linear { slope, intercept } => [slope * t + intercept, *slope, 0.0],
+            Function::Polynomial(coefficients) => {
+                // Horner's scheme for p, p' and p'' together.
+                let (mut p, mut d1, mut d2) = (0.0, 0.0, 0.0);
+                for c in coefficients {
+                    d2 = d2 * t + 2.0 * d1;
+                    d1 = d1 * t + p;
+                    p = p * t + c;
+                }
+                [p, d1, d2]
+            }
+            Function::Spline(spline) => spline.derivatives(t),
+            Function::PiecewiseLinear { x, y } => {
+                let n = x.len();
+                if n == 1 {
+                    return [y[0], 0.0, 0.0];
+                }
+                let slope = |k: usize| (y[k + 1] - y[k]) / (x[k + 1] - x[k]);
+                let k = if t < x[0] {
+                    0
+                } else if t > x[n - 1] {
+                    n - 2
+                } else {
+                    interval(x, t)
+                };
+                [self.value(t), slope(k), 0.0]
+            }
+            Function::Multiplier { scale, inner } => {
+                let [v, d1, d2] = inner.derivatives(t);
+                [scale * v, scale * d1, scale * d2]
+            }
+        }
+    }
+
+    /// The first derivative at `t`.
+    pub fn derivative(&self, t: f64) -> f64 {
+        self.derivatives(t)[1]
+    }
+
+    /// The second derivative at `t` (0 for a piecewise linear function).
+    pub fn second_derivative(&self, t: f64) -> f64 {
+        self.derivatives(t)[2]
+    }
+
     /// True when the value does not depend on the argument.
     pub fn is_constant(&self) -> bool {
         match self {
@@ -245,6 +325,117 @@ mod tests {
         for t in [0.1, 0.77, 1.3, 2.2] {
             assert!((s.value(t) - f(t)).abs() < 1e-10, "{t}");
         }
+    }
+
+    /// One function of every kind, with knots at 0.0, 0.5, 1.2, 2.0, 3.0 where it has them.
+    fn every_kind() -> Vec<(&'static str, Function)> {
+        let x = vec![0.0, 0.5, 1.2, 2.0, 3.0];
+        let y = vec![0.0, 0.3, 0.2, 0.9, 1.0];
+        vec![
+            ("constant", Function::Constant(0.7)),
+            (
+                "linear",
+                Function::Linear {
+                    slope: -1.3,
+                    intercept: 0.2,
+                },
+            ),
+            (
+                "polynomial",
+                Function::Polynomial(vec![0.4, -1.0, 0.5, 2.0, -0.3]),
+            ),
+            (
+                "simm spline",
+                Function::Spline(CubicSpline::new(x.clone(), y.clone(), SplineEnds::Simm)),
+            ),
+            (
+                "simm spline of 3 knots",
+                Function::Spline(CubicSpline::new(
+                    vec![-0.174533, 0.0, 0.436332],
+                    vec![-0.261799, 0.0, 0.436332],
+                    SplineEnds::Simm,
+                )),
+            ),
+            (
+                "simm spline of 2 knots",
+                Function::Spline(CubicSpline::new(
+                    vec![-1.6, 1.6],
+                    vec![-0.8, 0.8],
+                    SplineEnds::Simm,
+                )),
+            ),
+            (
+                "natural spline",
+                Function::Spline(CubicSpline::new(x.clone(), y.clone(), SplineEnds::Natural)),
+            ),
+            (
+                "piecewise linear",
+                Function::PiecewiseLinear {
+                    x: x.clone(),
+                    y: y.clone(),
+                },
+            ),
+            (
+                "multiplier",
+                Function::Multiplier {
+                    scale: -2.5,
+                    inner: Box::new(Function::Spline(CubicSpline::new(x, y, SplineEnds::Simm))),
+                },
+            ),
+        ]
+    }
+
+    #[test]
+    fn derivatives_match_central_differences() {
+        // Off the knots (where a piecewise linear function has no derivative), inside, and
+        // outside the knot range on both sides.
+        let points = [-0.7, 0.13, 0.31, 0.77, 1.5, 1.99, 2.4, 2.93, 3.6];
+        let h = 1e-5;
+        for (name, f) in every_kind() {
+            for &t in &points {
+                let [v, d1, d2] = f.derivatives(t);
+                assert_eq!(v.to_bits(), f.value(t).to_bits(), "{name} at {t}");
+                let fd1 = (f.value(t + h) - f.value(t - h)) / (2.0 * h);
+                let fd2 = (f.derivative(t + h) - f.derivative(t - h)) / (2.0 * h);
+                assert!(
+                    (d1 - fd1).abs() < 1e-8 * (1.0 + d1.abs()),
+                    "{name}' at {t}: {d1} {fd1}"
+                );
+                assert!(
+                    (d2 - fd2).abs() < 1e-6 * (1.0 + d2.abs()),
+                    "{name}'' at {t}: {d2} {fd2}"
+                );
+                assert_eq!(f.second_derivative(t), d2);
+            }
+        }
+    }
+
+    #[test]
+    fn derivatives_at_and_beyond_the_end_knots() {
+        let s = CubicSpline::new(
+            vec![0.0, 0.5, 1.2, 2.0, 3.0],
+            vec![0.0, 0.3, 0.2, 0.9, 1.0],
+            SplineEnds::Simm,
+        );
+        for (knot, outside) in [(0.0, -0.5), (3.0, 3.5)] {
+            let [v, d1, d2] = s.derivatives(knot);
+            assert_eq!(v, s.value(knot));
+            // Continuous first derivative into the extrapolation; its second derivative is 0.
+            let [_, d1_out, d2_out] = s.derivatives(outside);
+            assert!((d1 - d1_out).abs() < 1e-12);
+            assert_eq!(d2_out, 0.0);
+            // The end piece's curvature at the knot itself, as OpenSim's calcDerivative.
+            let inside = if knot == 0.0 { 1e-7 } else { 3.0 - 1e-7 };
+            assert!((d2 - s.derivatives(inside)[2]).abs() < 1e-5, "{d2}");
+        }
+        let plf = Function::PiecewiseLinear {
+            x: vec![0.0, 1.0, 3.0],
+            y: vec![0.0, 2.0, 1.0],
+        };
+        assert_eq!(plf.derivatives(0.5), [1.0, 2.0, 0.0]);
+        assert_eq!(plf.derivatives(2.0), [1.5, -0.5, 0.0]);
+        assert_eq!(plf.derivatives(-1.0)[1], 2.0);
+        assert_eq!(plf.derivatives(4.0)[1], -0.5);
     }
 
     #[test]

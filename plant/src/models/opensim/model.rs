@@ -128,6 +128,8 @@ pub struct Muscle {
 #[derive(Debug, Clone)]
 pub struct OsimModel {
     pub(super) name: String,
+    /// The gravitational acceleration in ground (m/s²): `<gravity>`, OpenSim's default without.
+    pub(super) gravity: Vector3<f64>,
     pub(super) bodies: Vec<Body>,
     pub(super) coordinates: Vec<Coordinate>,
     pub(super) independent: Vec<usize>,
@@ -220,6 +222,109 @@ impl OsimModel {
         }
         Ok(q)
     }
+}
+
+/// The model's mechanism for the multibody dynamics (`crate::models::multibody`), in terms that
+/// do not need this module's types named: gravity, the couplers, and each joint as its frames and
+/// its motion's axes in the order they apply.
+impl OsimModel {
+    /// The gravitational acceleration in ground (m/s²).
+    pub(crate) fn gravity(&self) -> Vector3<f64> {
+        self.gravity
+    }
+
+    /// The indices into [`OsimModel::coordinates`] of the independent coordinates, in posture
+    /// order.
+    pub(crate) fn independent_indices(&self) -> &[usize] {
+        &self.independent
+    }
+
+    /// The couplers in an order in which each one's independent coordinate is final before it is
+    /// used: `q[dependent] = scale * function(q[independent])`.
+    pub(crate) fn coupler_relations(&self) -> impl Iterator<Item = CouplerRelation<'_>> {
+        self.couplers.iter().map(|c| CouplerRelation {
+            dependent: c.dependent,
+            independent: c.independent,
+            scale: c.scale,
+            function: &c.function,
+        })
+    }
+
+    /// The joints from ground out, each as its frames and its motion's axes (see
+    /// [`JointMechanism`]), moving its child exactly as [`OsimModel::muscle_lengths`]' pose does.
+    pub(crate) fn joint_mechanisms(&self) -> impl Iterator<Item = JointMechanism<'_>> {
+        self.joints.iter().map(|joint| {
+            let axes = match &joint.motion {
+                JointMotion::Weld => Vec::new(),
+                JointMotion::Pin(c) => vec![JointAxis {
+                    rotation: true,
+                    axis: Vector3::z(),
+                    coordinate: Some(*c),
+                    function: &IDENTITY,
+                }],
+                JointMotion::Custom(axes) => {
+                    fn axis(a: &TransformAxis, rotation: bool) -> JointAxis<'_> {
+                        JointAxis {
+                            rotation,
+                            axis: a.axis,
+                            coordinate: a.coordinate,
+                            function: &a.function,
+                        }
+                    }
+                    // The translations (along their axes in the joint's parent frame), then the
+                    // rotations, each about its axis in the frame the previous ones give.
+                    let translations = axes[3..].iter().map(|a| axis(a, false));
+                    let rotations = axes[..3].iter().map(|a| axis(a, true));
+                    translations.chain(rotations).collect()
+                }
+            };
+            JointMechanism {
+                parent_body: joint.parent.body,
+                parent_frame: (
+                    joint.parent.offset.rotation,
+                    joint.parent.offset.translation,
+                ),
+                child_body: joint.child.body,
+                child_frame: (joint.child.offset.rotation, joint.child.offset.translation),
+                axes,
+            }
+        })
+    }
+}
+
+/// `q`, the function of a Pin joint's rotation.
+static IDENTITY: Function = Function::Linear {
+    slope: 1.0,
+    intercept: 0.0,
+};
+
+/// A coupler as [`OsimModel::coupler_relations`] gives it.
+pub(crate) struct CouplerRelation<'a> {
+    pub(crate) dependent: usize,
+    pub(crate) independent: usize,
+    pub(crate) scale: f64,
+    pub(crate) function: &'a Function,
+}
+
+/// A joint as [`OsimModel::joint_mechanisms`] gives it. A frame is `(R, t)`, a point `p` in it
+/// being `R p + t` in its body's frame. The child's joint frame is the parent's joint frame
+/// moved by the axes in order.
+pub(crate) struct JointMechanism<'a> {
+    pub(crate) parent_body: usize,
+    pub(crate) parent_frame: (Matrix3<f64>, Vector3<f64>),
+    pub(crate) child_body: usize,
+    pub(crate) child_frame: (Matrix3<f64>, Vector3<f64>),
+    pub(crate) axes: Vec<JointAxis<'a>>,
+}
+
+/// One motion of a joint: a rotation about (the normalized) `axis` by, or a translation along
+/// (the unnormalized) `axis` times, `function` of `coordinate` (of 0 without one), `axis` in the
+/// frame the previous axes of the joint give.
+pub(crate) struct JointAxis<'a> {
+    pub(crate) rotation: bool,
+    pub(crate) axis: Vector3<f64>,
+    pub(crate) coordinate: Option<usize>,
+    pub(crate) function: &'a Function,
 }
 
 /// A rigid transform: p -> rotation p + translation.

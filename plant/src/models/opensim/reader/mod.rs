@@ -62,6 +62,9 @@ const PRESENTATION: &[&str] = &[
     "defaults",
 ];
 
+/// OpenSim's gravity when a model gives none (m/s², in ground).
+const OPENSIM_DEFAULT_GRAVITY: Vector3<f64> = Vector3::new(0.0, -9.80665, 0.0);
+
 impl<'f> Reader<'f> {
     fn new(file: &'f str) -> Self {
         Self {
@@ -184,8 +187,10 @@ impl<'f> Reader<'f> {
         let wraps = self.wrap_objects(model, &body_elements, &body_index, &bodies)?;
         let (muscles, paths) = self.muscles(model, &frames, &coordinate_index, &wraps)?;
         self.report_model_content(model);
+        let gravity = self.vec3_or(model, "gravity", OPENSIM_DEFAULT_GRAVITY)?;
         Ok(OsimModel {
             name: model.name.clone(),
+            gravity,
             bodies,
             coordinates,
             independent,

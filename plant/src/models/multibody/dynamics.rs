@@ -1,0 +1,255 @@
+//! The algorithms over the tree of primitives (see the module doc of [`super`] for the
+//! equations): the kinematics pass, the recursive Newton-Euler algorithm, the composite rigid
+//! body algorithm and the Cholesky solve, each over a per-thread [`Workspace`].
+
+use std::cell::RefCell;
+
+use nalgebra::{Matrix3, Vector3};
+
+use super::spatial::{Force, Motion, SpatialInertia};
+use super::tree::{rotation_about, MotionKind};
+use super::Multibody;
+
+/// Per-node and per-coordinate arrays of one evaluation, kept between calls so that the hot calls
+/// allocate nothing once a thread's workspace has grown to the largest model it meets.
+#[derive(Debug, Default)]
+pub(super) struct Workspace {
+    /// R_i: the orientation of node i's frame in ground.
+    rotation: Vec<Matrix3<f64>>,
+    /// x_i: the ground position of node i's frame origin.
+    position: Vec<Vector3<f64>>,
+    /// S_i: node i's motion axis as a spatial motion (per unit displacement).
+    axis: Vec<Motion>,
+    /// dθ_i/dq.
+    slope: Vec<f64>,
+    /// d²θ_i/dq².
+    curvature: Vec<f64>,
+    /// θ̇_i = (dθ_i/dq) q̇.
+    rate: Vec<f64>,
+    /// v_i: node i's spatial velocity.
+    velocity: Vec<Motion>,
+    /// a_i: node i's spatial acceleration.
+    acceleration: Vec<Motion>,
+    /// f_i: the spatial force node i's parent exerts on its subtree.
+    force: Vec<Force>,
+    /// I_i: the spatial inertia attached to node i, in ground about the origin.
+    inertia: Vec<SpatialInertia>,
+    /// I^c_i: the composite inertia of node i's subtree.
+    composite: Vec<SpatialInertia>,
+    /// M(q), n × n row by row; its Cholesky factor in place.
+    pub(super) mass_matrix: Vec<f64>,
+    /// The right-hand side of the solve: τ - (C q̇ + G).
+    pub(super) rhs: Vec<f64>,
+}
+
+thread_local! {
+    static WORKSPACE: RefCell<Workspace> = RefCell::new(Workspace::default());
+}
+
+/// Runs `f` with this thread's workspace.
+pub(super) fn with_workspace<R>(f: impl FnOnce(&mut Workspace) -> R) -> R {
+    WORKSPACE.with_borrow_mut(f)
+}
+
+impl Workspace {
+    /// Sizes the arrays for `nodes` nodes and `n` coordinates (no allocation once grown).
+    fn prepare(&mut self, nodes: usize, n: usize) {
+        self.rotation.resize(nodes, Matrix3::identity());
+        self.position.resize(nodes, Vector3::zeros());
+        self.axis.resize(nodes, Motion::zero());
+        self.slope.resize(nodes, 0.0);
+        self.curvature.resize(nodes, 0.0);
+        self.rate.resize(nodes, 0.0);
+        self.velocity.resize(nodes, Motion::zero());
+        self.acceleration.resize(nodes, Motion::zero());
+        self.force.resize(nodes, Force::zero());
+        self.inertia.resize(nodes, SpatialInertia::default());
+        self.composite.resize(nodes, SpatialInertia::default());
+        self.mass_matrix.resize(n * n, 0.0);
+        self.rhs.resize(n, 0.0);
+    }
+}
+
+impl Multibody {
+    /// The kinematics pass, parents before children: each node's pose, motion axis, drive
+    /// derivatives, velocity (at rest without `qd`) and inertia in ground.
+    pub(super) fn kinematics(&self, q: &[f64], qd: Option<&[f64]>, w: &mut Workspace) {
+        w.prepare(self.nodes.len(), self.n_coordinates());
+        for (i, node) in self.nodes.iter().enumerate() {
+            let (parent_rotation, parent_position, parent_velocity) = match node.parent {
+                Some(p) => (w.rotation[p], w.position[p], w.velocity[p]),
+                None => (Matrix3::identity(), Vector3::zeros(), Motion::zero()),
+            };
+            let c = node.primitive.drive.coordinate;
+            let [theta, slope, curvature] = node.primitive.drive.evaluate(q[c]);
+            let placed = parent_rotation * node.offset.rotation;
+            let origin = parent_position + parent_rotation * node.offset.translation;
+            let direction = placed * node.primitive.axis;
+            let (rotation, position, axis) = match node.primitive.kind {
+                MotionKind::Rotation => (
+                    placed * rotation_about(&node.primitive.axis, theta),
+                    origin,
+                    Motion {
+                        angular: direction,
+                        linear: origin.cross(&direction),
+                    },
+                ),
+                MotionKind::Translation => (
+                    placed,
+                    origin + direction * theta,
+                    Motion {
+                        angular: Vector3::zeros(),
+                        linear: direction,
+                    },
+                ),
+            };
+            let rate = qd.map_or(0.0, |qd| slope * qd[c]);
+            w.rotation[i] = rotation;
+            w.position[i] = position;
+            w.axis[i] = axis;
+            w.slope[i] = slope;
+            w.curvature[i] = curvature;
+            w.rate[i] = rate;
+            w.velocity[i] = parent_velocity + axis * rate;
+            w.inertia[i] = match &node.inertia {
+                Some(body) => SpatialInertia::of_body(
+                    body.mass,
+                    position + rotation * body.centre_of_mass,
+                    rotation * body.about_centre * rotation.transpose(),
+                ),
+                None => SpatialInertia::default(),
+            };
+        }
+    }
+
+    /// The recursive Newton-Euler algorithm after [`Multibody::kinematics`]: the generalized
+    /// forces for accelerations `qdd` (0 without), with gravity, into `tau`.
+    pub(super) fn newton_euler(
+        &self,
+        qd: Option<&[f64]>,
+        qdd: Option<&[f64]>,
+        w: &mut Workspace,
+        tau: &mut [f64],
+    ) {
+        // The ground accelerates at -g, which gives every body its weight.
+        let ground = Motion {
+            angular: Vector3::zeros(),
+            linear: -self.gravity,
+        };
+        for (i, node) in self.nodes.iter().enumerate() {
+            let parent = node.parent.map_or(ground, |p| w.acceleration[p]);
+            let c = node.primitive.drive.coordinate;
+            let speed = qd.map_or(0.0, |qd| qd[c]);
+            let theta_dd =
+                w.curvature[i] * speed * speed + w.slope[i] * qdd.map_or(0.0, |qdd| qdd[c]);
+            let v = w.velocity[i];
+            let a = parent + w.axis[i] * theta_dd + v.cross_motion(&(w.axis[i] * w.rate[i]));
+            w.acceleration[i] = a;
+            let inertia = &w.inertia[i];
+            w.force[i] = inertia.apply(&a) + v.cross_force(&inertia.apply(&v));
+        }
+        tau.fill(0.0);
+        for (i, node) in self.nodes.iter().enumerate().rev() {
+            let f = w.force[i];
+            tau[node.primitive.drive.coordinate] += w.slope[i] * w.axis[i].dot(&f);
+            if let Some(p) = node.parent {
+                w.force[p] += f;
+            }
+        }
+    }
+
+    /// The composite rigid body algorithm after [`Multibody::kinematics`]: M(q) into
+    /// `w.mass_matrix`.
+    pub(super) fn composite_rigid_body(&self, w: &mut Workspace) {
+        let n = self.n_coordinates();
+        w.composite.copy_from_slice(&w.inertia);
+        w.mass_matrix.fill(0.0);
+        for (i, node) in self.nodes.iter().enumerate().rev() {
+            let composite = w.composite[i];
+            if let Some(p) = node.parent {
+                w.composite[p] += composite;
+            }
+            let f = composite.apply(&w.axis[i]);
+            let (ci, si) = (node.primitive.drive.coordinate, w.slope[i]);
+            w.mass_matrix[ci * n + ci] += si * si * w.axis[i].dot(&f);
+            let mut ancestor = node.parent;
+            while let Some(j) = ancestor {
+                let cj = self.nodes[j].primitive.drive.coordinate;
+                let m = si * w.slope[j] * w.axis[j].dot(&f);
+                w.mass_matrix[ci * n + cj] += m;
+                w.mass_matrix[cj * n + ci] += m;
+                ancestor = self.nodes[j].parent;
+            }
+        }
+    }
+}
+
+/// A pivot below this fraction of its diagonal entry means M is not positive definite (to
+/// rounding).
+const PIVOT_TOLERANCE: f64 = 1e-13;
+
+/// Solves `a x = b` in place (`b` becomes x) for the symmetric `n × n` matrix `a` (row by row,
+/// overwritten with its Cholesky factor L, a = L Lᵀ); `Err((k, pivot))` at the first pivot that is
+/// not positive.
+pub(super) fn cholesky_solve(n: usize, a: &mut [f64], b: &mut [f64]) -> Result<(), (usize, f64)> {
+    for j in 0..n {
+        let mut d = a[j * n + j];
+        for k in 0..j {
+            d -= a[j * n + k] * a[j * n + k];
+        }
+        let positive = d > PIVOT_TOLERANCE * a[j * n + j] && d.is_finite();
+        if !positive {
+            return Err((j, d));
+        }
+        let d = d.sqrt();
+        a[j * n + j] = d;
+        for i in j + 1..n {
+            let mut s = a[i * n + j];
+            for k in 0..j {
+                s -= a[i * n + k] * a[j * n + k];
+            }
+            a[i * n + j] = s / d;
+        }
+    }
+    for i in 0..n {
+        let mut s = b[i];
+        for k in 0..i {
+            s -= a[i * n + k] * b[k];
+        }
+        b[i] = s / a[i * n + i];
+    }
+    for i in (0..n).rev() {
+        let mut s = b[i];
+        for k in i + 1..n {
+            s -= a[k * n + i] * b[k];
+        }
+        b[i] = s / a[i * n + i];
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn cholesky_solves_and_refuses_an_indefinite_matrix() {
+        let mut a = vec![4.0, 2.0, 0.4, 2.0, 5.0, 1.0, 0.4, 1.0, 3.0];
+        let original = a.clone();
+        let x = [0.3, -1.2, 2.0];
+        let mut b: Vec<f64> = (0..3)
+            .map(|i| (0..3).map(|k| original[i * 3 + k] * x[k]).sum())
+            .collect();
+        cholesky_solve(3, &mut a, &mut b).unwrap();
+        for k in 0..3 {
+            assert!((b[k] - x[k]).abs() < 1e-14);
+        }
+        let mut indefinite = vec![1.0, 2.0, 2.0, 1.0];
+        assert_eq!(
+            cholesky_solve(2, &mut indefinite, &mut [0.0, 0.0]).map_err(|e| e.0),
+            Err(1)
+        );
+        let mut singular = vec![0.0];
+        assert!(cholesky_solve(1, &mut singular, &mut [1.0]).is_err());
+    }
+}
