@@ -74,6 +74,7 @@ bench: venv fmus python-package bench-deps
 	$(PY) tests/bench/allocation_vs_opensim.py --no-cargo
 	$(PY) tests/bench/sweep_vs_fmpy.py
 	$(PY) tests/bench/allocator_dostep.py
+	$(PY) tests/bench/arm_plant_vs_opensim.py
 	$(MAKE) fuzz
 
 # Random calls into every FMU's C ABI (tests/fuzz/fmi2_fuzz.c: 1e6 per FMU, each FMU in a child

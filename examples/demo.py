@@ -6,6 +6,8 @@
 - the activation dynamics of one muscle under a pulse train (Activation.fmu, through fmpy);
 - the exoskeleton paper's elbow flexion/extension (examples/exo/run.py): the three-step muscle force
   control with brachialis and brachioradialis x 0.5 (Fig. 8), x 0 and x 2 (Tables I and II);
+- the forward-dynamic forearm (ArmPlant.fmu, examples/arm_plant/run.py) moving under an excitation
+  pattern: its angles and muscle forces;
 - parameter sweeps on Dask with the cosim Python package (examples/sweeps/run.py): the exoskeleton
   assist ratio against the actuators' pressure limit, and the output tracking gains against the
   tracking error, as heat maps.
@@ -117,6 +119,9 @@ def main():
     # The exoskeleton paper's elbow flexion (Figs. 7 and 8, Tables I and II).
     subprocess.run([sys.executable, str(ROOT / "examples" / "exo" / "run.py"), "--output", str(out)],
                    cwd=ROOT, check=True)
+    # The forward-dynamic forearm (ArmPlant.fmu) moving under an excitation pattern.
+    subprocess.run([sys.executable, str(ROOT / "examples" / "arm_plant" / "run.py"), "--output",
+                    str(out)], cwd=ROOT, check=True)
     # Sweeps over the exoskeleton's assist and the tracking controller's gains.
     subprocess.run([sys.executable, str(ROOT / "examples" / "sweeps" / "run.py"), "--output", str(out)],
                    cwd=ROOT, check=True)

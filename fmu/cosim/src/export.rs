@@ -1,24 +1,44 @@
-//! `cosim export allocator`: the MuscleAllocator library packed with a user's model in its
-//! `resources/` (the model file and `allocator.toml`), so that the FMU's variables are that
-//! model's coordinates and muscles. The library describes itself from those resources, so the
-//! modelDescription.xml and the instance's GUID come from one code path.
+//! `cosim export allocator` and `cosim export plant`: the MuscleAllocator or ArmPlant library
+//! packed with a user's model in its `resources/` (the model file and `allocator.toml` or
+//! `plant.toml`), so that the FMU's variables are that model's coordinates and muscles. The
+//! library describes itself from those resources, so the modelDescription.xml and the
+//! instance's GUID come from one code path.
 
 use crate::error::Result;
-use export_settings::AllocatorSettings;
+use export_settings::{ExportKind, ExportSettings};
 use std::path::{Path, PathBuf};
 
-/// The library `make fmus` builds for MuscleAllocator.fmu.
-const ALLOCATOR_LIBRARY: &str = "libmuscle_allocator.so";
-
-fn default_library() -> Result<PathBuf> {
+/// The library `make fmus` builds for `kind`, next to cosim.
+fn default_library(kind: ExportKind) -> Result<PathBuf> {
     let exe =
         std::env::current_exe().map_err(|e| crate::err!("cannot locate cosim itself: {e}"))?;
     let dir = exe.parent().unwrap_or(Path::new("."));
-    Ok(dir.join(ALLOCATOR_LIBRARY))
+    Ok(dir.join(kind.library()))
 }
 
 /// Writes the allocator FMU for `model` to `output`; returns its path.
 pub fn allocator(
+    model: &Path,
+    output: &Path,
+    locked: &[String],
+    library: Option<&Path>,
+) -> Result<PathBuf> {
+    export(ExportKind::Allocator, model, output, locked, library)
+}
+
+/// Writes the forward-dynamic plant FMU for `model` to `output`; returns its path.
+pub fn plant(
+    model: &Path,
+    output: &Path,
+    locked: &[String],
+    library: Option<&Path>,
+) -> Result<PathBuf> {
+    export(ExportKind::Plant, model, output, locked, library)
+}
+
+/// Writes the `kind` FMU for `model` to `output`; returns its path.
+pub fn export(
+    kind: ExportKind,
     model: &Path,
     output: &Path,
     locked: &[String],
@@ -64,26 +84,28 @@ pub fn allocator(
     }
     let library = match library {
         Some(l) => l.to_path_buf(),
-        None => default_library()?,
+        None => default_library(kind)?,
     };
     if !library.exists() {
         return Err(crate::err!(
-            "{}: the allocator library is missing (run `make fmus`, or pass --library)",
-            library.display()
+            "{}: the {} library is missing (run `make fmus`, or pass --library)",
+            library.display(),
+            kind.command()
         ));
     }
-    let settings = AllocatorSettings {
+    let settings = ExportSettings {
         model_identifier: identifier,
         model_file: model_file.to_string(),
         locked: locked.to_vec(),
     };
     let text = format!(
-        "# Written by cosim export allocator from {}\n{}",
+        "# Written by cosim export {} from {}\n{}",
+        kind.command(),
         model.display(),
         settings.to_toml()
     );
     let resources = vec![
-        (AllocatorSettings::FILE.to_string(), text.into_bytes()),
+        (kind.settings_file().to_string(), text.into_bytes()),
         (model_file.to_string(), model_bytes),
     ];
     let out_dir = match output.parent() {

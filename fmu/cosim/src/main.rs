@@ -170,6 +170,23 @@ enum ExportCommand {
         #[arg(long, value_name = "LIB.so")]
         library: Option<PathBuf>,
     },
+    /// An ArmPlant FMU (forward dynamics of the segment tree moved by Thelen muscles with
+    /// compliant tendons and external torques) for an OpenSim .osim model or a model in this
+    /// project's TOML format.
+    Plant {
+        /// The model: MODEL.osim (OpenSim 4) or MODEL.toml (this project's format).
+        #[arg(long, value_name = "MODEL")]
+        model: PathBuf,
+        /// The FMU to write; its file stem is the modelIdentifier (letters, digits, '_').
+        #[arg(long, short, value_name = "FILE.fmu")]
+        output: PathBuf,
+        /// Coordinates to hold at their default values (no q_/qd_/tau_ext_ variables for them).
+        #[arg(long, value_name = "COORD", num_args = 1..)]
+        lock: Vec<String>,
+        /// The built plant library [default: libarm_plant.so next to cosim].
+        #[arg(long, value_name = "LIB.so")]
+        library: Option<PathBuf>,
+    },
 }
 
 fn parse_overrides(param: &[String], start_value: &[String]) -> Result<Vec<Override>> {
@@ -399,6 +416,17 @@ fn main() -> ExitCode {
                     library,
                 },
         } => cosim::export::allocator(&model, &output, &lock, library.as_deref()).map(|path| {
+            println!("{}", path.display());
+        }),
+        Command::Export {
+            what:
+                ExportCommand::Plant {
+                    model,
+                    output,
+                    lock,
+                    library,
+                },
+        } => cosim::export::plant(&model, &output, &lock, library.as_deref()).map(|path| {
             println!("{}", path.display());
         }),
     };

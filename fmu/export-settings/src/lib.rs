@@ -1,30 +1,77 @@
 //! The settings an exportable model FMU reads from its `resources/` and `cosim export` writes
-//! there: one type per model, shared by the model crate and the master so that the file has one
-//! definition.
+//! there, shared by the model crates and the master so that the file has one definition: which
+//! model file the FMU simulates, under which modelIdentifier, with which coordinates locked.
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
-/// `resources/allocator.toml` of a MuscleAllocator FMU for a user's model.
+/// An exportable FMU kind: its settings file in `resources/` and the library `make fmus` builds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ExportKind {
+    /// MuscleAllocator: three-step muscle force control (static optimization without actuators).
+    Allocator,
+    /// ArmPlant: the forward-dynamic arm.
+    Plant,
+}
+
+impl ExportKind {
+    /// The settings file's name in `resources/`.
+    pub const fn settings_file(self) -> &'static str {
+        match self {
+            ExportKind::Allocator => "allocator.toml",
+            ExportKind::Plant => "plant.toml",
+        }
+    }
+
+    /// The model library's file name.
+    pub const fn library(self) -> &'static str {
+        match self {
+            ExportKind::Allocator => "libmuscle_allocator.so",
+            ExportKind::Plant => "libarm_plant.so",
+        }
+    }
+
+    /// The subcommand of `cosim export` that writes it.
+    pub const fn command(self) -> &'static str {
+        match self {
+            ExportKind::Allocator => "allocator",
+            ExportKind::Plant => "plant",
+        }
+    }
+}
+
+/// `resources/<kind>.toml` of an FMU for a user's model.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct AllocatorSettings {
+pub struct ExportSettings {
     /// The FMU's modelIdentifier (its file name and library name).
     pub model_identifier: String,
     /// The model file in `resources/` (`.toml`: this project's format; `.osim`: OpenSim).
     pub model_file: String,
-    /// Coordinates held at their default values (no `q_`/`tau_` variables).
+    /// Coordinates held at their default values (no variables for them).
     #[serde(default)]
     pub locked: Vec<String>,
 }
 
-impl AllocatorSettings {
-    /// The file's name in `resources/`.
-    pub const FILE: &'static str = "allocator.toml";
-
+impl ExportSettings {
     /// Reads the settings file; errors name the file.
     pub fn read(path: &Path) -> Result<Self, String> {
         let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
         toml::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))
+    }
+
+    /// The settings in `resources` for `kind`, or `None` when the folder has none (the FMU then
+    /// simulates its built-in model).
+    pub fn find(
+        resources: Option<&Path>,
+        kind: ExportKind,
+    ) -> Result<Option<(Self, std::path::PathBuf)>, String> {
+        let Some(path) = resources
+            .map(|r| r.join(kind.settings_file()))
+            .filter(|p| p.exists())
+        else {
+            return Ok(None);
+        };
+        Ok(Some((Self::read(&path)?, path)))
     }
 
     /// The file's text.
@@ -39,14 +86,14 @@ mod tests {
 
     #[test]
     fn settings_round_trip_through_their_file() {
-        let s = AllocatorSettings {
+        let s = ExportSettings {
             model_identifier: "Arm26_Allocator".into(),
             model_file: "model.osim".into(),
             locked: vec!["r_shoulder \"elev\"".into()],
         };
-        let back: AllocatorSettings = toml::from_str(&s.to_toml()).unwrap();
+        let back: ExportSettings = toml::from_str(&s.to_toml()).unwrap();
         assert_eq!(back, s);
-        assert!(toml::from_str::<AllocatorSettings>(
+        assert!(toml::from_str::<ExportSettings>(
             "model_identifier = \"x\"\nmodel_file = \"m\"\nother = 1"
         )
         .is_err());

@@ -20,40 +20,6 @@ use diffsol::{
 use super::{Mat, Vect};
 use crate::models::single_joint::{MechanicalLinearisation, SingleJointPlant};
 
-/// `Op` for an operator on nalgebra with as many outputs as states and no parameters:
-/// `square_op!(Type, op => context, states[, statistics])`, the expressions reading `op`.
-macro_rules! square_op {
-    ($name:ty, $op:ident => $context:expr, $states:expr $(, $statistics:expr)?) => {
-        impl Op for $name {
-            type T = f64;
-            type V = Vect;
-            type M = Mat;
-            type C = NalgebraContext;
-
-            fn context(&self) -> &Self::C {
-                let $op = self;
-                $context
-            }
-            fn nstates(&self) -> usize {
-                let $op = self;
-                $states
-            }
-            fn nout(&self) -> usize {
-                self.nstates()
-            }
-            fn nparams(&self) -> usize {
-                0
-            }
-            $(
-                fn statistics(&self) -> OpStatistics {
-                    let $op = self;
-                    $statistics
-                }
-            )?
-        }
-    };
-}
-
 /// The inputs of the current call, [u_1 .. u_N, q_1(t0) .. q_N(t0), t0], shared with the
 /// right-hand side. Relaxed atomics make them `Sync` at the cost of a plain load.
 pub(crate) struct CallInputs {

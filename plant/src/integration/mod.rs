@@ -1,8 +1,46 @@
-//! Integration of the single-joint plants between communication points: [`simulation`] steps a
+//! Integration of the plants between communication points: [`simulation`] steps a single-joint
 //! plant with diffsol's BDF or ESDIRK34; `mechanical_equations` hands diffsol the mechanical ODE
 //! (right-hand side, Jacobian-vector product and the Jacobian written directly, with the
 //! activations exact within a call); the Newton systems are solved by [`dense_lu`] (small, fixed
-//! sizes) or [`block_lu`] (the N-muscle arrowhead pattern, in O(N)).
+//! sizes) or [`block_lu`] (the N-muscle arrowhead pattern, in O(N)). [`arm_simulation`] steps the
+//! forward-dynamic arm with ESDIRK34 over `arm_equations` (its Jacobian assembled once per point).
+
+/// `Op` for an operator on nalgebra with as many outputs as states and no parameters:
+/// `square_op!(Type, op => context, states[, statistics])`, the expressions reading `op`.
+macro_rules! square_op {
+    ($name:ty, $op:ident => $context:expr, $states:expr $(, $statistics:expr)?) => {
+        impl Op for $name {
+            type T = f64;
+            type V = Vect;
+            type M = Mat;
+            type C = NalgebraContext;
+
+            fn context(&self) -> &Self::C {
+                let $op = self;
+                $context
+            }
+            fn nstates(&self) -> usize {
+                let $op = self;
+                $states
+            }
+            fn nout(&self) -> usize {
+                self.nstates()
+            }
+            fn nparams(&self) -> usize {
+                0
+            }
+            $(
+                fn statistics(&self) -> OpStatistics {
+                    let $op = self;
+                    $statistics
+                }
+            )?
+        }
+    };
+}
+
+mod arm_equations;
+pub mod arm_simulation;
 pub mod block_lu;
 pub mod dense_lu;
 mod mechanical_equations;

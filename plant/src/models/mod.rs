@@ -2,8 +2,10 @@
 //! N-muscle generalisation ([`single_joint`], with the hinge joint), the musculoskeletal-
 //! exoskeletal arm read from TOML ([`arm`]), McKibben pneumatic actuators ([`pneumatic`]), and
 //! OpenSim 4 models with OpenSim's path geometry ([`opensim`]), and either of the last two as a
-//! body with its free coordinates chosen ([`musculoskeletal`]).
+//! body with its free coordinates chosen ([`musculoskeletal`]); the forward-dynamic arm that such a
+//! body makes with its segment tree ([`multibody`]) and Thelen muscles ([`arm_plant`]).
 pub mod arm;
+pub mod arm_plant;
 pub mod elbow;
 pub mod multibody;
 pub mod musculoskeletal;

@@ -260,6 +260,23 @@ impl Musculoskeletal {
         }
     }
 
+    /// Muscle-tendon lengths l_mt(q) [m] and the muscles' moment arms A(q) (free coordinates x
+    /// muscles) [m] together, from one path computation per muscle.
+    pub fn muscle_geometry(&self, q: &[f64]) -> Result<(DVector<f64>, DMatrix<f64>), String> {
+        self.check_posture(q)?;
+        match &self.source {
+            BodySource::Arm(m) => Ok((m.muscle_lengths(q), m.moment_arms(q))),
+            BodySource::OpenSim(m) => {
+                let (lengths, all) = m
+                    .lengths_and_moment_arms(&self.posture(q))
+                    .map_err(|e| e.to_string())?;
+                let free = &self.free;
+                let rows = DMatrix::from_fn(free.len(), all.ncols(), |r, c| all[(free[r], c)]);
+                Ok((DVector::from_vec(lengths), rows))
+            }
+        }
+    }
+
     fn check_posture(&self, q: &[f64]) -> Result<(), String> {
         if q.len() != self.free.len() {
             return Err(format!(

@@ -14,19 +14,16 @@ use plant::models::musculoskeletal::{FreeCoordinate, Musculoskeletal};
 use std::path::Path;
 
 /// `resources/allocator.toml`, written by `cosim export allocator`.
-pub use export_settings::AllocatorSettings as ExportSettings;
+pub use export_settings::{ExportKind, ExportSettings};
 
-pub const SETTINGS_FILE: &str = ExportSettings::FILE;
+pub const SETTINGS_FILE: &str = ExportKind::Allocator.settings_file();
 
 /// The model in `resources/` (as `cosim export allocator` writes it), or the shipped forearm.
 fn load_model(resources: Option<&Path>) -> Result<(String, Musculoskeletal), String> {
-    let settings_path = resources
-        .map(|r| r.join(SETTINGS_FILE))
-        .filter(|p| p.exists());
-    let Some(settings_path) = settings_path else {
+    let Some((settings, settings_path)) = ExportSettings::find(resources, ExportKind::Allocator)?
+    else {
         return Ok(("MuscleAllocator".into(), Musculoskeletal::forearm()));
     };
-    let settings = ExportSettings::read(&settings_path)?;
     let model_path = settings_path.with_file_name(&settings.model_file);
     let model = Musculoskeletal::load(&model_path, &settings.locked)
         .map_err(|e| format!("{}: {e}", settings_path.display()))?;

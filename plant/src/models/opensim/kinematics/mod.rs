@@ -130,11 +130,26 @@ impl OsimModel {
 
     /// Moment arms at a posture: n_independent x n_muscles, OpenSim's sign (r = -dl/dq).
     pub fn moment_arms(&self, q_independent: &[f64]) -> Result<DMatrix<f64>, OsimError> {
+        Ok(self.lengths_and_moment_arms(q_independent)?.1)
+    }
+
+    /// Muscle-tendon lengths and moment arms at a posture from one path computation per
+    /// muscle: what [`OsimModel::muscle_lengths`] and [`OsimModel::moment_arms`] give.
+    pub fn lengths_and_moment_arms(
+        &self,
+        q_independent: &[f64],
+    ) -> Result<(Vec<f64>, DMatrix<f64>), OsimError> {
         let pose = self.pose(self.all_coordinates(q_independent)?);
         let states: Vec<PathState> = self
             .paths
             .iter()
             .map(|p| self.compute_path(p, &pose))
+            .collect();
+        let lengths = self
+            .paths
+            .iter()
+            .zip(&states)
+            .map(|(path, state)| self.path_length(path, state, &pose))
             .collect();
         let mut arms = DMatrix::zeros(self.independent.len(), self.paths.len());
         for j in 0..self.independent.len() {
@@ -176,6 +191,6 @@ impl OsimModel {
                 arms[(j, m)] = -rate;
             }
         }
-        Ok(arms)
+        Ok((lengths, arms))
     }
 }

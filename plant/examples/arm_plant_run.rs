@@ -1,0 +1,66 @@
+//! Runs an arm plant for 1 s at 1 ms steps under arm26's smooth test excitations (midpoint
+//! samples of tests/opensim/forward_reference.py's sines), printing CSV.
+use std::sync::Arc;
+
+use plant::integration::arm_simulation::ArmSimulation;
+use plant::models::arm_plant::ArmPlant;
+use plant::models::musculoskeletal::Musculoskeletal;
+
+fn main() {
+    let path = std::env::args().nth(1).expect("model path");
+    let rtol: f64 = std::env::args().nth(2).map_or(1e-6, |s| s.parse().unwrap());
+    let body = Musculoskeletal::load(std::path::Path::new(&path), &[]).unwrap();
+    let plant = Arc::new(ArmPlant::new(body).unwrap());
+    let sines: Vec<(f64, f64, f64, f64)> = plant
+        .muscle_names()
+        .iter()
+        .map(|m| match m.as_str() {
+            "BIClong" => (0.19, 0.145, 1.0, 0.0),
+            "BICshort" => (0.19, 0.145, 0.9, 0.25),
+            "BRA" => (0.19, 0.145, 1.1, -0.25),
+            "TRIlong" => (0.065, 0.045, 1.0, -1.3),
+            "TRIlat" => (0.21, 0.16, 0.9, -1.05),
+            "TRImed" => (0.21, 0.16, 1.1, -1.55),
+            _ => (0.3, 0.0, 1.0, 0.0),
+        })
+        .collect();
+    let u_at = |t: f64| -> Vec<f64> {
+        sines
+            .iter()
+            .map(|(o, a, f, p)| o + a * (2.0 * std::f64::consts::PI * f * t + p).sin())
+            .collect()
+    };
+    let (n, m) = (plant.n_coordinates(), plant.n_muscles());
+    let q0 = plant.dynamics().default_coordinates();
+    let x0 = plant
+        .equilibrium_state(&q0, &vec![0.0; n], &u_at(0.0))
+        .unwrap();
+    let mut sim = ArmSimulation::new(plant.clone(), &x0, 0.0, rtol, rtol).unwrap();
+    let tau = vec![0.0; n];
+    let names: Vec<String> = (0..plant.n_states()).map(|i| plant.state_name(i)).collect();
+    let forces: Vec<String> = plant
+        .muscle_names()
+        .iter()
+        .map(|m| format!("f_{m}"))
+        .collect();
+    println!("time,{},{}", names.join(","), forces.join(","));
+    let start = std::time::Instant::now();
+    let print = |sim: &ArmSimulation, u: &[f64]| {
+        let o = sim.outputs(u, &tau).unwrap();
+        let f: Vec<String> = o
+            .fibers
+            .iter()
+            .map(|f| f.tendon_force.to_string())
+            .collect();
+        let x: Vec<String> = sim.state().iter().map(|v| v.to_string()).collect();
+        println!("{},{},{}", sim.time(), x.join(","), f.join(","));
+    };
+    print(&sim, &u_at(0.0));
+    for k in 0..1000 {
+        let u = u_at((k as f64 + 0.5) * 1e-3);
+        sim.advance_to((k + 1) as f64 * 1e-3, &u, &tau).unwrap();
+        print(&sim, &u);
+    }
+    let _ = m;
+    eprintln!("{:?} {:?}", start.elapsed(), sim.statistics());
+}

@@ -1,0 +1,286 @@
+//! The arm plant's ODE as diffsol equations: the right-hand side of x = [q, q̇, a, l_m] and its
+//! Jacobian, assembled once per linearisation point ([`ArmPlant::jacobian`]) and cached, so the
+//! products diffsol asks for at that point are matrix-vector products.
+//!
+//! The inputs held over a call (excitations u and external torques τ_ext) live in
+//! [`HeldInputs`], shared with the right-hand side: a solver kept alive across calls borrows the
+//! problem, so its parameters cannot be set between calls. An evaluation that fails (a posture
+//! where the paths or the mass matrix break down) returns NaN, which makes the step fail, and
+//! keeps its error for the simulation to report.
+
+use std::cell::{Cell, RefCell};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
+
+use diffsol::op::OpStatistics;
+use diffsol::{
+    ConstantOp, Matrix, NalgebraContext, NonLinearOp, NonLinearOpJacobian, OdeEquations,
+    OdeEquationsRef, Op, UnitCallable, Vector, VectorCommon,
+};
+
+use super::{Mat, Vect};
+use crate::error::PlantError;
+use crate::models::arm_plant::{ArmOutputs, ArmPlant};
+
+/// [u_1 .. u_m, τ_ext,1 .. τ_ext,n] of the current call. Relaxed atomics make them `Sync`.
+pub(crate) struct HeldInputs {
+    values: Vec<AtomicU64>,
+    muscles: usize,
+    /// Counts the calls, so a cached Jacobian knows the inputs it was made with.
+    generation: AtomicU64,
+}
+
+impl HeldInputs {
+    pub(crate) fn new(muscles: usize, coordinates: usize) -> Self {
+        Self {
+            values: (0..muscles + coordinates)
+                .map(|_| AtomicU64::new(0))
+                .collect(),
+            muscles,
+            generation: AtomicU64::new(0),
+        }
+    }
+
+    pub(crate) fn set(&self, u: &[f64], tau_ext: &[f64]) {
+        for (slot, v) in self.values.iter().zip(u.iter().chain(tau_ext)) {
+            slot.store(v.to_bits(), Ordering::Relaxed);
+        }
+        self.generation.fetch_add(1, Ordering::Relaxed);
+    }
+
+    fn read(&self) -> (Vec<f64>, Vec<f64>) {
+        let all: Vec<f64> = self
+            .values
+            .iter()
+            .map(|v| f64::from_bits(v.load(Ordering::Relaxed)))
+            .collect();
+        let tau = all[self.muscles..].to_vec();
+        let mut u = all;
+        u.truncate(self.muscles);
+        (u, tau)
+    }
+}
+
+/// The Jacobian at the last point it was asked for.
+#[derive(Default)]
+struct JacobianCache {
+    y: Vec<f64>,
+    generation: u64,
+    valid: bool,
+    /// Row-major n_states x n_states.
+    matrix: Vec<f64>,
+}
+
+fn same_bits(a: &[f64], b: &[f64]) -> bool {
+    a.len() == b.len() && a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits())
+}
+
+/// The plant's evaluation at the last point the right-hand side was asked for, which the
+/// Jacobian asked for next at the same point (every step's first stage) reuses.
+#[derive(Default)]
+struct EvaluationCache {
+    y: Vec<f64>,
+    generation: u64,
+    point: Option<ArmOutputs>,
+}
+
+/// dx/dt = f(x) with the call's inputs.
+pub(crate) struct ArmRhs {
+    plant: Arc<ArmPlant>,
+    inputs: Arc<HeldInputs>,
+    cache: RefCell<JacobianCache>,
+    last: RefCell<EvaluationCache>,
+    /// The first error of an evaluation since the last `take_error`.
+    error: RefCell<Option<PlantError>>,
+    calls: Cell<usize>,
+    jacobian_products: Cell<usize>,
+    matrix_evaluations: Cell<usize>,
+    context: NalgebraContext,
+}
+
+square_op!(
+    ArmRhs,
+    op => &op.context,
+    op.plant.n_states(),
+    OpStatistics {
+        number_of_calls: op.calls.get(),
+        number_of_jac_muls: op.jacobian_products.get(),
+        number_of_matrix_evals: op.matrix_evaluations.get(),
+        number_of_jac_adj_muls: 0,
+    }
+);
+
+impl ArmRhs {
+    fn keep_error(&self, e: PlantError) {
+        self.error.borrow_mut().get_or_insert(e);
+    }
+
+    fn update_jacobian(&self, y: &[f64]) {
+        let generation = self.inputs.generation.load(Ordering::Relaxed);
+        let mut cache = self.cache.borrow_mut();
+        if cache.valid && cache.generation == generation && same_bits(&cache.y, y) {
+            return;
+        }
+        let n = self.plant.n_states();
+        cache.y.clear();
+        cache.y.extend_from_slice(y);
+        cache.generation = generation;
+        cache.valid = true;
+        cache.matrix.clear();
+        cache.matrix.resize(n * n, 0.0);
+        let (u, tau) = self.inputs.read();
+        let matrix = &mut cache.matrix;
+        let last = self.last.borrow_mut().take_if_at(y, generation);
+        let point = match last {
+            Some(point) => Ok(point),
+            None => self.plant.evaluate(y, &u, &tau),
+        };
+        let result = point.and_then(|point| {
+            self.plant
+                .jacobian(&point, y, &tau, |r, c, v| matrix[r * n + c] = v)
+        });
+        if let Err(e) = result {
+            matrix.fill(f64::NAN);
+            self.keep_error(e);
+        }
+    }
+}
+
+impl EvaluationCache {
+    /// The kept evaluation if it was made at `y` with the inputs of `generation`.
+    fn take_if_at(&mut self, y: &[f64], generation: u64) -> Option<ArmOutputs> {
+        if self.generation == generation && same_bits(&self.y, y) {
+            self.point.take()
+        } else {
+            None
+        }
+    }
+}
+
+impl NonLinearOp for ArmRhs {
+    fn call_inplace(&self, x: &Vect, _t: f64, y: &mut Vect) {
+        self.calls.set(self.calls.get() + 1);
+        let (u, tau) = self.inputs.read();
+        let (x, out) = (x.inner().as_slice(), y.inner_mut().as_mut_slice());
+        match self.plant.evaluate(x, &u, &tau) {
+            Ok(point) => {
+                self.plant.derivatives_from(&point, x, out);
+                let mut last = self.last.borrow_mut();
+                last.y.clear();
+                last.y.extend_from_slice(x);
+                last.generation = self.inputs.generation.load(Ordering::Relaxed);
+                last.point = Some(point);
+            }
+            Err(e) => {
+                out.fill(f64::NAN);
+                self.keep_error(e);
+            }
+        }
+    }
+}
+
+impl NonLinearOpJacobian for ArmRhs {
+    fn jac_mul_inplace(&self, x: &Vect, _t: f64, v: &Vect, y: &mut Vect) {
+        self.jacobian_products.set(self.jacobian_products.get() + 1);
+        self.update_jacobian(x.inner().as_slice());
+        let cache = self.cache.borrow();
+        let n = self.plant.n_states();
+        let (v, y) = (v.inner().as_slice(), y.inner_mut().as_mut_slice());
+        for (r, out) in y.iter_mut().enumerate() {
+            *out = cache.matrix[r * n..(r + 1) * n]
+                .iter()
+                .zip(v)
+                .map(|(a, b)| a * b)
+                .sum();
+        }
+    }
+
+    fn jacobian_inplace(&self, x: &Vect, _t: f64, y: &mut Mat) {
+        self.matrix_evaluations
+            .set(self.matrix_evaluations.get() + 1);
+        self.update_jacobian(x.inner().as_slice());
+        let cache = self.cache.borrow();
+        let n = self.plant.n_states();
+        let matrix = y.inner_mut();
+        for r in 0..n {
+            for c in 0..n {
+                matrix[(r, c)] = cache.matrix[r * n + c];
+            }
+        }
+    }
+}
+
+/// The initial state (diffsol asks for one; every call writes its own).
+pub(crate) struct ArmInit {
+    start: Vec<f64>,
+    context: NalgebraContext,
+}
+
+square_op!(ArmInit, op => &op.context, op.start.len());
+
+impl ConstantOp for ArmInit {
+    fn call_inplace(&self, _t: f64, y: &mut Vect) {
+        y.inner_mut().as_mut_slice().copy_from_slice(&self.start);
+    }
+}
+
+/// The equations diffsol integrates: no mass matrix, roots, outputs or resets.
+pub(crate) struct ArmEquations {
+    rhs: ArmRhs,
+    init: ArmInit,
+}
+
+impl ArmEquations {
+    pub(crate) fn new(plant: Arc<ArmPlant>, inputs: Arc<HeldInputs>, start: Vec<f64>) -> Self {
+        let context = NalgebraContext::default();
+        Self {
+            rhs: ArmRhs {
+                plant,
+                inputs,
+                cache: RefCell::new(JacobianCache::default()),
+                last: RefCell::new(EvaluationCache::default()),
+                error: RefCell::new(None),
+                calls: Cell::new(0),
+                jacobian_products: Cell::new(0),
+                matrix_evaluations: Cell::new(0),
+                context,
+            },
+            init: ArmInit { start, context },
+        }
+    }
+
+    /// The first evaluation error since the last call, if any.
+    pub(crate) fn take_error(&self) -> Option<PlantError> {
+        self.rhs.error.borrow_mut().take()
+    }
+}
+
+square_op!(
+    ArmEquations,
+    op => &op.rhs.context,
+    op.rhs.nstates(),
+    op.rhs.statistics()
+);
+
+impl<'a> OdeEquationsRef<'a> for ArmEquations {
+    type Mass = UnitCallable<Mat>;
+    type Rhs = &'a ArmRhs;
+    type Root = UnitCallable<Mat>;
+    type Init = &'a ArmInit;
+    type Out = UnitCallable<Mat>;
+    type Reset = UnitCallable<Mat>;
+}
+
+impl OdeEquations for ArmEquations {
+    fn rhs(&self) -> &ArmRhs {
+        &self.rhs
+    }
+    fn mass(&self) -> Option<UnitCallable<Mat>> {
+        None
+    }
+    fn init(&self) -> &ArmInit {
+        &self.init
+    }
+    fn set_params(&mut self, _p: &Vect) {}
+    fn get_params(&self, _p: &mut Vect) {}
+}

@@ -1,0 +1,357 @@
+//! Co-simulation stepping of an [`ArmPlant`] with diffsol's ESDIRK34 (one-step, L-stable,
+//! stiffly accurate, order 3 with an embedded error estimate), the solver kept alive across
+//! calls beside the problem it borrows (a `self_cell`, as [`super::simulation`] does).
+//!
+//! `advance_to(t_end, u, τ_ext)` integrates with the inputs held. Every call starts the solver as
+//! a fresh one starts, from (t, x, f(x, u), h) with h shortened to end at the call's end, so the
+//! whole integrator state is (t, x, h): a snapshot continues bit-identically to the run that was
+//! never interrupted. Step limits are explicit: at most [`MAX_STEPS_PER_CALL`] steps per call,
+//! none shorter than [`MIN_STEP`]. The absolute tolerance `atol` applies to q, q̇ and l_m in
+//! their units and to the activations; the relative one to all.
+//!
+//! A call whose integration fails is tried once more from a fresh solver and step-size estimate.
+//! On error (the integrator gives up twice, or an evaluation fails: a posture where a path or the
+//! mass matrix breaks down, a state that is not finite) the simulation stays at its time and
+//! state before the call.
+
+use std::sync::Arc;
+
+use diffsol::{
+    NonLinearOp, OdeBuilder, OdeEquations, OdeSolverMethod, OdeSolverProblem, OdeSolverState,
+    OdeSolverStopReason, Op, Sdirk, Tableau, Vector, VectorCommon,
+};
+use self_cell::self_cell;
+use serde::{Deserialize, Serialize};
+
+use super::arm_equations::{ArmEquations, HeldInputs};
+use super::simulation::{check_tolerances, IntegratorStatistics};
+use super::Mat;
+use crate::error::PlantError;
+use crate::models::arm_plant::{ArmOutputs, ArmPlant};
+
+/// The step bound of one `advance_to` call (a runaway integration ends in an error).
+pub const MAX_STEPS_PER_CALL: usize = 100_000;
+/// The smallest step before the solver gives up [s].
+pub const MIN_STEP: f64 = 1e-12;
+
+type Lu = diffsol::NalgebraLU<f64>;
+type Problem = OdeSolverProblem<ArmEquations>;
+type EsdirkSolver<'a> = Sdirk<'a, ArmEquations, Lu, Mat>;
+type MaybeEsdirk<'a> = Option<EsdirkSolver<'a>>;
+
+self_cell!(
+    /// The problem and the ESDIRK34 solver that borrows it, kept across calls.
+    struct Solvers {
+        owner: Problem,
+        #[not_covariant]
+        dependent: MaybeEsdirk,
+    }
+);
+
+// SAFETY: as for the single-joint simulation's cell: the cell owns the problem and the only
+// solver that borrows it, no reference to either leaves the cell, and what it owns is `Send`
+// (plain data, `Cell`s and `RefCell`s, atomics, `Arc`s of immutable data; no `Rc`).
+unsafe impl Send for Solvers {}
+
+/// What a simulation's state is saved as: time, state, tolerances and the step size.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ArmSnapshot {
+    pub time: f64,
+    pub state: Vec<f64>,
+    pub rtol: f64,
+    pub atol: f64,
+    pub step_size: Option<f64>,
+}
+
+/// An arm plant's state over time.
+pub struct ArmSimulation {
+    plant: Arc<ArmPlant>,
+    inputs: Arc<HeldInputs>,
+    solvers: Option<Solvers>,
+    esdirk34: Tableau<f64>,
+    time: f64,
+    state: Vec<f64>,
+    reached: Vec<f64>,
+    rtol: f64,
+    atol: f64,
+    step_size: Option<f64>,
+    statistics: IntegratorStatistics,
+}
+
+fn solver_error(time: f64, error: impl std::fmt::Display) -> PlantError {
+    PlantError::Solver {
+        time,
+        message: error.to_string(),
+    }
+}
+
+impl ArmSimulation {
+    /// A simulation of `plant` from state `x0` at time `t0`.
+    pub fn new(
+        plant: Arc<ArmPlant>,
+        x0: &[f64],
+        t0: f64,
+        rtol: f64,
+        atol: f64,
+    ) -> Result<Self, PlantError> {
+        check_tolerances(rtol, atol)?;
+        Self::check_state(&plant, x0)?;
+        if !t0.is_finite() {
+            return Err(PlantError::InvalidState {
+                name: "t0".into(),
+                value: t0,
+                expected: "a finite time".into(),
+            });
+        }
+        let inputs = Arc::new(HeldInputs::new(plant.n_muscles(), plant.n_coordinates()));
+        let problem = build_problem(&plant, &inputs, x0, t0, rtol, atol)?;
+        Ok(Self {
+            solvers: Some(Solvers::new(problem, |_| None)),
+            esdirk34: Tableau::<f64>::esdirk34(),
+            time: t0,
+            state: x0.to_vec(),
+            reached: x0.to_vec(),
+            rtol,
+            atol,
+            step_size: None,
+            statistics: IntegratorStatistics::default(),
+            plant,
+            inputs,
+        })
+    }
+
+    fn check_state(plant: &ArmPlant, x: &[f64]) -> Result<(), PlantError> {
+        if x.len() != plant.n_states() {
+            return Err(PlantError::DimensionMismatch {
+                what: "the arm plant's state".into(),
+                expected: plant.n_states(),
+                found: x.len(),
+            });
+        }
+        if let Some(i) = x.iter().position(|v| !v.is_finite()) {
+            return Err(PlantError::InvalidState {
+                name: plant.state_name(i),
+                value: x[i],
+                expected: "a finite value".into(),
+            });
+        }
+        Ok(())
+    }
+
+    pub fn plant(&self) -> &ArmPlant {
+        &self.plant
+    }
+
+    pub fn time(&self) -> f64 {
+        self.time
+    }
+
+    /// x = [q, q̇, a, l_m].
+    pub fn state(&self) -> &[f64] {
+        &self.state
+    }
+
+    pub fn statistics(&self) -> IntegratorStatistics {
+        self.statistics
+    }
+
+    /// Everything the plant computes at the current state with inputs (u, τ_ext).
+    pub fn outputs(&self, u: &[f64], tau_ext: &[f64]) -> Result<ArmOutputs, PlantError> {
+        self.plant.evaluate(&self.state, u, tau_ext)
+    }
+
+    pub fn snapshot(&self) -> ArmSnapshot {
+        ArmSnapshot {
+            time: self.time,
+            state: self.state.clone(),
+            rtol: self.rtol,
+            atol: self.atol,
+            step_size: self.step_size,
+        }
+    }
+
+    /// Returns to `snapshot`; the next call starts from it as from any other point.
+    pub fn restore(&mut self, snapshot: &ArmSnapshot) -> Result<(), PlantError> {
+        Self::check_state(&self.plant, &snapshot.state)?;
+        check_tolerances(snapshot.rtol, snapshot.atol)?;
+        if let Some(h) = snapshot.step_size {
+            if !(h.is_finite() && h > 0.0) {
+                return Err(PlantError::InvalidState {
+                    name: "snapshot step_size".into(),
+                    value: h,
+                    expected: "a step size > 0 s".into(),
+                });
+            }
+        }
+        if (snapshot.rtol, snapshot.atol) != (self.rtol, self.atol) {
+            let problem = build_problem(
+                &self.plant,
+                &self.inputs,
+                &snapshot.state,
+                snapshot.time,
+                snapshot.rtol,
+                snapshot.atol,
+            )?;
+            self.solvers = Some(Solvers::new(problem, |_| None));
+            (self.rtol, self.atol) = (snapshot.rtol, snapshot.atol);
+        }
+        self.time = snapshot.time;
+        self.state.clone_from(&snapshot.state);
+        self.step_size = snapshot.step_size;
+        Ok(())
+    }
+
+    /// Integrates to `t_end` with excitations `u` and external torques `tau_ext` held.
+    pub fn advance_to(&mut self, t_end: f64, u: &[f64], tau_ext: &[f64]) -> Result<(), PlantError> {
+        self.plant.check_sizes(&self.state, u, tau_ext)?;
+        if !(t_end.is_finite() && t_end >= self.time) {
+            return Err(PlantError::InvalidState {
+                name: "t_end".into(),
+                value: t_end,
+                expected: format!("a time >= the current time {} s", self.time),
+            });
+        }
+        if t_end == self.time {
+            return Ok(());
+        }
+        self.inputs.set(u, tau_ext);
+        let mut result = self.integrate(t_end);
+        if result.is_err() {
+            // Once more from a fresh solver and a fresh step-size estimate: a step size carried
+            // into a sudden change (a stop engaging, an input jump) can starve the first try.
+            self.forget_solver();
+            let kept = self.step_size.take();
+            result = self.integrate(t_end);
+            if result.is_err() {
+                self.step_size = kept;
+            }
+        }
+        let error = self
+            .solvers
+            .as_ref()
+            .and_then(|s| s.borrow_owner().eqn.take_error());
+        match (result, error) {
+            (Ok(h), None) => self.finish_call(t_end, h),
+            (Ok(_), Some(e)) | (Err(_), Some(e)) => {
+                self.forget_solver();
+                Err(solver_error(self.time, e))
+            }
+            (Err(e), None) => {
+                self.forget_solver();
+                Err(e)
+            }
+        }
+    }
+
+    fn forget_solver(&mut self) {
+        if let Some(solvers) = self.solvers.as_mut() {
+            solvers.with_dependent_mut(|_, esdirk| *esdirk = None);
+        }
+    }
+
+    /// ESDIRK34 from (t, x, f(x, u), h) to `t_end`; returns the step size it reached.
+    fn integrate(&mut self, t_end: f64) -> Result<f64, PlantError> {
+        let tableau = self.esdirk34;
+        let (time, state, step_size) = (self.time, &self.state, self.step_size);
+        let reached = &mut self.reached;
+        let solvers = self.solvers.as_mut().expect("the solvers are kept");
+        let (h, after, before) = solvers.with_dependent_mut(|problem, esdirk| {
+            let solver = match esdirk {
+                Some(solver) => solver,
+                None => {
+                    let s = problem
+                        .rk_state(&tableau)
+                        .map_err(|e| solver_error(time, e))?;
+                    esdirk.insert(
+                        problem
+                            .sdirk_solver::<Lu, _>(s, tableau)
+                            .map_err(|e| solver_error(time, e))?,
+                    )
+                }
+            };
+            let before = solver.get_statistics().clone();
+            let mut start = solver.state_clone();
+            {
+                let mut s = start.as_mut();
+                s.y.inner_mut().as_mut_slice().copy_from_slice(state);
+                problem.eqn.rhs().call_inplace(s.y, time, s.dy);
+                *s.t = time;
+                match step_size {
+                    Some(h) => *s.h = h,
+                    None => s.set_step_size(
+                        problem.h0,
+                        &problem.atol,
+                        problem.rtol,
+                        &problem.eqn,
+                        tableau.order(),
+                    ),
+                }
+                *s.h = s.h.min(t_end - time);
+            }
+            solver.set_state(start);
+            solver.config_mut().maximum_number_timesteps =
+                before.number_of_steps + MAX_STEPS_PER_CALL;
+            solver
+                .set_stop_time(t_end)
+                .map_err(|e| solver_error(time, e))?;
+            loop {
+                match solver.step() {
+                    Ok(OdeSolverStopReason::TstopReached) => break,
+                    Ok(_) => {}
+                    Err(e) => return Err(solver_error(time, e)),
+                }
+            }
+            let s = solver.state();
+            reached.copy_from_slice(s.y.inner().as_slice());
+            Ok((s.h, solver.get_statistics().clone(), before))
+        })?;
+        // The operator's counters run over the problem's life: keep the totals.
+        let op = solvers.borrow_owner().eqn.rhs().statistics();
+        self.statistics.rhs_evaluations = op.number_of_calls;
+        self.statistics.jacobian_vector_products = op.number_of_jac_muls;
+        self.statistics.jacobian_evaluations = op.number_of_matrix_evals;
+        self.statistics.calls += 1;
+        self.statistics.steps += after.number_of_steps - before.number_of_steps;
+        self.statistics.error_test_failures +=
+            after.number_of_error_test_failures - before.number_of_error_test_failures;
+        self.statistics.newton_iterations += after.number_of_nonlinear_solver_iterations
+            - before.number_of_nonlinear_solver_iterations;
+        self.statistics.jacobian_setups +=
+            after.number_of_linear_solver_setups - before.number_of_linear_solver_setups;
+        Ok(h)
+    }
+
+    fn finish_call(&mut self, t_end: f64, h: f64) -> Result<(), PlantError> {
+        if let Some(i) = self.reached.iter().position(|v| !v.is_finite()) {
+            self.forget_solver();
+            return Err(solver_error(
+                self.time,
+                format!("{} became {}", self.plant.state_name(i), self.reached[i]),
+            ));
+        }
+        self.state.copy_from_slice(&self.reached);
+        self.step_size = Some(h);
+        self.time = t_end;
+        Ok(())
+    }
+}
+
+fn build_problem(
+    plant: &Arc<ArmPlant>,
+    inputs: &Arc<HeldInputs>,
+    x0: &[f64],
+    t0: f64,
+    rtol: f64,
+    atol: f64,
+) -> Result<Problem, PlantError> {
+    let equations = ArmEquations::new(plant.clone(), inputs.clone(), x0.to_vec());
+    let mut problem = OdeBuilder::<Mat>::new()
+        .t0(t0)
+        .rtol(rtol)
+        .atol(vec![atol; x0.len()])
+        .build_from_eqn(equations)
+        .map_err(|e| solver_error(t0, e))?;
+    problem.ode_options.max_number_timesteps = MAX_STEPS_PER_CALL;
+    problem.ode_options.min_timestep = MIN_STEP;
+    Ok(problem)
+}

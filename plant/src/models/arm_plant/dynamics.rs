@@ -1,0 +1,231 @@
+//! The arm plant's right-hand side ẋ = f(x, u, τ_ext) and its Jacobian (see the parent module
+//! for the equations and which blocks are exact).
+
+use nalgebra::{DMatrix, DVector};
+
+use super::ArmPlant;
+use crate::error::PlantError;
+use crate::muscle::thelen::FiberDynamics;
+
+/// The muscles' path lengths l_mt(q) [m] and moment arms A(q) (coordinates x muscles) [m].
+#[derive(Debug, Clone, PartialEq)]
+pub struct MuscleGeometry {
+    pub lengths: DVector<f64>,
+    pub moment_arms: DMatrix<f64>,
+}
+
+/// Everything the plant computes at one state and input.
+#[derive(Debug, Clone)]
+pub struct ArmOutputs {
+    pub geometry: MuscleGeometry,
+    /// ȧ of every muscle, with ∂ȧ/∂a.
+    pub activation_rates: Vec<(f64, f64)>,
+    /// Fibre velocity, tendon force and their partials of every muscle.
+    pub fibers: Vec<FiberDynamics>,
+    /// A f_T [N m], per coordinate.
+    pub muscle_torques: Vec<f64>,
+    /// τ_limit [N m], per coordinate.
+    pub limit_torques: Vec<f64>,
+    /// q̈ [rad/s²], per coordinate.
+    pub accelerations: Vec<f64>,
+}
+
+/// The smallest forward-difference step of a ∂q̈/∂q column [rad or m]: the path lengths and
+/// moment arms through wrapping carry round-off of about 1e-7 relative (their own derivatives
+/// are central differences over 1e-6, the wrap solutions iterative), so a smaller step measures
+/// that noise; at 1e-5 the quotient is within about 5e-4 of the derivative.
+const POSITION_STEP: f64 = 1e-5;
+/// The smallest forward-difference step of a ∂q̈/∂q̇ column [rad/s or m/s] (no paths involved).
+const VELOCITY_STEP: f64 = 1e-7;
+
+impl ArmPlant {
+    /// Checks the lengths of x, u and τ_ext.
+    pub fn check_sizes(&self, x: &[f64], u: &[f64], tau_ext: &[f64]) -> Result<(), PlantError> {
+        let check = |what: &str, len: usize, expected: usize| {
+            if len == expected {
+                Ok(())
+            } else {
+                Err(PlantError::DimensionMismatch {
+                    what: what.into(),
+                    expected,
+                    found: len,
+                })
+            }
+        };
+        check("the state", x.len(), self.n_states())?;
+        check("the excitations", u.len(), self.n_muscles())?;
+        check("the external torques", tau_ext.len(), self.n_coordinates())
+    }
+
+    /// Every muscle's and the body's quantities at (x, u, τ_ext).
+    pub fn evaluate(
+        &self,
+        x: &[f64],
+        u: &[f64],
+        tau_ext: &[f64],
+    ) -> Result<ArmOutputs, PlantError> {
+        self.check_sizes(x, u, tau_ext)?;
+        let (n, m) = (self.n_coordinates(), self.n_muscles());
+        let (q, qd) = (&x[..n], &x[n..2 * n]);
+        let (a, l_m) = (&x[2 * n..2 * n + m], &x[2 * n + m..]);
+        let geometry = self.geometry(q)?;
+        let activation_rates = (0..m)
+            .map(|j| self.muscles[j].activation_rate(u[j], a[j]))
+            .collect();
+        let fibers: Vec<FiberDynamics> = (0..m)
+            .map(|j| self.muscles[j].fiber_dynamics(a[j], l_m[j], geometry.lengths[j]))
+            .collect();
+        let forces = DVector::from_iterator(m, fibers.iter().map(|f| f.tendon_force));
+        let muscle_torques: Vec<f64> = (&geometry.moment_arms * forces).as_slice().to_vec();
+        let mut limit_torques = vec![0.0; n];
+        self.limits.add_torques(q, qd, &mut limit_torques);
+        let mut accelerations = vec![0.0; n];
+        self.rigid_accelerations(q, qd, &muscle_torques, tau_ext, &mut accelerations)?;
+        Ok(ArmOutputs {
+            geometry,
+            activation_rates,
+            fibers,
+            muscle_torques,
+            limit_torques,
+            accelerations,
+        })
+    }
+
+    /// q̈ for muscle torques `muscle` and external torques at (q, q̇), the limits added.
+    fn rigid_accelerations(
+        &self,
+        q: &[f64],
+        qd: &[f64],
+        muscle: &[f64],
+        tau_ext: &[f64],
+        qdd: &mut [f64],
+    ) -> Result<(), PlantError> {
+        let mut tau: Vec<f64> = muscle.iter().zip(tau_ext).map(|(a, b)| a + b).collect();
+        self.limits.add_torques(q, qd, &mut tau);
+        self.dynamics
+            .forward_dynamics(q, qd, &tau, qdd)
+            .map_err(|e| PlantError::InvalidState {
+                name: "q".into(),
+                value: f64::NAN,
+                expected: e.message,
+            })
+    }
+
+    /// ẋ from an evaluation at x.
+    pub fn derivatives_from(&self, point: &ArmOutputs, x: &[f64], dx: &mut [f64]) {
+        let (n, m) = (self.n_coordinates(), self.n_muscles());
+        dx[..n].copy_from_slice(&x[n..2 * n]);
+        dx[n..2 * n].copy_from_slice(&point.accelerations);
+        for j in 0..m {
+            dx[2 * n + j] = point.activation_rates[j].0;
+            dx[2 * n + m + j] = point.fibers[j].fiber_velocity;
+        }
+    }
+
+    /// ẋ = f(x, u, τ_ext).
+    pub fn derivatives(
+        &self,
+        x: &[f64],
+        u: &[f64],
+        tau_ext: &[f64],
+        dx: &mut [f64],
+    ) -> Result<(), PlantError> {
+        let point = self.evaluate(x, u, tau_ext)?;
+        self.derivatives_from(&point, x, dx);
+        Ok(())
+    }
+
+    /// q̈ at q (geometry recomputed) with the muscle states and q̇ of `x`; returns the path
+    /// lengths at q.
+    fn accelerations_at(
+        &self,
+        x: &[f64],
+        q: &[f64],
+        tau_ext: &[f64],
+        qdd: &mut [f64],
+    ) -> Result<DVector<f64>, PlantError> {
+        let (n, m) = (self.n_coordinates(), self.n_muscles());
+        let (qd, a, l_m) = (&x[n..2 * n], &x[2 * n..2 * n + m], &x[2 * n + m..]);
+        let geometry = self.geometry(q)?;
+        let forces = DVector::from_iterator(
+            m,
+            (0..m).map(|j| {
+                self.muscles[j]
+                    .fiber_dynamics(a[j], l_m[j], geometry.lengths[j])
+                    .tendon_force
+            }),
+        );
+        let torques = &geometry.moment_arms * forces;
+        self.rigid_accelerations(q, qd, torques.as_slice(), tau_ext, qdd)?;
+        Ok(geometry.lengths)
+    }
+
+    /// The Jacobian ∂f/∂x at the evaluation `point` of x, entry by entry through `set(row,
+    /// column, value)` (entries not set are zero).
+    pub fn jacobian(
+        &self,
+        point: &ArmOutputs,
+        x: &[f64],
+        tau_ext: &[f64],
+        mut set: impl FnMut(usize, usize, f64),
+    ) -> Result<(), PlantError> {
+        let (n, m) = (self.n_coordinates(), self.n_muscles());
+        let (q, qd) = (&x[..n], &x[n..2 * n]);
+        for c in 0..n {
+            set(c, n + c, 1.0);
+        }
+        // ∂q̈/∂q and ∂q̈/∂q̇ by forward differences of the rigid part, and with them
+        // ∂l̇_m,j/∂q_c = ∂v_j/∂l_mt ∂l_mt,j/∂q_c from the same path lengths (the length's
+        // derivative, which OpenSim's virtual-work moment arm need not equal across a wrap).
+        let mut shifted = vec![0.0; n];
+        let mut qdd = vec![0.0; n];
+        for c in 0..n {
+            let h = POSITION_STEP * q[c].abs().max(1.0);
+            shifted.copy_from_slice(q);
+            shifted[c] += h;
+            let lengths = self.accelerations_at(x, &shifted, tau_ext, &mut qdd)?;
+            for (r, (a, a0)) in qdd.iter().zip(&point.accelerations).enumerate() {
+                set(n + r, c, (a - a0) / h);
+            }
+            for (j, fiber) in point.fibers.iter().enumerate() {
+                let slope = (lengths[j] - point.geometry.lengths[j]) / h;
+                set(2 * n + m + j, c, fiber.d_velocity_d_mt_length * slope);
+            }
+        }
+        for c in 0..n {
+            let h = VELOCITY_STEP * qd[c].abs().max(1.0);
+            shifted.copy_from_slice(qd);
+            shifted[c] += h;
+            self.rigid_accelerations(q, &shifted, &point.muscle_torques, tau_ext, &mut qdd)?;
+            for (r, (a, a0)) in qdd.iter().zip(&point.accelerations).enumerate() {
+                set(n + r, n + c, (a - a0) / h);
+            }
+        }
+        // ∂q̈/∂l_m,j = M⁻¹ A_j ∂f_T,j/∂l_m,j.
+        let mass = self.dynamics.mass_matrix(q);
+        let arms = &point.geometry.moment_arms;
+        let inverse_times_arms =
+            mass.cholesky()
+                .map(|c| c.solve(arms))
+                .ok_or_else(|| PlantError::InvalidState {
+                    name: "q".into(),
+                    value: f64::NAN,
+                    expected: "a posture where the mass matrix is positive definite".into(),
+                })?;
+        for j in 0..m {
+            let fiber = &point.fibers[j];
+            let column = 2 * n + m + j;
+            for r in 0..n {
+                set(
+                    n + r,
+                    column,
+                    inverse_times_arms[(r, j)] * fiber.d_force_d_fiber_length,
+                );
+            }
+            set(2 * n + j, 2 * n + j, point.activation_rates[j].1);
+            set(column, 2 * n + j, fiber.d_velocity_d_activation);
+            set(column, column, fiber.d_velocity_d_fiber_length);
+        }
+        Ok(())
+    }
+}

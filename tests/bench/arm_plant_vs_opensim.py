@@ -1,0 +1,112 @@
+"""Benchmark (not a test): the forward-dynamic arm plant against OpenSim 4.6's forward dynamics,
+both measured in this run.
+
+arm26 (6 Thelen muscles, 2 coordinates) for 1 s under the smooth excitations of
+tests/opensim/forward_reference.py: OpenSim's Manager at integrator accuracy 1e-5 (its wall time
+of `integrate`, and of the run with a 1 ms reporter), against the exported plant FMU run by cosim
+at 1 ms communication steps (the FMU's doSteps timed from outside by cosim's timer, and the whole
+run), each with its largest angle error against OpenSim at accuracy 1e-10. The plant runs at
+rtol = atol = 1e-5 and at its defaults (1e-6). Then the shipped forearm (ArmPlant.fmu, 18
+muscles, 4 coordinates) per 1 ms doStep under the demo's excitation pattern.
+
+Issue 13's goals: arm26 at least 20x faster than OpenSim at 1e-5 at no worse accuracy (moonshot
+100x); the MoBL forearm (50 Millard muscles, not simulated: the plant has Thelen muscles only) at
+least real time.
+
+Usage: python tests/bench/arm_plant_vs_opensim.py
+"""
+import pathlib
+import subprocess
+import sys
+import tempfile
+
+import numpy as np
+
+import cosim
+
+ROOT = pathlib.Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(ROOT / "tests" / "opensim"))
+sys.path.insert(0, str(ROOT / "examples" / "arm_plant"))
+import forward_reference as fr  # noqa: E402
+
+COSIM = ROOT / "target" / "release" / "cosim"
+STEP = 1e-3
+ARM26_MUSCLES = ["TRIlong", "TRIlat", "TRImed", "BIClong", "BICshort", "BRA"]
+
+
+def write_inputs(path, columns):
+    with open(path, "w") as out:
+        out.write(",".join(f'"{n}"' for n in columns) + "\n")
+        for row in zip(*columns.values()):
+            out.write(",".join(repr(float(v)) for v in row) + "\n")
+
+
+def plant_run(fmu, inputs, params, t_end, repeats=3):
+    """Median of `repeats` runs: (doStep seconds summed, whole run seconds, result)."""
+    spent = []
+    for _ in range(repeats):
+        timings = {}
+        result = cosim.run(fmu, t_end, step=STEP, input_file=inputs, params=params, threads=1,
+                           timings=timings)
+        spent.append((timings[fmu.stem], timings["wall"]))
+    spent.sort()
+    return spent[len(spent) // 2] + (result,)
+
+
+def arm26(work):
+    fmu = work / "Arm26_Plant.fmu"
+    subprocess.run([str(COSIM), "export", "plant", "--model", str(fr.ARM26), "--output",
+                    str(fmu)], check=True, capture_output=True)
+    excitations = fr.excitation_functions(ARM26_MUSCLES)
+    tight = fr.simulate(fr.ARM26, excitations, accuracy=fr.TIGHT_ACCURACY)
+    opensim = fr.timing(fr.ARM26, excitations, accuracy=1e-5, reference=tight, repeats=3)
+    samples = fr.input_array(excitations, sample="midpoint")
+    inputs = work / "arm26_excitations.csv"
+    write_inputs(inputs, {name: samples[name] for name in samples.dtype.names})
+    print("arm26, 1 s at 1 ms steps (6 Thelen muscles), errors against OpenSim at accuracy "
+          f"{fr.TIGHT_ACCURACY:g}:")
+    print(f"  OpenSim 4.6, accuracy 1e-5: integrate {opensim['bare_wall_seconds'] * 1e3:7.1f} ms "
+          f"({opensim['steps']} steps), with a 1 ms reporter {opensim['wall_seconds'] * 1e3:7.1f} "
+          f"ms; angle error {opensim['max_error']:.2e} rad")
+    reference_seconds = opensim["bare_wall_seconds"]
+    for tolerance in (1e-5, 1e-6):
+        params = dict(tight["start_values"], rtol=tolerance, atol=tolerance)
+        steps, wall, r = plant_run(fmu, inputs, params, 1.0)
+        error = max(np.max(np.abs(r[f"q_{c}"] - tight[f"q_{c}"])) for c in tight["coordinates"])
+        print(f"  plant, rtol = atol = {tolerance:g}: whole run {wall * 1e3:7.1f} ms (doSteps "
+              f"{steps * 1e3:7.1f} ms, {steps * 1e6 / 1000:6.1f} us each); angle error "
+              f"{error:.2e} rad; OpenSim's integrate / plant's whole run = "
+              f"{reference_seconds / wall:5.2f}")
+    print("  goal: the plant 20x faster than OpenSim at 1e-5 at no worse accuracy (moonshot 100x)")
+
+
+def forearm(work):
+    import run as demo  # examples/arm_plant/run.py
+    from fmpy import read_model_description
+    fmu = ROOT / "target" / "fmu" / "ArmPlant.fmu"
+    md = read_model_description(str(fmu))
+    muscles = [v.name[2:] for v in md.modelVariables if v.name.startswith("u_")]
+    t, u = demo.excitation_pattern(muscles)
+    inputs = work / "forearm_excitations.csv"
+    write_inputs(inputs, {"time": t, **{f"u_{m}": u[m] for m in muscles}})
+    steps, wall, _ = plant_run(fmu, inputs, {}, demo.T_END)
+    n = int(round(demo.T_END / STEP))
+    print(f"shipped forearm (ArmPlant.fmu, 18 muscles, 4 coordinates), {demo.T_END:g} s of the "
+          f"demo's pattern: whole doStep {steps * 1e6 / n:.1f} us per 1 ms step ({1e-3 * n / steps:.1f}x "
+          f"real time), whole run {wall * 1e3:.1f} ms")
+
+
+def main():
+    with tempfile.TemporaryDirectory() as tmp:
+        work = pathlib.Path(tmp)
+        if fr.have_opensim() and fr.ARM26.exists():
+            arm26(work)
+        else:
+            print("OpenSim or ../shared is absent: the arm26 comparison is skipped")
+        forearm(work)
+    print("MoBL forearm: not simulated (its 50 muscles are Millard2012EquilibriumMuscle; the "
+          "plant simulates Thelen2003Muscle)")
+
+
+if __name__ == "__main__":
+    main()
