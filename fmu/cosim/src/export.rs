@@ -5,7 +5,8 @@
 //! instance's GUID come from one code path.
 
 use crate::error::Result;
-use export_settings::{ExportKind, ExportSettings};
+pub use export_settings::ExportKind;
+use export_settings::ExportSettings;
 use std::path::{Path, PathBuf};
 
 /// The library `make fmus` builds for `kind`, next to cosim.
@@ -14,26 +15,6 @@ fn default_library(kind: ExportKind) -> Result<PathBuf> {
         std::env::current_exe().map_err(|e| crate::err!("cannot locate cosim itself: {e}"))?;
     let dir = exe.parent().unwrap_or(Path::new("."));
     Ok(dir.join(kind.library()))
-}
-
-/// Writes the allocator FMU for `model` to `output`; returns its path.
-pub fn allocator(
-    model: &Path,
-    output: &Path,
-    locked: &[String],
-    library: Option<&Path>,
-) -> Result<PathBuf> {
-    export(ExportKind::Allocator, model, output, locked, library)
-}
-
-/// Writes the forward-dynamic plant FMU for `model` to `output`; returns its path.
-pub fn plant(
-    model: &Path,
-    output: &Path,
-    locked: &[String],
-    library: Option<&Path>,
-) -> Result<PathBuf> {
-    export(ExportKind::Plant, model, output, locked, library)
 }
 
 /// Writes the `kind` FMU for `model` to `output`; returns its path.

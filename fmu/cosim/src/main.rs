@@ -156,37 +156,28 @@ enum Command {
 enum ExportCommand {
     /// A MuscleAllocator FMU (three-step muscle force control; static optimization when the model
     /// has no actuators) for an OpenSim .osim model or a model in this project's TOML format.
-    Allocator {
-        /// The model: MODEL.osim (OpenSim 4) or MODEL.toml (this project's format).
-        #[arg(long, value_name = "MODEL")]
-        model: PathBuf,
-        /// The FMU to write; its file stem is the modelIdentifier (letters, digits, '_').
-        #[arg(long, short, value_name = "FILE.fmu")]
-        output: PathBuf,
-        /// Coordinates to hold at their default values (no q_/tau_ variables for them).
-        #[arg(long, value_name = "COORD", num_args = 1..)]
-        lock: Vec<String>,
-        /// The built allocator library [default: libmuscle_allocator.so next to cosim].
-        #[arg(long, value_name = "LIB.so")]
-        library: Option<PathBuf>,
-    },
+    Allocator(ExportArgs),
     /// An ArmPlant FMU (forward dynamics of the segment tree moved by Thelen muscles with
     /// compliant tendons and external torques) for an OpenSim .osim model or a model in this
     /// project's TOML format.
-    Plant {
-        /// The model: MODEL.osim (OpenSim 4) or MODEL.toml (this project's format).
-        #[arg(long, value_name = "MODEL")]
-        model: PathBuf,
-        /// The FMU to write; its file stem is the modelIdentifier (letters, digits, '_').
-        #[arg(long, short, value_name = "FILE.fmu")]
-        output: PathBuf,
-        /// Coordinates to hold at their default values (no q_/qd_/tau_ext_ variables for them).
-        #[arg(long, value_name = "COORD", num_args = 1..)]
-        lock: Vec<String>,
-        /// The built plant library [default: libarm_plant.so next to cosim].
-        #[arg(long, value_name = "LIB.so")]
-        library: Option<PathBuf>,
-    },
+    Plant(ExportArgs),
+}
+
+#[derive(clap::Args)]
+struct ExportArgs {
+    /// The model: MODEL.osim (OpenSim 4) or MODEL.toml (this project's format).
+    #[arg(long, value_name = "MODEL")]
+    model: PathBuf,
+    /// The FMU to write; its file stem is the modelIdentifier (letters, digits, '_').
+    #[arg(long, short, value_name = "FILE.fmu")]
+    output: PathBuf,
+    /// Coordinates to hold at their default values (no variables for them).
+    #[arg(long, value_name = "COORD", num_args = 1..)]
+    lock: Vec<String>,
+    /// The built model library [default: libmuscle_allocator.so or libarm_plant.so next to
+    /// cosim].
+    #[arg(long, value_name = "LIB.so")]
+    library: Option<PathBuf>,
 }
 
 fn parse_overrides(param: &[String], start_value: &[String]) -> Result<Vec<Override>> {
@@ -407,28 +398,14 @@ fn main() -> ExitCode {
             Err(e) => Err(e),
         },
         Command::Check { system } => check(&system),
-        Command::Export {
-            what:
-                ExportCommand::Allocator {
-                    model,
-                    output,
-                    lock,
-                    library,
-                },
-        } => cosim::export::allocator(&model, &output, &lock, library.as_deref()).map(|path| {
-            println!("{}", path.display());
-        }),
-        Command::Export {
-            what:
-                ExportCommand::Plant {
-                    model,
-                    output,
-                    lock,
-                    library,
-                },
-        } => cosim::export::plant(&model, &output, &lock, library.as_deref()).map(|path| {
-            println!("{}", path.display());
-        }),
+        Command::Export { what } => {
+            let (kind, a) = match what {
+                ExportCommand::Allocator(a) => (cosim::export::ExportKind::Allocator, a),
+                ExportCommand::Plant(a) => (cosim::export::ExportKind::Plant, a),
+            };
+            cosim::export::export(kind, &a.model, &a.output, &a.lock, a.library.as_deref())
+                .map(|path| println!("{}", path.display()))
+        }
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

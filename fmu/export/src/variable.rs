@@ -282,6 +282,34 @@ impl Declaration {
         self.push(name, VarType::String, description)
     }
 
+    /// Declares an integrator's tolerance parameters `rtol` (in [1e-12, 0.1]) and `atol` (in
+    /// [1e-14, 0.1], described as `atol_applies_to`) with their start values.
+    pub fn integrator_tolerances(
+        &mut self,
+        rtol: f64,
+        atol: f64,
+        atol_applies_to: &str,
+    ) -> (Real, Real) {
+        let relative: Real = self
+            .real("rtol", "Relative tolerance of the integrator")
+            .parameter()
+            .unit("1")
+            .range(1e-12, 0.1)
+            .start(rtol)
+            .into();
+        let absolute: Real = self
+            .real(
+                "atol",
+                &format!("Absolute tolerance of the integrator ({atol_applies_to})"),
+            )
+            .parameter()
+            .unit("1")
+            .range(1e-14, 0.1)
+            .start(atol)
+            .into();
+        (relative, absolute)
+    }
+
     /// The variable with this value reference.
     pub fn by_value_reference(&self, vr: u32) -> Option<&Variable> {
         self.variables.get(vr as usize)

@@ -17,10 +17,9 @@
 use std::sync::Arc;
 
 use diffsol::{
-    NonLinearOp, OdeBuilder, OdeEquations, OdeSolverMethod, OdeSolverProblem, OdeSolverState,
-    OdeSolverStopReason, Op, Sdirk, Tableau, Vector, VectorCommon,
+    NonLinearOp, OdeBuilder, OdeEquations, OdeSolverMethod, OdeSolverState, OdeSolverStopReason,
+    Op, Tableau, Vector, VectorCommon,
 };
-use self_cell::self_cell;
 use serde::{Deserialize, Serialize};
 
 use super::arm_equations::{ArmEquations, HeldInputs};
@@ -35,23 +34,7 @@ pub const MAX_STEPS_PER_CALL: usize = 100_000;
 pub const MIN_STEP: f64 = 1e-12;
 
 type Lu = diffsol::NalgebraLU<f64>;
-type Problem = OdeSolverProblem<ArmEquations>;
-type EsdirkSolver<'a> = Sdirk<'a, ArmEquations, Lu, Mat>;
-type MaybeEsdirk<'a> = Option<EsdirkSolver<'a>>;
-
-self_cell!(
-    /// The problem and the ESDIRK34 solver that borrows it, kept across calls.
-    struct Solvers {
-        owner: Problem,
-        #[not_covariant]
-        dependent: MaybeEsdirk,
-    }
-);
-
-// SAFETY: as for the single-joint simulation's cell: the cell owns the problem and the only
-// solver that borrows it, no reference to either leaves the cell, and what it owns is `Send`
-// (plain data, `Cell`s and `RefCell`s, atomics, `Arc`s of immutable data; no `Rc`).
-unsafe impl Send for Solvers {}
+kept_esdirk_solver!(ArmEquations, Lu);
 
 /// What a simulation's state is saved as: time, state, tolerances and the step size.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -354,4 +337,17 @@ fn build_problem(
     problem.ode_options.max_number_timesteps = MAX_STEPS_PER_CALL;
     problem.ode_options.min_timestep = MIN_STEP;
     Ok(problem)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn simulation_is_send() {
+        fn assert_send<T: Send>() {}
+        assert_send::<ArmSimulation>();
+        // What `Solvers` owns, for its `unsafe impl Send` (see `kept_esdirk_solver!`).
+        assert_send::<Problem>();
+    }
 }

@@ -39,6 +39,36 @@ macro_rules! square_op {
     };
 }
 
+/// `kept_esdirk_solver!(Equations, Lu)`: the types `Problem` and `EsdirkSolver`, and the cell
+/// `Solvers` that keeps a problem and the ESDIRK34 solver borrowing it alive across calls (a
+/// `self_cell`), for a simulation whose equations are `Equations` and whose Newton systems `Lu`
+/// solves.
+///
+/// The cell is `Send`: it owns the problem and the only solver that borrows it, and no reference
+/// to either leaves the cell, so moving the cell to another thread moves every user of the borrow
+/// with it. The user vouches that what the equations own is `Send` (plain data, boxes, `Cell`s and
+/// `RefCell`s, atomics, `Arc`s of immutable data; no `Rc`) and checks it in a test
+/// (`simulation_is_send`).
+macro_rules! kept_esdirk_solver {
+    ($equations:ty, $lu:ty) => {
+        type Problem = diffsol::OdeSolverProblem<$equations>;
+        type EsdirkSolver<'a> = diffsol::Sdirk<'a, $equations, $lu, super::Mat>;
+        type MaybeEsdirk<'a> = Option<EsdirkSolver<'a>>;
+
+        self_cell::self_cell!(
+            /// The problem and the ESDIRK34 solver that borrows it, kept across calls.
+            struct Solvers {
+                owner: Problem,
+                #[not_covariant]
+                dependent: MaybeEsdirk,
+            }
+        );
+
+        // SAFETY: see `kept_esdirk_solver!`: only the borrow inside the cell is vouched for.
+        unsafe impl Send for Solvers {}
+    };
+}
+
 mod arm_equations;
 pub mod arm_simulation;
 pub mod block_lu;

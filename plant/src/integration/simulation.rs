@@ -52,10 +52,9 @@ use std::sync::Arc;
 
 use diffsol::ode_solver::OdeSolverStatistics;
 use diffsol::{
-    BdfState, OdeBuilder, OdeEquations, OdeSolverMethod, OdeSolverProblem, OdeSolverState,
-    OdeSolverStopReason, Op, Sdirk, Tableau, Vector, VectorCommon,
+    BdfState, OdeBuilder, OdeEquations, OdeSolverMethod, OdeSolverState, OdeSolverStopReason, Op,
+    Tableau, Vector, VectorCommon,
 };
-use self_cell::self_cell;
 use serde::{Deserialize, Serialize};
 
 use super::mechanical_equations::{CallInputs, MechanicalEquations};
@@ -81,26 +80,7 @@ pub const TENDON_VELOCITY_ATOL_FACTOR: f64 = 10.0;
 
 type Lu = super::block_lu::SingleJointLu;
 type Equations = MechanicalEquations;
-type Problem = OdeSolverProblem<Equations>;
-type EsdirkSolver<'a> = Sdirk<'a, Equations, Lu, Mat>;
-type MaybeEsdirk<'a> = Option<EsdirkSolver<'a>>;
-
-self_cell!(
-    /// The problem and the ESDIRK34 solver that borrows it, kept across calls (see the module
-    /// docs).
-    struct Solvers {
-        owner: Problem,
-        #[not_covariant]
-        dependent: MaybeEsdirk,
-    }
-);
-
-// SAFETY: the cell owns the problem and the only solver that borrows it, and no reference to
-// either leaves the cell, so moving the cell to another thread moves every user of the borrow
-// with it. What the cell owns is `Send` (plain data, boxes, `Cell`s and `RefCell`s, atomics, an
-// `Arc` of an immutable plant; no `Rc`): `simulation_is_send` checks the problem, and that the
-// solver is `Send` whenever what it borrows is `Sync`, so only the borrow itself is vouched for.
-unsafe impl Send for Solvers {}
+kept_esdirk_solver!(Equations, Lu);
 
 /// The implicit method that integrates the mechanical states.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -682,7 +662,7 @@ mod tests {
                 + Sync
                 + 'static,
         {
-            assert_send::<Sdirk<'static, E, Lu, Mat>>();
+            assert_send::<diffsol::Sdirk<'static, E, Lu, Mat>>();
         }
     }
 }

@@ -133,23 +133,7 @@ impl Variables {
                 [u, a0]
             })
             .collect();
-        let rtol: Real = d
-            .real("rtol", "Relative tolerance of the integrator")
-            .parameter()
-            .unit("1")
-            .range(1e-12, 0.1)
-            .start(1e-6)
-            .into();
-        let atol: Real = d
-            .real(
-                "atol",
-                "Absolute tolerance of the integrator (q, qd, a, l_m in their units)",
-            )
-            .parameter()
-            .unit("1")
-            .range(1e-14, 0.1)
-            .start(1e-6)
-            .into();
+        let (rtol, atol) = d.integrator_tolerances(1e-6, 1e-6, "q, qd, a, l_m in their units");
         let initial: Vec<VariableId> = coordinate_inputs
             .iter()
             .flat_map(|[_, q0, qd0]| [q0.id(), qd0.id()])

@@ -190,23 +190,8 @@ impl Model for ElbowPlantFmu {
             .below(std::f64::consts::PI)
             .start(std::f64::consts::FRAC_PI_2)
             .into();
-        let relative_tolerance: Real = d
-            .real("rtol", "Relative tolerance of the integrator")
-            .parameter()
-            .unit("1")
-            .range(1e-12, 0.1)
-            .start(1e-5)
-            .into();
-        let absolute_tolerance: Real = d
-            .real(
-                "atol",
-                "Absolute tolerance of the integrator (alpha, omega, l_T; 10 atol for v_T)",
-            )
-            .parameter()
-            .unit("1")
-            .range(1e-14, 0.1)
-            .start(3e-7)
-            .into();
+        let (relative_tolerance, absolute_tolerance) =
+            d.integrator_tolerances(1e-5, 3e-7, "alpha, omega, l_T; 10 atol for v_T");
         let history_policy: Integer = d
             .integer("history_policy", "BDF history at communication points (integrator 0): 0 keep, 1 restart when an input changes, 2 restart every step")
             .parameter()
