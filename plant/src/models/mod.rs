@@ -10,5 +10,6 @@ pub mod elbow;
 pub mod multibody;
 pub mod musculoskeletal;
 pub mod opensim;
+pub mod path_surrogate;
 pub mod pneumatic;
 pub mod single_joint;
