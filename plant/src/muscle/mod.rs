@@ -3,9 +3,11 @@
 //! in [`contractile`], the passive element in [`passive`], the second-order tendon (7)-(8) in
 //! [`tendon`], the path over the joint in [`path`], and the unit that puts them in series
 //! ([`mod@unit`]), whose force and partial derivatives the plants integrate. [`thelen`] is
-//! OpenSim 4.6's `Thelen2003Muscle`, reproduced formula for formula for the OpenSim plants.
+//! OpenSim 4.6's `Thelen2003Muscle`, reproduced formula for formula for the OpenSim plants;
+//! [`millard`] is its `Millard2012EquilibriumMuscle` (elastic tendon) likewise.
 pub mod activation;
 pub mod contractile;
+pub mod millard;
 pub mod passive;
 pub mod path;
 pub mod tendon;

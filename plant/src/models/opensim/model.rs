@@ -11,6 +11,7 @@ use super::function::Function;
 use super::reader;
 use super::wrap::{EllipsoidMethod, Quadrant};
 use super::OsimError;
+use crate::muscle::millard::MillardParameters;
 use crate::muscle::thelen::ThelenParameters;
 
 /// One element of the file that this reader does not model.
@@ -122,6 +123,11 @@ pub struct Muscle {
     /// OpenSim 4.6's defaults otherwise (`ThelenParameters::with_defaults`); `None` for the
     /// other muscle models.
     pub thelen: Option<ThelenParameters>,
+    /// For a `Millard2012EquilibriumMuscle`, all its properties (with the curves' sub-objects):
+    /// the file's values where it gives them, OpenSim 4.6's defaults otherwise
+    /// (`MillardParameters::with_defaults`); `None` for the other muscle models (including
+    /// `Millard2012AccelerationMuscle`).
+    pub millard: Option<MillardParameters>,
 }
 
 /// An imported OpenSim model.

@@ -1,6 +1,7 @@
 //! The ForceSet's muscles (`Thelen2003Muscle`, `Millard2012EquilibriumMuscle`,
 //! `Schutte1993Muscle_Deprecated`, `DeGrooteFregly2016Muscle`) with their parameters (for
-//! `Thelen2003Muscle` all of them, OpenSim's defaults filling what the file omits) and their
+//! `Thelen2003Muscle` and `Millard2012EquilibriumMuscle` all of them, OpenSim's defaults filling
+//! what the file omits) and their
 //! `GeometryPath`s: path points (`PathPoint`, `ConditionalPathPoint`, `MovingPathPoint`) and the
 //! PathWraps over the wrap objects. Other forces are reported.
 
@@ -15,6 +16,7 @@ use crate::models::opensim::model::{
     GeometryPath, MovingLocation, Muscle, MuscleModel, PathPoint, PathWrap, PointKind,
 };
 use crate::models::opensim::wrap::EllipsoidMethod;
+use crate::muscle::millard::MillardParameters;
 use crate::muscle::thelen::ThelenParameters;
 
 impl Reader<'_> {
@@ -71,6 +73,19 @@ impl Reader<'_> {
                 )?),
                 _ => None,
             };
+            let millard = if f.tag == "Millard2012EquilibriumMuscle" {
+                Some(self.millard_parameters(
+                    f,
+                    MillardParameters::with_defaults(
+                        max_isometric_force,
+                        optimal_fiber_length,
+                        tendon_slack_length,
+                        pennation_angle_at_optimal,
+                    ),
+                )?)
+            } else {
+                None
+            };
             muscles.push(Muscle {
                 name: f.name.clone(),
                 model: kind,
@@ -79,6 +94,7 @@ impl Reader<'_> {
                 tendon_slack_length,
                 pennation_angle_at_optimal,
                 thelen,
+                millard,
             });
             paths.push(GeometryPath {
                 points,
@@ -134,6 +150,130 @@ impl Reader<'_> {
             )?,
             ..d
         })
+    }
+
+    /// A `Millard2012EquilibriumMuscle`'s other properties and its four curves' (each curve's
+    /// sub-object where the file has one), each the file's value where it gives one and
+    /// `defaults`' (OpenSim 4.6's) otherwise; the curves' optional properties are `None` where
+    /// absent or empty (OpenSim then fits them).
+    fn millard_parameters(
+        &self,
+        f: &Element,
+        defaults: MillardParameters,
+    ) -> Result<MillardParameters, OsimError> {
+        let d = defaults;
+        let mut p = MillardParameters {
+            max_contraction_velocity: self.number_or(
+                f,
+                "max_contraction_velocity",
+                d.max_contraction_velocity,
+            )?,
+            activation_time_constant: self.number_or(
+                f,
+                "activation_time_constant",
+                d.activation_time_constant,
+            )?,
+            deactivation_time_constant: self.number_or(
+                f,
+                "deactivation_time_constant",
+                d.deactivation_time_constant,
+            )?,
+            minimum_activation: self.number_or(f, "minimum_activation", d.minimum_activation)?,
+            maximum_pennation_angle: self.number_or(
+                f,
+                "maximum_pennation_angle",
+                d.maximum_pennation_angle,
+            )?,
+            fiber_damping: self.number_or(f, "fiber_damping", d.fiber_damping)?,
+            ignore_tendon_compliance: match f.child_text("ignore_tendon_compliance") {
+                Some(t) => match t.trim() {
+                    "true" => true,
+                    "false" | "" => false,
+                    other => {
+                        return Err(self.invalid(
+                            f,
+                            format!("<ignore_tendon_compliance> {other:?} is not a boolean"),
+                        ))
+                    }
+                },
+                None => d.ignore_tendon_compliance,
+            },
+            ..d
+        };
+        if let Some(c) = f.child("ActiveForceLengthCurve") {
+            let q = &mut p.active_force_length;
+            q.min_norm_active_fiber_length = self.number_or(
+                c,
+                "min_norm_active_fiber_length",
+                q.min_norm_active_fiber_length,
+            )?;
+            q.transition_norm_fiber_length = self.number_or(
+                c,
+                "transition_norm_fiber_length",
+                q.transition_norm_fiber_length,
+            )?;
+            q.max_norm_active_fiber_length = self.number_or(
+                c,
+                "max_norm_active_fiber_length",
+                q.max_norm_active_fiber_length,
+            )?;
+            q.shallow_ascending_slope =
+                self.number_or(c, "shallow_ascending_slope", q.shallow_ascending_slope)?;
+            q.minimum_value = self.number_or(c, "minimum_value", q.minimum_value)?;
+        }
+        if let Some(c) = f.child("ForceVelocityCurve") {
+            let q = &mut p.force_velocity;
+            q.concentric_slope_at_vmax =
+                self.number_or(c, "concentric_slope_at_vmax", q.concentric_slope_at_vmax)?;
+            q.concentric_slope_near_vmax = self.number_or(
+                c,
+                "concentric_slope_near_vmax",
+                q.concentric_slope_near_vmax,
+            )?;
+            q.isometric_slope = self.number_or(c, "isometric_slope", q.isometric_slope)?;
+            q.eccentric_slope_at_vmax =
+                self.number_or(c, "eccentric_slope_at_vmax", q.eccentric_slope_at_vmax)?;
+            q.eccentric_slope_near_vmax =
+                self.number_or(c, "eccentric_slope_near_vmax", q.eccentric_slope_near_vmax)?;
+            q.max_eccentric_velocity_force_multiplier = self.number_or(
+                c,
+                "max_eccentric_velocity_force_multiplier",
+                q.max_eccentric_velocity_force_multiplier,
+            )?;
+            q.concentric_curviness =
+                self.number_or(c, "concentric_curviness", q.concentric_curviness)?;
+            q.eccentric_curviness =
+                self.number_or(c, "eccentric_curviness", q.eccentric_curviness)?;
+        }
+        if let Some(c) = f.child("FiberForceLengthCurve") {
+            let q = &mut p.fiber_force_length;
+            q.strain_at_zero_force =
+                self.number_or(c, "strain_at_zero_force", q.strain_at_zero_force)?;
+            q.strain_at_one_norm_force =
+                self.number_or(c, "strain_at_one_norm_force", q.strain_at_one_norm_force)?;
+            q.stiffness_at_low_force = self.optional_number(c, "stiffness_at_low_force")?;
+            q.stiffness_at_one_norm_force =
+                self.optional_number(c, "stiffness_at_one_norm_force")?;
+            q.curviness = self.optional_number(c, "curviness")?;
+        }
+        if let Some(c) = f.child("TendonForceLengthCurve") {
+            let q = &mut p.tendon_force_length;
+            q.strain_at_one_norm_force =
+                self.number_or(c, "strain_at_one_norm_force", q.strain_at_one_norm_force)?;
+            q.stiffness_at_one_norm_force =
+                self.optional_number(c, "stiffness_at_one_norm_force")?;
+            q.norm_force_at_toe_end = self.optional_number(c, "norm_force_at_toe_end")?;
+            q.curviness = self.optional_number(c, "curviness")?;
+        }
+        Ok(p)
+    }
+
+    /// An optional property: `None` when `<tag>` is absent or empty, else its one number.
+    fn optional_number(&self, e: &Element, tag: &str) -> Result<Option<f64>, OsimError> {
+        match e.child_text(tag) {
+            Some(t) if !t.is_empty() => Ok(Some(self.number(e, tag)?)),
+            _ => Ok(None),
+        }
     }
 
     /// One point of a path, on the frame it names.
