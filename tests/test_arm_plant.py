@@ -1,8 +1,8 @@
 """ArmPlant.fmu (the shipped forearm) and `cosim export plant`: the variables by coordinate and
 muscle, the arm moving the way its muscles and an external torque pull it, the outputs computed
 when read agreeing with each other, refusals of bad inputs by name, and exports of other models
-(the project's TOML format; an OpenSim file with a muscle class the plant does not simulate, a
-lock of an unknown coordinate: refused in one line naming it)."""
+(the project's TOML format; an OpenSim file with a muscle the plant does not simulate, a rigid
+tendon, or a lock of an unknown coordinate: refused in one line naming it)."""
 import math
 import pathlib
 import subprocess
@@ -139,7 +139,7 @@ def test_export_plant_refusals_name_what_is_wrong(tmp_path):
         pytest.skip(f"{mobl} is absent (../shared is not in this checkout)")
     r = export(mobl, tmp_path / "Mobl_Plant.fmu")
     assert r.returncode != 0
-    assert "Millard2012Equilibrium" in r.stderr and "Thelen2003Muscle" in r.stderr, r.stderr
+    assert "muscle PECM1" in r.stderr and "ignore_tendon_compliance" in r.stderr, r.stderr
     arm26 = SHARED / "models" / "opensim" / "arm26.osim"
     r = export(arm26, tmp_path / "Arm26_Plant.fmu", "--lock", "no_such_coordinate")
     assert r.returncode != 0 and "no_such_coordinate" in r.stderr, r.stderr

@@ -35,6 +35,8 @@ pub enum PlantError {
     Solver { time: f64, message: String },
     /// A static (equilibrium) problem has no unique solution.
     NoEquilibrium { message: String },
+    /// A model the plant cannot simulate, with what in it and why (a muscle class, a body).
+    UnsupportedModel { message: String },
 }
 
 impl fmt::Display for PlantError {
@@ -67,6 +69,7 @@ impl fmt::Display for PlantError {
                 )
             }
             PlantError::NoEquilibrium { message } => write!(f, "no equilibrium: {message}"),
+            PlantError::UnsupportedModel { message } => f.write_str(message),
         }
     }
 }

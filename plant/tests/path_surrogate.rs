@@ -31,13 +31,15 @@ fn shared(name: &str) -> Option<PathBuf> {
 
 const RELEASE: bool = !cfg!(debug_assertions);
 
-fn settings() -> SurrogateSettings {
+/// The default settings in a release build; in a debug build (where an exact MoBL call takes
+/// tens of ms) grids of at most `debug_samples` postures.
+fn settings(debug_samples: usize) -> SurrogateSettings {
     if RELEASE {
         SurrogateSettings::default()
     } else {
         SurrogateSettings {
             spacing: 0.1,
-            max_samples: 1500,
+            max_samples: debug_samples,
             ..SurrogateSettings::default()
         }
     }
@@ -48,10 +50,11 @@ fn settings() -> SurrogateSettings {
 fn fit_and_report(
     name: &str,
     body: &Musculoskeletal,
+    settings: &SurrogateSettings,
     postures: usize,
 ) -> (PathSurrogate, SurrogateErrors) {
     let start = Instant::now();
-    let surrogate = PathSurrogate::fit(body, &settings()).unwrap();
+    let surrogate = PathSurrogate::fit(body, settings).unwrap();
     let fit_time = start.elapsed().as_secs_f64();
     let coordinates = body.free_coordinates();
     let muscles = body.muscle_names();
@@ -106,7 +109,7 @@ fn fit_and_report(
                 .collect()
         })
         .collect();
-    let reps = 40usize;
+    let reps = if RELEASE { 40usize } else { 2 };
     let start = Instant::now();
     let mut sink = 0.0;
     for _ in 0..reps {
@@ -117,7 +120,7 @@ fn fit_and_report(
     }
     let surrogate_us = start.elapsed().as_secs_f64() / (reps * qs.len()) as f64 * 1e6;
     // Along a slow trajectory (as a plant steps): consecutive postures close together.
-    let steps = 20_000usize;
+    let steps = if RELEASE { 20_000usize } else { 1000 };
     let start = Instant::now();
     for i in 0..steps {
         let phase = i as f64 / steps as f64 * std::f64::consts::TAU;
@@ -150,7 +153,12 @@ fn fit_and_report(
 #[test]
 fn the_shipped_forearm() {
     let body = Musculoskeletal::forearm();
-    let (s, r) = fit_and_report("forearm", &body, if RELEASE { 4000 } else { 300 });
+    let (s, r) = fit_and_report(
+        "forearm",
+        &body,
+        &settings(1500),
+        if RELEASE { 4000 } else { 300 },
+    );
     let (away_l, away_a, _, _) = by_transitions(&body, &s, if RELEASE { 300 } else { 20 });
     check("forearm", &r, (away_l, away_a), FOREARM_BOUNDS);
 }
@@ -345,18 +353,31 @@ fn arm26() {
         return;
     };
     let body = Musculoskeletal::load(&path, &[]).unwrap();
-    let (s, r) = fit_and_report("arm26", &body, if RELEASE { 4000 } else { 300 });
+    let (s, r) = fit_and_report(
+        "arm26",
+        &body,
+        &settings(1500),
+        if RELEASE { 4000 } else { 300 },
+    );
     let (away_l, away_a, _, _) = by_transitions(&body, &s, if RELEASE { 1500 } else { 100 });
     check("arm26", &r, (away_l, away_a), ARM26_BOUNDS);
 }
 
+// The MoBL fit samples 92 567 postures at about 1 ms each (70 s on 2 cores): kept out of
+// `make test`'s time; run it with `cargo test --release -p plant --test path_surrogate -- --ignored`.
 #[test]
+#[ignore = "a 70 s fit: run with --ignored"]
 fn mobl_forearm() {
     let Some(path) = shared("reference/MOBL_ARMS_41_forearm.osim") else {
         return;
     };
     let body = Musculoskeletal::load(&path, &[]).unwrap();
-    let (s, r) = fit_and_report("MoBL forearm", &body, if RELEASE { 2000 } else { 100 });
-    let (away_l, away_a, _, _) = by_transitions(&body, &s, if RELEASE { 100 } else { 5 });
+    let (s, r) = fit_and_report(
+        "MoBL forearm",
+        &body,
+        &settings(300),
+        if RELEASE { 2000 } else { 30 },
+    );
+    let (away_l, away_a, _, _) = by_transitions(&body, &s, if RELEASE { 100 } else { 2 });
     check("MoBL forearm", &r, (away_l, away_a), MOBL_BOUNDS);
 }

@@ -94,3 +94,20 @@ def test_one_thelen_muscle_follows_opensim(tmp_path, kind):
         assert moved > 0.05
         error = np.max(np.abs(result["q_block_y"] - reference["q_block_y"]))
         assert error < 1e-5, f"block {error} m off OpenSim"
+
+
+def test_tug_of_war_millard_follows_opensim(tmp_path):
+    model = fr.ARM26.parent / "Tug_of_War_Millard.osim"
+    excitations = fr.excitation_functions(["RightMuscle", "LeftMuscle"])
+    reference = fr.simulate(model, excitations, accuracy=1e-8)
+    result = run_plant(export_plant(model, tmp_path), reference, excitations)
+    for c in reference["coordinates"]:
+        if c in reference["locked"]:
+            continue
+        moved = np.ptp(reference[f"q_{c}"])
+        error = np.max(np.abs(result[f"q_{c}"] - reference[f"q_{c}"]))
+        assert moved > 1e-3 and error < 1e-4, f"{c}: {error} m off OpenSim (moved {moved} m)"
+    for m in reference["muscles"]:
+        f0 = max_isometric_force(model, m)
+        error = np.max(np.abs(result[f"f_{m}"] - reference[f"f_{m}"])) / f0
+        assert error < 1e-3, f"{m}: tendon force {error:.2%} of F0 off OpenSim"

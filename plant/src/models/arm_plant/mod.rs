@@ -9,8 +9,10 @@
 //! f_T,j = f_se,j(l_mt,j(q) - l_m,j cos φ_j)       tendon force
 //! ```
 //!
-//! with states x = [q, q̇, a, l_m] (n coordinates, m muscles). Every muscle is OpenSim's
-//! `Thelen2003Muscle` ([`crate::muscle::thelen`]): for `.osim` files with the file's properties,
+//! with states x = [q, q̇, a, l_m] (n coordinates, m muscles). Every muscle is OpenSim 4.6's
+//! `Thelen2003Muscle` ([`crate::muscle::thelen`]) or `Millard2012EquilibriumMuscle`
+//! ([`crate::muscle::millard`], [`muscle`]): for `.osim` files the class and properties the file
+//! gives, Thelen
 //! for the project's TOML models as [`toml_muscles`] derives them (F0 = ε PCSA, a constant
 //! added to each wire's length so that the fibre is optimal at the middle of the ranges). τ_limit are the coordinates' range stops ([`CoordinateLimits`]).
 //!
@@ -22,6 +24,7 @@
 //! states, and ∂l̇_m,j/∂q_c = (∂v_j/∂l_mt) ∂l_mt,j/∂q_c with the length's slope from the same
 //! shifted postures: 2n evaluations of the rigid part per Jacobian.
 mod dynamics;
+pub mod muscle;
 mod statics;
 
 use std::sync::Arc;
@@ -32,7 +35,9 @@ use super::multibody::{CoordinateLimits, Multibody};
 use super::musculoskeletal::{BodySource, Musculoskeletal};
 use super::opensim::MuscleModel;
 use crate::error::PlantError;
+use crate::muscle::millard::MillardMuscle;
 use crate::muscle::thelen::{ThelenMuscle, ThelenParameters};
+pub use muscle::ArmMuscle;
 
 pub use dynamics::{ArmOutputs, MuscleGeometry};
 
@@ -42,7 +47,7 @@ pub use dynamics::{ArmOutputs, MuscleGeometry};
 pub struct ArmPlant {
     body: Arc<Musculoskeletal>,
     dynamics: Multibody,
-    muscles: Vec<ThelenMuscle>,
+    muscles: Vec<ArmMuscle>,
     /// Added to the body's path lengths: 0 for OpenSim models (see [`toml_muscles`]).
     length_offsets: Vec<f64>,
     limits: CoordinateLimits,
@@ -51,10 +56,8 @@ pub struct ArmPlant {
 }
 
 fn model_error(message: impl Into<String>) -> PlantError {
-    PlantError::InvalidParameter {
-        name: "model".into(),
-        value: f64::NAN,
-        expected: message.into(),
+    PlantError::UnsupportedModel {
+        message: message.into(),
     }
 }
 
@@ -125,14 +128,7 @@ impl ArmPlant {
                 Multibody::from_osim(m, body.locked()).map_err(|e| model_error(e.message))?
             }
         };
-        let (parameters, length_offsets) = Self::muscle_parameters(&body)?;
-        let muscles = parameters
-            .into_iter()
-            .zip(body.muscle_names())
-            .map(|(p, name)| {
-                ThelenMuscle::new(p).map_err(|e| model_error(format!("muscle {name}: {e}")))
-            })
-            .collect::<Result<Vec<_>, _>>()?;
+        let (muscles, length_offsets) = Self::build_muscles(&body)?;
         let limits = CoordinateLimits::new(&dynamics);
         Ok(Self {
             coordinate_names: dynamics.coordinate_names().to_vec(),
@@ -145,24 +141,48 @@ impl ArmPlant {
         })
     }
 
-    fn muscle_parameters(
-        body: &Musculoskeletal,
-    ) -> Result<(Vec<ThelenParameters>, Vec<f64>), PlantError> {
+    /// The muscles and the offsets added to the body's path lengths (0 for OpenSim models).
+    fn build_muscles(body: &Musculoskeletal) -> Result<(Vec<ArmMuscle>, Vec<f64>), PlantError> {
+        let refused = |name: &str, e: String| model_error(format!("muscle {name}: {e}"));
         match body.source() {
-            BodySource::OpenSim(m) => m
-                .muscles()
-                .iter()
-                .map(|muscle| match (&muscle.thelen, muscle.model) {
-                    (Some(p), MuscleModel::Thelen2003) => Ok(p.clone()),
-                    (_, model) => Err(model_error(format!(
-                        "muscle {} is a {model:?} muscle; the arm plant simulates \
-                         Thelen2003Muscle only",
-                        muscle.name
-                    ))),
-                })
-                .collect::<Result<Vec<_>, _>>()
-                .map(|p| (p, vec![0.0; m.muscles().len()])),
-            BodySource::Arm(_) => toml_muscles(body),
+            BodySource::OpenSim(m) => {
+                let muscles = m
+                    .muscles()
+                    .iter()
+                    .map(
+                        |muscle| match (muscle.model, &muscle.thelen, &muscle.millard) {
+                            (MuscleModel::Thelen2003, Some(p), _) => ThelenMuscle::new(p.clone())
+                                .map(ArmMuscle::Thelen)
+                                .map_err(|e| refused(&muscle.name, e)),
+                            (MuscleModel::Millard2012Equilibrium, _, Some(p)) => {
+                                MillardMuscle::new(p.clone())
+                                    .map(ArmMuscle::Millard)
+                                    .map_err(|e| refused(&muscle.name, e))
+                            }
+                            (model, _, _) => Err(model_error(format!(
+                                "muscle {} is a {model:?} muscle; the arm plant simulates \
+                             Thelen2003Muscle and Millard2012EquilibriumMuscle",
+                                muscle.name
+                            ))),
+                        },
+                    )
+                    .collect::<Result<Vec<_>, _>>()?;
+                let offsets = vec![0.0; muscles.len()];
+                Ok((muscles, offsets))
+            }
+            BodySource::Arm(_) => {
+                let (parameters, offsets) = toml_muscles(body)?;
+                let muscles = parameters
+                    .into_iter()
+                    .zip(body.muscle_names())
+                    .map(|(p, name)| {
+                        ThelenMuscle::new(p)
+                            .map(ArmMuscle::Thelen)
+                            .map_err(|e| refused(&name, e))
+                    })
+                    .collect::<Result<Vec<_>, _>>()?;
+                Ok((muscles, offsets))
+            }
         }
     }
 
@@ -177,7 +197,7 @@ impl ArmPlant {
     }
 
     /// The muscles, in the order of the body's muscles.
-    pub fn muscles(&self) -> &[ThelenMuscle] {
+    pub fn muscles(&self) -> &[ArmMuscle] {
         &self.muscles
     }
 

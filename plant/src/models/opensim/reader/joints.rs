@@ -1,5 +1,5 @@
 //! The JointSet: each joint's coordinates (ranges, locks, defaults), its motion (`WeldJoint`,
-//! `PinJoint`, `CustomJoint` with its SpatialTransform) and its parent and child frames; then
+//! `PinJoint`, `SliderJoint`, `CustomJoint` with its SpatialTransform) and its parent and child frames; then
 //! the joints ordered from ground out.
 
 use nalgebra::Vector3;
@@ -101,8 +101,14 @@ impl Reader<'_> {
                     JointMotion::Pin(c)
                 }
                 "CustomJoint" => JointMotion::Custom(self.spatial_transform(j, coordinates)?),
+                "SliderJoint" => {
+                    let c = *own
+                        .first()
+                        .ok_or_else(|| self.invalid(j, "SliderJoint without a coordinate"))?;
+                    JointMotion::Custom(slider_axes(c))
+                }
                 other => {
-                    return Err(self.invalid(j, format!("joint type {other} is not supported (WeldJoint, PinJoint and CustomJoint are)")));
+                    return Err(self.invalid(j, format!("joint type {other} is not supported (WeldJoint, PinJoint, SliderJoint and CustomJoint are)")));
                 }
             };
             let parent_path = j
@@ -126,6 +132,9 @@ impl Reader<'_> {
     }
 
     /// A CustomJoint's six transform axes; an absent one does not move.
+    ///
+    /// (A `SliderJoint` is the CustomJoint whose one translation is along its frame's x axis by
+    /// the coordinate: [`slider_axes`].)
     fn spatial_transform(
         &self,
         j: &Element,
@@ -223,4 +232,24 @@ impl Reader<'_> {
         }
         Ok(ordered)
     }
+}
+
+/// A SliderJoint as CustomJoint axes: no rotation, a translation along x by the coordinate
+/// (OpenSim's `SliderJoint`: the child frame slides along the parent frame's x axis).
+fn slider_axes(coordinate: usize) -> Vec<TransformAxis> {
+    let still = || TransformAxis {
+        axis: Vector3::x(),
+        coordinate: None,
+        function: Function::Constant(0.0),
+    };
+    let mut axes: Vec<TransformAxis> = (0..6).map(|_| still()).collect();
+    axes[3] = TransformAxis {
+        axis: Vector3::x(),
+        coordinate: Some(coordinate),
+        function: Function::Linear {
+            slope: 1.0,
+            intercept: 0.0,
+        },
+    };
+    axes
 }
