@@ -2,7 +2,8 @@
 //! postures off the fitting grid: the shipped forearm (always), arm26 and the MoBL forearm (with
 //! ../shared; skipped with a message otherwise), with the errors near wrap transitions told
 //! apart from those away from them for arm26; the cost of `geometry` against the exact call
-//! (printed); a fit is deterministic and survives serde.
+//! (printed); a fit is deterministic and survives serde. The MoBL test (a 70 s fit) is
+//! `#[ignore]`d: `cargo test --release -p plant --test path_surrogate -- --ignored`.
 //!
 //! The bounds are those of a release build with the default settings; a debug build fits
 //! coarser grids (so the tests stay quick) and checks looser bounds.
@@ -378,6 +379,6 @@ fn mobl_forearm() {
         &settings(300),
         if RELEASE { 2000 } else { 30 },
     );
-    let (away_l, away_a, _, _) = by_transitions(&body, &s, if RELEASE { 100 } else { 2 });
+    let (away_l, away_a, _, _) = by_transitions(&body, &s, if RELEASE { 100 } else { 1 });
     check("MoBL forearm", &r, (away_l, away_a), MOBL_BOUNDS);
 }

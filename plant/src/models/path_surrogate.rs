@@ -21,9 +21,9 @@
 //!   smooth, continuous everywhere (C⁰: the slope jumps between cells by O(h³)). A local
 //!   stencil rather than a global spline because OpenSim paths are not smooth everywhere: a
 //!   wrap that flips sides, or engages only in a thin sliver of postures, makes the exact
-//!   length jump by millimetres to centimetres, and a global spline would spread that ringing
-//!   over the whole grid (a not-a-knot spline did: 1e-3 m errors ten cells away on arm26); here
-//!   it stays within two cells. The samples of a grid are stored interleaved (all functions at
+//!   length jump by millimetres to centimetres, and a global (not-a-knot) spline spreads the
+//!   ringing of such a jump over the grid, decaying only by a factor of about 0.27 per grid
+//!   point; a local stencil keeps it within two cells. The samples of a grid are stored interleaved (all functions at
 //!   one grid point together), so an evaluation computes 4 weights per coordinate once per grid
 //!   and then runs 4^d contiguous multiply-adds over the grid's functions.
 //! - **Outside the grid.** The moment arms are held at the grid's edge (each coordinate clamped
@@ -33,7 +33,8 @@
 //!
 //! # Errors and costs
 //!
-//! Measured by `plant/tests/path_surrogate.rs` (release build, default settings: spacing 0.02
+//! Measured by `plant/tests/path_surrogate.rs` (release build; the MoBL test is `#[ignore]`d
+//! for its fitting time, run it with `--ignored`; default settings: spacing 0.02
 //! rad, at most 40 000 postures per grid, 2 threads): the largest errors and the 99th percentile
 //! over (posture, muscle) at random postures off the fitting grid, and the largest errors
 //! *away from transitions*, where the muscle's wrap set is the same at the posture and at every
@@ -44,15 +45,20 @@
 //!
 //! | model | grids, postures sampled, fit | largest length / moment arm | 99 % | away from transitions | `geometry` | exact |
 //! | --- | --- | --- | --- | --- | --- | --- |
-//! | shipped forearm (18 muscles, 4 coordinates) | 5, 95 874, 0.3 s | 3.4e-4 / 1.4e-2 m | 7.6e-6 / 1.4e-4 m | 7.8e-9 / 1.2e-7 m | 3.5 µs (7 µs random) | 3 µs |
+//! | shipped forearm (18 muscles, 4 coordinates) | 5, 95 874, 0.3 s | 3.4e-4 / 1.4e-2 m | 7.6e-6 / 1.4e-4 m | 7.8e-9 / 1.2e-7 m | 3.5 µs (6-7 µs random) | 3-6 µs |
 //! | arm26 (6 muscles, 2 coordinates) | 2, 27 395, 1-2 s | 8.5e-3 / 2.4e-2 m | 5.1e-5 / 5.3e-5 m | 6.7e-7 / 8.0e-7 m | 0.3 µs | 55 µs |
-//! | MoBL forearm (50 muscles, 4 coordinates) | 7, 92 567, 70-77 s | 0.86 / 0.24 m | 2.7e-3 / 1.0e-3 m | 3.1e-7 / 3.1e-6 m | 10 µs (16 µs random) | 600-1500 µs |
+//! | MoBL forearm (50 muscles, 4 coordinates) | 7, 92 567, 70-77 s | 0.86 / 0.24 m | 2.7e-3 / 1.0e-3 m | 3.1e-7 / 3.1e-6 m | 6.5-10 µs (13-16 µs random) | 600-1500 µs |
 //!
 //! The largest errors are where the exact path is discontinuous: arm26's TRIlong, whose
 //! glenoid wrap engages in a sliver about 2 mrad wide (its length 8.5 mm longer there),
 //! BIClong, whose humeral-head wrap flips sides near shoulder elevation -1.37 rad (its
 //! shoulder moment arm jumps from -0.010 to +0.018 m within 5 mrad), and the MoBL wrist
-//! extensors and flexors (ECRL, FCU, EDCM) whose paths jump by decimetres at some postures.
+//! extensors and flexors (ECRL, FCU, EDCM) whose exact paths jump by decimetres: ECRL's length
+//! is about 0.57 m near full pronation (pro_sup -1.57 to -1.1 rad) but 0.88-0.90 m at postures
+//! scattered among those (neighbouring grid samples differ by 0.3 m), a wrap solution that
+//! fails there, which no interpolant of the samples can follow. Of the (posture, muscle) pairs
+//! drawn, about 6 % are near transitions for arm26 (h = 0.02 rad) and 44 % for MoBL (whose
+//! coarse 4-D grid makes the third-difference test stricter).
 //! Where a wrap engages smoothly the length is C¹ and the moment arm has a kink; the stencil's
 //! error there is of the order of the slope jump times the spacing. The MoBL muscles that span
 //! all four coordinates get a coarse grid (16 x 22 x 5 x 17 within 40 000 postures, about 0.15
@@ -69,7 +75,7 @@ use super::musculoskeletal::Musculoskeletal;
 /// How [`PathSurrogate::fit`] samples a body.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SurrogateSettings {
-    /// The grid spacing aimed at [rad] (m for a translation).
+    /// The grid spacing aimed at (rad) (m for a translation).
     pub spacing: f64,
     /// The most postures one grid may have; the spacing is widened to stay within it.
     pub max_samples: usize,
@@ -90,9 +96,9 @@ impl Default for SurrogateSettings {
     }
 }
 
-/// The fewest points per grid coordinate (a not-a-knot spline needs 4).
+/// The fewest points per grid coordinate (one 4-point stencil).
 const MIN_POINTS: usize = 4;
-/// A moment arm larger than this somewhere on the probe grid makes a coordinate spanned [m].
+/// A moment arm larger than this somewhere on the probe grid makes a coordinate spanned (m).
 const SPAN_THRESHOLD: f64 = 1e-9;
 
 /// What one fitted function gives: a muscle's length or one of its moment-arm rows.
@@ -102,7 +108,7 @@ enum Target {
     MomentArm { muscle: usize, coordinate: usize },
 }
 
-/// One regular grid over a set of free coordinates and the splines of the functions on it.
+/// One regular grid over a set of free coordinates and the samples of the functions on it.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 struct Grid {
     /// The free coordinates (indices into q), ascending.
@@ -113,7 +119,7 @@ struct Grid {
     points: Vec<usize>,
     /// Strides of the sample array, in grid nodes.
     strides: Vec<usize>,
-    /// The functions of this grid, in the order of the interleaved coefficients.
+    /// The functions of this grid, in the order of the interleaved samples.
     targets: Vec<Target>,
     /// The samples, node-major: values[node * targets.len() + f].
     values: Vec<f64>,
@@ -205,7 +211,7 @@ impl Grid {
     fn evaluate(&self, q: &[f64], lengths: &mut DVector<f64>, arms: &mut DMatrix<f64>) {
         let d = self.coordinates.len();
         let nf = self.targets.len();
-        // Per coordinate: the first coefficient index, the weights, the clamped offset.
+        // Per coordinate: the stencil's first sample, the weights, the clamped offset.
         let mut base = 0usize;
         let mut w = [[0.0; 4]; 8];
         let mut offset = [0.0; 8];
@@ -418,7 +424,7 @@ impl PathSurrogate {
     }
 
     /// (l_mt, A) at free coordinates q, the shapes of [`Musculoskeletal::muscle_geometry`]:
-    /// lengths [m] per muscle, moment arms [m] free coordinates x muscles. Outside a grid the
+    /// lengths (m) per muscle, moment arms (m) free coordinates x muscles. Outside a grid the
     /// moment arms are those at its edge and the lengths continue linearly (module docs).
     ///
     /// # Panics
@@ -448,7 +454,7 @@ impl PathSurrogate {
     }
 
     /// The grid spacing of muscle `m` along each coordinate it spans (in [`Self::spanned`]'s
-    /// order) [rad].
+    /// order) (rad).
     pub fn spacing(&self, m: usize) -> Vec<f64> {
         self.grid_of(m).map_or(Vec::new(), |g| g.step.clone())
     }
@@ -510,7 +516,7 @@ impl PathSurrogate {
             .find(|g| g.targets.contains(&Target::Length { muscle: m }))
     }
 
-    /// The largest errors (length [m], moment arm [m]) against `body` at `postures` postures
+    /// The largest errors (length (m), moment arm (m)) against `body` at `postures` postures
     /// drawn uniformly (a fixed pseudo-random sequence) over the fitted ranges, which are almost
     /// surely off the fitting grid.
     pub fn validate(&self, body: &Musculoskeletal, postures: usize) -> (f64, f64) {
@@ -575,16 +581,16 @@ fn quantiles(mut v: Vec<f64>) -> [f64; 3] {
 /// The largest errors of a surrogate against the exact geometry ([`PathSurrogate::errors`]).
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct SurrogateErrors {
-    /// The largest length error [m] and the muscle and posture where it is.
+    /// The largest length error (m) and the muscle and posture where it is.
     pub length: f64,
     pub length_at: (usize, Vec<f64>),
-    /// The largest moment-arm error [m] and the muscle and posture where it is.
+    /// The largest moment-arm error (m) and the muscle and posture where it is.
     pub moment_arm: f64,
     pub moment_arm_at: (usize, Vec<f64>),
-    /// Per muscle: (length, moment arm) largest errors [m].
+    /// Per muscle: (length, moment arm) largest errors (m).
     pub per_muscle: Vec<(f64, f64)>,
     /// The median, 99th and 99.9th percentiles over (posture, muscle) of the length error and
-    /// of the largest moment-arm error of a muscle [m].
+    /// of the largest moment-arm error of a muscle (m).
     pub length_quantiles: [f64; 3],
     pub moment_arm_quantiles: [f64; 3],
 }
