@@ -5,13 +5,14 @@ arm26 (6 Thelen muscles, 2 coordinates) for 1 s under the smooth excitations of
 tests/opensim/forward_reference.py: OpenSim's Manager at integrator accuracy 1e-5 (its wall time
 of `integrate`, and of the run with a 1 ms reporter), against the exported plant FMU run by cosim
 at 1 ms communication steps (the FMU's doSteps timed from outside by cosim's timer, and the whole
-run), each with its largest angle error against OpenSim at accuracy 1e-10. The plant runs at
-rtol = atol = 1e-5 and at its defaults (1e-6). Then the shipped forearm (ArmPlant.fmu, 18
+run), each with its largest angle error against OpenSim at accuracy 1e-10. The plant runs with
+the exact paths and with the path surrogate (`--path-surrogate`), at rtol = atol = 1e-5 and at its
+defaults (1e-6). Then the shipped forearm (ArmPlant.fmu, 18
 muscles, 4 coordinates) per 1 ms doStep under the demo's excitation pattern.
 
 Issue 13's goals: arm26 at least 20x faster than OpenSim at 1e-5 at no worse accuracy (moonshot
-100x); the MoBL forearm (50 Millard muscles, not simulated: the plant has Thelen muscles only) at
-least real time.
+100x); the MoBL forearm (50 Millard muscles, not simulated: one is rigid-tendon) at least real
+time.
 
 Usage: python tests/bench/arm_plant_vs_opensim.py
 """
@@ -53,10 +54,16 @@ def plant_run(fmu, inputs, params, t_end, repeats=3):
     return spent[len(spent) // 2] + (result,)
 
 
-def arm26(work):
-    fmu = work / "Arm26_Plant.fmu"
+def export(work, name, *extra):
+    fmu = work / f"{name}.fmu"
     subprocess.run([str(COSIM), "export", "plant", "--model", str(fr.ARM26), "--output",
-                    str(fmu)], check=True, capture_output=True)
+                    str(fmu), *extra], check=True, capture_output=True)
+    return fmu
+
+
+def arm26(work):
+    exact = export(work, "Arm26_Plant")
+    surrogate = export(work, "Arm26s_Plant", "--path-surrogate")
     excitations = fr.excitation_functions(ARM26_MUSCLES)
     tight = fr.simulate(fr.ARM26, excitations, accuracy=fr.TIGHT_ACCURACY)
     opensim = fr.timing(fr.ARM26, excitations, accuracy=1e-5, reference=tight, repeats=3)
@@ -69,11 +76,12 @@ def arm26(work):
           f"({opensim['steps']} steps), with a 1 ms reporter {opensim['wall_seconds'] * 1e3:7.1f} "
           f"ms; angle error {opensim['max_error']:.2e} rad")
     reference_seconds = opensim["bare_wall_seconds"]
-    for tolerance in (1e-5, 1e-6):
+    for (paths, fmu), tolerance in [(p, t) for p in (("exact", exact), ("surrogate", surrogate))
+                                    for t in (1e-5, 1e-6)]:
         params = dict(tight["start_values"], rtol=tolerance, atol=tolerance)
         steps, wall, r = plant_run(fmu, inputs, params, 1.0)
         error = max(np.max(np.abs(r[f"q_{c}"] - tight[f"q_{c}"])) for c in tight["coordinates"])
-        print(f"  plant, rtol = atol = {tolerance:g}: whole run {wall * 1e3:7.1f} ms (doSteps "
+        print(f"  plant, {paths} paths, rtol = atol = {tolerance:g}: whole run {wall * 1e3:7.1f} ms (doSteps "
               f"{steps * 1e3:7.1f} ms, {steps * 1e6 / 1000:6.1f} us each); angle error "
               f"{error:.2e} rad; OpenSim's integrate / plant's whole run = "
               f"{reference_seconds / wall:5.2f}")
@@ -104,8 +112,8 @@ def main():
         else:
             print("OpenSim or ../shared is absent: the arm26 comparison is skipped")
         forearm(work)
-    print("MoBL forearm: not simulated (its 50 muscles are Millard2012EquilibriumMuscle; the "
-          "plant simulates Thelen2003Muscle)")
+    print("MoBL forearm: not simulated (its shoulder muscle PECM1 is a rigid-tendon "
+          "Millard2012EquilibriumMuscle; the plant simulates elastic tendons)")
 
 
 if __name__ == "__main__":

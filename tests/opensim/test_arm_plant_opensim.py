@@ -32,11 +32,10 @@ pytestmark = pytest.mark.skipif(not fr.ARM26.exists(),
                                 reason=f"{fr.ARM26} is absent (../shared is not in this checkout)")
 
 
-def export_plant(model, out_dir, *lock):
+def export_plant(model, out_dir, *options):
     out = pathlib.Path(out_dir) / f"{pathlib.Path(model).stem.replace('-', '_')}_Plant.fmu"
-    command = [str(COSIM), "export", "plant", "--model", str(model), "--output", str(out)]
-    if lock:
-        command += ["--lock", *lock]
+    command = [str(COSIM), "export", "plant", "--model", str(model), "--output", str(out),
+               *options]
     subprocess.run(command, check=True, capture_output=True)
     return out
 
@@ -111,3 +110,18 @@ def test_tug_of_war_millard_follows_opensim(tmp_path):
         f0 = max_isometric_force(model, m)
         error = np.max(np.abs(result[f"f_{m}"] - reference[f"f_{m}"])) / f0
         assert error < 1e-3, f"{m}: tendon force {error:.2%} of F0 off OpenSim"
+
+
+def test_arm26_with_the_path_surrogate_follows_opensim(tmp_path):
+    """`cosim export plant --path-surrogate`: the paths interpolated from a fit at export (6.8e-6
+    rad and 3e-5 F0 off OpenSim here, the exact paths 2.3e-6 rad and 5e-6 F0)."""
+    reference, excitations = arm26_reference()
+    result = run_plant(export_plant(fr.ARM26, tmp_path, "--path-surrogate"), reference,
+                       excitations)
+    for c in reference["coordinates"]:
+        error = np.max(np.abs(result[f"q_{c}"] - reference[f"q_{c}"]))
+        assert error < 5e-5, f"{c}: {error} rad off OpenSim"
+    for m in reference["muscles"]:
+        f0 = max_isometric_force(fr.ARM26, m)
+        error = np.max(np.abs(result[f"f_{m}"] - reference[f"f_{m}"])) / f0
+        assert error < 3e-4, f"{m}: tendon force {error:.2%} of F0 off OpenSim"

@@ -17,14 +17,31 @@ fn default_library(kind: ExportKind) -> Result<PathBuf> {
     Ok(dir.join(kind.library()))
 }
 
+/// How `cosim export` builds an FMU beyond its model and output.
+#[derive(Debug, Clone, Default)]
+pub struct ExportOptions<'a> {
+    /// Coordinates held at their defaults.
+    pub locked: &'a [String],
+    /// The model library [default: the one `make fmus` builds, next to cosim].
+    pub library: Option<&'a Path>,
+    /// Plant only: fit the path surrogate at export and use it.
+    pub path_surrogate: bool,
+}
+
 /// Writes the `kind` FMU for `model` to `output`; returns its path.
 pub fn export(
     kind: ExportKind,
     model: &Path,
     output: &Path,
-    locked: &[String],
-    library: Option<&Path>,
+    options: &ExportOptions,
 ) -> Result<PathBuf> {
+    let (locked, library) = (options.locked, options.library);
+    if options.path_surrogate && kind != ExportKind::Plant {
+        return Err(crate::err!(
+            "--path-surrogate is for plant FMUs (cosim export plant), not {}",
+            kind.command()
+        ));
+    }
     let model_file = match model.extension().and_then(|e| e.to_str()) {
         Some(e) if e.eq_ignore_ascii_case("osim") => "model.osim",
         Some(e) if e.eq_ignore_ascii_case("toml") => "model.toml",
@@ -78,6 +95,7 @@ pub fn export(
         model_identifier: identifier,
         model_file: model_file.to_string(),
         locked: locked.to_vec(),
+        path_surrogate: options.path_surrogate,
     };
     let text = format!(
         "# Written by cosim export {} from {}\n{}",

@@ -178,6 +178,10 @@ struct ExportArgs {
     /// cosim].
     #[arg(long, value_name = "LIB.so")]
     library: Option<PathBuf>,
+    /// Plant only: muscle paths from a surrogate fitted once at export to the exact geometry
+    /// (interpolated lengths and moment arms: much faster for OpenSim models with wrapping).
+    #[arg(long)]
+    path_surrogate: bool,
 }
 
 fn parse_overrides(param: &[String], start_value: &[String]) -> Result<Vec<Override>> {
@@ -403,7 +407,12 @@ fn main() -> ExitCode {
                 ExportCommand::Allocator(a) => (cosim::export::ExportKind::Allocator, a),
                 ExportCommand::Plant(a) => (cosim::export::ExportKind::Plant, a),
             };
-            cosim::export::export(kind, &a.model, &a.output, &a.lock, a.library.as_deref())
+            let options = cosim::export::ExportOptions {
+                locked: &a.lock,
+                library: a.library.as_deref(),
+                path_surrogate: a.path_surrogate,
+            };
+            cosim::export::export(kind, &a.model, &a.output, &options)
                 .map(|path| println!("{}", path.display()))
         }
     };

@@ -50,7 +50,14 @@ pub struct ExportSettings {
     /// Coordinates held at their default values (no variables for them).
     #[serde(default)]
     pub locked: Vec<String>,
+    /// ArmPlant only: the muscle paths from a surrogate fitted once to the exact geometry
+    /// (`plant::models::path_surrogate`), kept in `resources/` as [`PATH_SURROGATE_FILE`].
+    #[serde(default)]
+    pub path_surrogate: bool,
 }
+
+/// The fitted path surrogate's file in `resources/` (bincode), written when the FMU is packed.
+pub const PATH_SURROGATE_FILE: &str = "path_surrogate.bin";
 
 impl ExportSettings {
     /// Reads the settings file; errors name the file.
@@ -90,6 +97,7 @@ mod tests {
             model_identifier: "Arm26_Allocator".into(),
             model_file: "model.osim".into(),
             locked: vec!["r_shoulder \"elev\"".into()],
+            path_surrogate: true,
         };
         let back: ExportSettings = toml::from_str(&s.to_toml()).unwrap();
         assert_eq!(back, s);

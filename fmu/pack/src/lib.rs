@@ -62,8 +62,30 @@ pub fn describe_library(library: &Path, resources: Option<&Path>) -> Result<Desc
     })
 }
 
+/// The files of the staged resources folder after the library described itself, by name.
+fn staged_files(dir: &Path) -> Result<Vec<(String, Vec<u8>)>, String> {
+    let mut files = Vec::new();
+    let entries = std::fs::read_dir(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    for entry in entries {
+        let path = entry.map_err(|e| format!("{}: {e}", dir.display()))?.path();
+        if path.is_file() {
+            let name = path
+                .file_name()
+                .unwrap_or_default()
+                .to_string_lossy()
+                .into_owned();
+            let bytes = std::fs::read(&path).map_err(|e| format!("{}: {e}", path.display()))?;
+            files.push((name, bytes));
+        }
+    }
+    files.sort();
+    Ok(files)
+}
+
 /// Writes `<output_dir>/<ModelIdentifier>.fmu` from a built library, with extra resource files
-/// (name inside `resources/`, contents). Returns the FMU's path.
+/// (name inside `resources/`, contents). A library that writes files of its own into the staged
+/// folder while it describes itself (data it derives once from the others, such as ArmPlant's
+/// path surrogate) gets them packed too. Returns the FMU's path.
 pub fn package(
     library: &Path,
     output_dir: &Path,
@@ -89,7 +111,11 @@ pub fn package(
         Some(dir)
     };
     let description = describe_library(library, staged.as_deref());
+    let mut resources = resources.to_vec();
     if let Some(dir) = &staged {
+        if description.is_ok() {
+            resources = staged_files(dir)?;
+        }
         let _ = std::fs::remove_dir_all(dir);
     }
     let description = description?;
@@ -113,7 +139,7 @@ pub fn package(
         zip.start_file(format!("binaries/{platform}/{id}.{extension}"), executable)?;
         zip.write_all(&binary)?;
         zip.add_directory("resources/", deflated)?;
-        for (name, bytes) in resources {
+        for (name, bytes) in &resources {
             zip.start_file(format!("resources/{name}"), deflated)?;
             zip.write_all(bytes)?;
         }

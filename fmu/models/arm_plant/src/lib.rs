@@ -7,11 +7,12 @@ mod variables;
 use std::path::Path;
 use std::sync::Arc;
 
-use export_settings::{ExportKind, ExportSettings};
+use export_settings::{ExportKind, ExportSettings, PATH_SURROGATE_FILE};
 use fmu::{Context, Declaration, DefaultExperiment, Model, ModelError, ModelInfo, Values};
 use plant::integration::arm_simulation::{ArmSimulation, ArmSnapshot};
 use plant::models::arm_plant::ArmPlant;
 use plant::models::musculoskeletal::Musculoskeletal;
+use plant::models::path_surrogate::{PathSurrogate, SurrogateSettings};
 
 use variables::Variables;
 
@@ -49,18 +50,54 @@ Outputs r_<c>_<m>, f_<m>, v_m_<m>, l_mt_<m>, qdd_<c> and tau_muscle_<c> are comp
 at the end of the step with the step's inputs. Inputs outside their ranges (u in [0, 1]) or
 NaN are refused by name. A failed step returns fmi2Discard and leaves the state at the start of
 the step; fmi2SetFMUstate continues bit-identically (ESDIRK34 restarts every doStep from
-(t, x, f, h)).";
+(t, x, f, h)).
+Exported with --path-surrogate, the path lengths and moment arms come from a surrogate fitted
+once at export to the exact geometry (plant/src/models/path_surrogate.rs: tensor-product cubic
+stencils per muscle over the coordinates it spans), kept in resources/path_surrogate.bin.";
 
-/// The model in `resources/` (as `cosim export plant` writes it), or the shipped forearm.
-fn load_model(resources: Option<&Path>) -> Result<(String, Musculoskeletal), String> {
+/// The plant of the model in `resources/` (as `cosim export plant` writes it), or of the
+/// shipped forearm, with its identifier.
+fn load_plant(resources: Option<&Path>) -> Result<(String, ArmPlant), String> {
     let Some((settings, settings_path)) = ExportSettings::find(resources, ExportKind::Plant)?
     else {
-        return Ok(("ArmPlant".into(), Musculoskeletal::forearm()));
+        let plant = ArmPlant::new(Musculoskeletal::forearm()).map_err(|e| e.to_string())?;
+        return Ok(("ArmPlant".into(), plant));
     };
+    let named = |e: String| format!("{}: {e}", settings_path.display());
     let model_path = settings_path.with_file_name(&settings.model_file);
-    let model = Musculoskeletal::load(&model_path, &settings.locked)
-        .map_err(|e| format!("{}: {e}", settings_path.display()))?;
-    Ok((settings.model_identifier, model))
+    let body = Musculoskeletal::load(&model_path, &settings.locked).map_err(named)?;
+    let mut plant = ArmPlant::new(body.clone()).map_err(|e| named(e.to_string()))?;
+    if settings.path_surrogate {
+        let path = settings_path.with_file_name(PATH_SURROGATE_FILE);
+        plant = plant
+            .with_path_surrogate(path_surrogate(&path, &body)?)
+            .map_err(|e| named(e.to_string()))?;
+    }
+    Ok((settings.model_identifier, plant))
+}
+
+/// How an exported plant's path surrogate is fitted: half the default spacing, so that on arm26
+/// the interpolation error (O(h⁴)) stays below the integrator's (4x the postures: about 110 000,
+/// 5 s on 2 cores).
+const SURROGATE: SurrogateSettings = SurrogateSettings {
+    spacing: 0.01,
+    max_samples: 160_000,
+    probe_points: 5,
+    threads: 0,
+};
+
+/// The surrogate in `path`, or, where there is none yet (when the packager describes the
+/// library for its staged resources), fitted to `body` and written there to be packed.
+fn path_surrogate(path: &Path, body: &Musculoskeletal) -> Result<PathSurrogate, String> {
+    let named = |e: String| format!("{}: {e}", path.display());
+    if path.exists() {
+        let bytes = std::fs::read(path).map_err(|e| named(e.to_string()))?;
+        return bincode::deserialize(&bytes).map_err(|e| named(e.to_string()));
+    }
+    let surrogate = PathSurrogate::fit(body, &SURROGATE).map_err(named)?;
+    let bytes = bincode::serialize(&surrogate).map_err(|e| named(e.to_string()))?;
+    std::fs::write(path, bytes).map_err(|e| named(e.to_string()))?;
+    Ok(surrogate)
 }
 
 impl ArmPlantFmu {
@@ -125,8 +162,7 @@ impl Model for ArmPlantFmu {
     }
 
     fn configure(resources: Option<&Path>) -> Result<(ModelInfo, Declaration, Self), String> {
-        let (identifier, body) = load_model(resources)?;
-        let plant = ArmPlant::new(body).map_err(|e| e.to_string())?;
+        let (identifier, plant) = load_plant(resources)?;
         let mut info = Self::info();
         if identifier != info.model_identifier {
             info.description = format!("{} for {}", info.description, identifier).into();

@@ -64,6 +64,7 @@ fn arm26_resources() -> Option<PathBuf> {
         model_identifier: "arm26_Allocator".into(),
         model_file: "arm26.osim".into(),
         locked: vec![],
+        path_surrogate: false,
     };
     std::fs::write(dir.join(SETTINGS_FILE), settings.to_toml()).unwrap();
     Some(dir)

@@ -34,6 +34,7 @@ use nalgebra::DMatrix;
 use super::multibody::{CoordinateLimits, Multibody};
 use super::musculoskeletal::{BodySource, Musculoskeletal};
 use super::opensim::MuscleModel;
+use super::path_surrogate::PathSurrogate;
 use crate::error::PlantError;
 use crate::muscle::millard::MillardMuscle;
 use crate::muscle::thelen::{ThelenMuscle, ThelenParameters};
@@ -50,6 +51,8 @@ pub struct ArmPlant {
     muscles: Vec<ArmMuscle>,
     /// Added to the body's path lengths: 0 for OpenSim models (see [`toml_muscles`]).
     length_offsets: Vec<f64>,
+    /// Where set, the paths' lengths and moment arms come from this fit of the exact geometry.
+    paths: Option<Arc<PathSurrogate>>,
     limits: CoordinateLimits,
     coordinate_names: Vec<String>,
     muscle_names: Vec<String>,
@@ -137,6 +140,7 @@ impl ArmPlant {
             dynamics,
             muscles,
             length_offsets,
+            paths: None,
             limits,
         })
     }
@@ -156,7 +160,7 @@ impl ArmPlant {
                                 .map_err(|e| refused(&muscle.name, e)),
                             (MuscleModel::Millard2012Equilibrium, _, Some(p)) => {
                                 MillardMuscle::new(p.clone())
-                                    .map(ArmMuscle::Millard)
+                                    .map(|m| ArmMuscle::Millard(Box::new(m)))
                                     .map_err(|e| refused(&muscle.name, e))
                             }
                             (model, _, _) => Err(model_error(format!(
@@ -243,16 +247,48 @@ impl ArmPlant {
         }
     }
 
+    /// The plant with its paths' lengths and moment arms from `surrogate` (fitted to this
+    /// plant's body) instead of the exact geometry.
+    pub fn with_path_surrogate(mut self, surrogate: PathSurrogate) -> Result<Self, PlantError> {
+        let (lengths, arms) = surrogate.geometry(&self.dynamics.default_coordinates());
+        if lengths.len() != self.n_muscles() || arms.nrows() != self.n_coordinates() {
+            return Err(model_error(format!(
+                "the path surrogate has {} muscles and {} coordinates, the plant {} and {}",
+                lengths.len(),
+                arms.nrows(),
+                self.n_muscles(),
+                self.n_coordinates()
+            )));
+        }
+        self.paths = Some(Arc::new(surrogate));
+        Ok(self)
+    }
+
+    /// The path surrogate, if the plant uses one.
+    pub fn path_surrogate(&self) -> Option<&PathSurrogate> {
+        self.paths.as_deref()
+    }
+
     /// The lengths l_mt(q) and moment arms A(q) of every muscle.
     pub fn geometry(&self, q: &[f64]) -> Result<MuscleGeometry, PlantError> {
-        let (lengths, moment_arms) =
-            self.body
+        let (lengths, moment_arms) = match &self.paths {
+            Some(paths) if q.len() == self.n_coordinates() => paths.geometry(q),
+            Some(_) => {
+                return Err(PlantError::DimensionMismatch {
+                    what: "the posture".into(),
+                    expected: self.n_coordinates(),
+                    found: q.len(),
+                })
+            }
+            None => self
+                .body
                 .muscle_geometry(q)
                 .map_err(|e| PlantError::InvalidState {
                     name: "q".into(),
                     value: f64::NAN,
                     expected: e,
-                })?;
+                })?,
+        };
         Ok(MuscleGeometry {
             lengths: lengths + nalgebra::DVector::from_column_slice(&self.length_offsets),
             moment_arms,

@@ -9,7 +9,7 @@ use crate::muscle::thelen::{FiberDynamics, ThelenMuscle};
 #[derive(Debug, Clone)]
 pub enum ArmMuscle {
     Thelen(ThelenMuscle),
-    Millard(MillardMuscle),
+    Millard(Box<MillardMuscle>),
 }
 
 impl ArmMuscle {
