@@ -94,6 +94,7 @@
 // The parameter checks are written `!(x >= bound)` so that NaN fails them, as OpenSim's do.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
+use super::opensim_muscle::{common_checks, run_checks, significant_real, Check, CommonProperties};
 use serde::{Deserialize, Serialize};
 
 pub use crate::muscle::thelen::FiberDynamics;
@@ -107,11 +108,6 @@ const MIN_NONZERO_DAMPING: f64 = 0.001;
 /// `UTOL` and `MAXITER` of SmoothSegmentedFunction.cpp.
 const UTOL: f64 = f64::EPSILON * 1e2;
 const UMAXITER: usize = 20;
-
-/// SimTK::SignificantReal = ε^(7/8).
-fn significant_real() -> f64 {
-    EPS.powf(0.875)
-}
 
 fn clamp(low: f64, v: f64, high: f64) -> f64 {
     if v < low {
@@ -749,50 +745,7 @@ impl MillardMuscle {
                     .into(),
             );
         }
-        let checks: [(&str, f64, bool, &str); 9] = [
-            (
-                "max_isometric_force",
-                p.max_isometric_force,
-                p.max_isometric_force > 0.0,
-                "> 0 N",
-            ),
-            (
-                "optimal_fiber_length",
-                p.optimal_fiber_length,
-                p.optimal_fiber_length > 0.0,
-                "> 0 m",
-            ),
-            (
-                "tendon_slack_length",
-                p.tendon_slack_length,
-                p.tendon_slack_length > 0.0,
-                "> 0 m",
-            ),
-            (
-                "pennation_angle_at_optimal",
-                p.pennation_angle_at_optimal,
-                p.pennation_angle_at_optimal >= 0.0
-                    && p.pennation_angle_at_optimal <= half_pi - significant,
-                "in [0, π/2) rad",
-            ),
-            (
-                "max_contraction_velocity",
-                p.max_contraction_velocity,
-                p.max_contraction_velocity > 0.0,
-                "> 0 l_opt/s",
-            ),
-            (
-                "activation_time_constant",
-                p.activation_time_constant,
-                p.activation_time_constant >= significant,
-                "> 0 s",
-            ),
-            (
-                "deactivation_time_constant",
-                p.deactivation_time_constant,
-                p.deactivation_time_constant >= significant,
-                "> 0 s",
-            ),
+        let specific: [Check; 2] = [
             (
                 "maximum_pennation_angle",
                 p.maximum_pennation_angle,
@@ -806,14 +759,16 @@ impl MillardMuscle {
                 "≥ 0",
             ),
         ];
-        for (field, value, ok, range) in checks {
-            if !value.is_finite() || !ok {
-                return Err(format!(
-                    "Millard muscle parameter {field} = {value} is invalid: it must be finite \
-                     and {range}"
-                ));
-            }
-        }
+        let common = common_checks(&CommonProperties {
+            max_isometric_force: p.max_isometric_force,
+            optimal_fiber_length: p.optimal_fiber_length,
+            tendon_slack_length: p.tendon_slack_length,
+            pennation_angle_at_optimal: p.pennation_angle_at_optimal,
+            max_contraction_velocity: p.max_contraction_velocity,
+            activation_time_constant: p.activation_time_constant,
+            deactivation_time_constant: p.deactivation_time_constant,
+        });
+        run_checks("Millard", common.into_iter().chain(specific))?;
         let damped = p.fiber_damping >= MIN_NONZERO_DAMPING;
         let damping = if damped { p.fiber_damping } else { 0.0 };
         let fv = &p.force_velocity;

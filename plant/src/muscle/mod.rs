@@ -8,6 +8,7 @@
 pub mod activation;
 pub mod contractile;
 pub mod millard;
+mod opensim_muscle;
 pub mod passive;
 pub mod path;
 pub mod tendon;

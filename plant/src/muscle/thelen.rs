@@ -106,6 +106,7 @@
 //! a clamp is active (a outside [a_min, 1], l_m ≤ l_min, the fibre clamped) the clamped variable's
 //! derivative is 0.
 
+use super::opensim_muscle::{common_checks, run_checks, significant_real, Check, CommonProperties};
 use serde::{Deserialize, Serialize};
 
 /// SimTK::Eps, the double-precision machine epsilon.
@@ -113,11 +114,6 @@ const EPS: f64 = f64::EPSILON;
 
 /// SimTK::SqrtEps = √ε (2⁻²⁶).
 const SQRT_EPS: f64 = 1.490_116_119_384_765_6e-8;
-
-/// SimTK::SignificantReal = ε^(7/8) (`RTraits<double>::getSignificant`).
-fn significant_real() -> f64 {
-    EPS.powf(0.875)
-}
 
 /// SimTK::clamp(low, v, high).
 fn clamp(low: f64, v: f64, high: f64) -> f64 {
@@ -283,50 +279,7 @@ impl ThelenMuscle {
         let p = &parameters;
         let half_pi = std::f64::consts::FRAC_PI_2;
         let significant = significant_real();
-        let checks: [(&str, f64, bool, &str); 16] = [
-            (
-                "max_isometric_force",
-                p.max_isometric_force,
-                p.max_isometric_force > 0.0,
-                "> 0 N",
-            ),
-            (
-                "optimal_fiber_length",
-                p.optimal_fiber_length,
-                p.optimal_fiber_length > 0.0,
-                "> 0 m",
-            ),
-            (
-                "tendon_slack_length",
-                p.tendon_slack_length,
-                p.tendon_slack_length > 0.0,
-                "> 0 m",
-            ),
-            (
-                "pennation_angle_at_optimal",
-                p.pennation_angle_at_optimal,
-                p.pennation_angle_at_optimal >= 0.0
-                    && p.pennation_angle_at_optimal <= half_pi - significant,
-                "in [0, π/2) rad",
-            ),
-            (
-                "max_contraction_velocity",
-                p.max_contraction_velocity,
-                p.max_contraction_velocity > 0.0,
-                "> 0 l_opt/s",
-            ),
-            (
-                "activation_time_constant",
-                p.activation_time_constant,
-                p.activation_time_constant >= significant,
-                "> 0 s",
-            ),
-            (
-                "deactivation_time_constant",
-                p.deactivation_time_constant,
-                p.deactivation_time_constant >= significant,
-                "> 0 s",
-            ),
+        let specific: [Check; 9] = [
             (
                 "fmax_tendon_strain",
                 p.fmax_tendon_strain,
@@ -372,13 +325,16 @@ impl ThelenMuscle {
                 "in [0, π/2] rad",
             ),
         ];
-        for (field, value, ok, range) in checks {
-            if !value.is_finite() || !ok {
-                return Err(format!(
-                    "Thelen muscle parameter {field} = {value} is invalid: it must be finite and {range}"
-                ));
-            }
-        }
+        let common = common_checks(&CommonProperties {
+            max_isometric_force: p.max_isometric_force,
+            optimal_fiber_length: p.optimal_fiber_length,
+            tendon_slack_length: p.tendon_slack_length,
+            pennation_angle_at_optimal: p.pennation_angle_at_optimal,
+            max_contraction_velocity: p.max_contraction_velocity,
+            activation_time_constant: p.activation_time_constant,
+            deactivation_time_constant: p.deactivation_time_constant,
+        });
+        run_checks("Thelen", common.into_iter().chain(specific))?;
         // MuscleFixedWidthPennationModel::extendFinalizeFromProperties.
         let height = p.optimal_fiber_length * p.pennation_angle_at_optimal.sin();
         let max_sin_pennation = p.maximum_pennation_angle.sin();
