@@ -17,13 +17,13 @@
 use std::sync::Arc;
 
 use diffsol::{
-    NonLinearOp, OdeBuilder, OdeEquations, OdeSolverMethod, OdeSolverState, OdeSolverStopReason,
-    Op, Tableau, Vector, VectorCommon,
+    NonLinearOp, OdeBuilder, OdeEquations, OdeSolverMethod, OdeSolverState, Op, Tableau, Vector,
+    VectorCommon,
 };
 use serde::{Deserialize, Serialize};
 
 use super::arm_equations::{ArmEquations, HeldInputs};
-use super::simulation::{check_tolerances, IntegratorStatistics};
+use super::simulation::{check_tolerances, run_to_stop, IntegratorStatistics};
 use super::Mat;
 use crate::error::PlantError;
 use crate::models::arm_plant::{ArmOutputs, ArmPlant};
@@ -239,19 +239,7 @@ impl ArmSimulation {
         let reached = &mut self.reached;
         let solvers = self.solvers.as_mut().expect("the solvers are kept");
         let (h, after, before) = solvers.with_dependent_mut(|problem, esdirk| {
-            let solver = match esdirk {
-                Some(solver) => solver,
-                None => {
-                    let s = problem
-                        .rk_state(&tableau)
-                        .map_err(|e| solver_error(time, e))?;
-                    esdirk.insert(
-                        problem
-                            .sdirk_solver::<Lu, _>(s, tableau)
-                            .map_err(|e| solver_error(time, e))?,
-                    )
-                }
-            };
+            let solver = kept_solver(problem, esdirk, tableau, time)?;
             let before = solver.get_statistics().clone();
             let mut start = solver.state_clone();
             {
@@ -274,33 +262,13 @@ impl ArmSimulation {
             solver.set_state(start);
             solver.config_mut().maximum_number_timesteps =
                 before.number_of_steps + MAX_STEPS_PER_CALL;
-            solver
-                .set_stop_time(t_end)
-                .map_err(|e| solver_error(time, e))?;
-            loop {
-                match solver.step() {
-                    Ok(OdeSolverStopReason::TstopReached) => break,
-                    Ok(_) => {}
-                    Err(e) => return Err(solver_error(time, e)),
-                }
-            }
+            run_to_stop(solver, t_end, time)?;
             let s = solver.state();
             reached.copy_from_slice(s.y.inner().as_slice());
             Ok((s.h, solver.get_statistics().clone(), before))
         })?;
-        // The operator's counters run over the problem's life: keep the totals.
         let op = solvers.borrow_owner().eqn.rhs().statistics();
-        self.statistics.rhs_evaluations = op.number_of_calls;
-        self.statistics.jacobian_vector_products = op.number_of_jac_muls;
-        self.statistics.jacobian_evaluations = op.number_of_matrix_evals;
-        self.statistics.calls += 1;
-        self.statistics.steps += after.number_of_steps - before.number_of_steps;
-        self.statistics.error_test_failures +=
-            after.number_of_error_test_failures - before.number_of_error_test_failures;
-        self.statistics.newton_iterations += after.number_of_nonlinear_solver_iterations
-            - before.number_of_nonlinear_solver_iterations;
-        self.statistics.jacobian_setups +=
-            after.number_of_linear_solver_setups - before.number_of_linear_solver_setups;
+        self.statistics.add_call(&after, &before, &op);
         Ok(h)
     }
 

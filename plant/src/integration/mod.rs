@@ -66,6 +66,28 @@ macro_rules! kept_esdirk_solver {
 
         // SAFETY: see `kept_esdirk_solver!`: only the borrow inside the cell is vouched for.
         unsafe impl Send for Solvers {}
+
+        /// The solver kept in the cell, built for `problem` first if there is none; an error
+        /// names the time the call started at.
+        fn kept_solver<'b, 'a>(
+            problem: &'a Problem,
+            esdirk: &'b mut MaybeEsdirk<'a>,
+            tableau: diffsol::Tableau<f64>,
+            time: f64,
+        ) -> Result<&'b mut EsdirkSolver<'a>, crate::error::PlantError> {
+            match esdirk {
+                Some(solver) => Ok(solver),
+                None => {
+                    let state = problem
+                        .rk_state(&tableau)
+                        .map_err(|e| solver_error(time, e))?;
+                    let solver = problem
+                        .sdirk_solver::<$lu, _>(state, tableau)
+                        .map_err(|e| solver_error(time, e))?;
+                    Ok(esdirk.insert(solver))
+                }
+            }
+        }
     };
 }
 

@@ -127,6 +127,29 @@ pub struct IntegratorStatistics {
     pub jacobian_evaluations: usize,
 }
 
+impl IntegratorStatistics {
+    /// Counts one call from the solver's counters `before` and `after` it and the operator's
+    /// `op` (which run over the problem's life: their totals are kept).
+    pub(crate) fn add_call(
+        &mut self,
+        after: &OdeSolverStatistics,
+        before: &OdeSolverStatistics,
+        op: &diffsol::op::OpStatistics,
+    ) {
+        self.calls += 1;
+        self.steps += after.number_of_steps - before.number_of_steps;
+        self.error_test_failures +=
+            after.number_of_error_test_failures - before.number_of_error_test_failures;
+        self.newton_iterations += after.number_of_nonlinear_solver_iterations
+            - before.number_of_nonlinear_solver_iterations;
+        self.jacobian_setups +=
+            after.number_of_linear_solver_setups - before.number_of_linear_solver_setups;
+        self.rhs_evaluations = op.number_of_calls;
+        self.jacobian_vector_products = op.number_of_jac_muls;
+        self.jacobian_evaluations = op.number_of_matrix_evals;
+    }
+}
+
 /// Everything needed to continue a [`SingleJointSimulation`] later, serialisable.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SingleJointSnapshot {
@@ -429,19 +452,7 @@ impl SingleJointSimulation {
             .as_mut()
             .expect("the solvers are only taken to be put back");
         let result = solvers.with_dependent_mut(|problem, esdirk| {
-            let solver = match esdirk {
-                Some(solver) => solver,
-                None => {
-                    let state = problem
-                        .rk_state(&tableau)
-                        .map_err(|e| solver_error(time, e))?;
-                    esdirk.insert(
-                        problem
-                            .sdirk_solver::<Lu, _>(state, tableau)
-                            .map_err(|e| solver_error(time, e))?,
-                    )
-                }
-            };
+            let solver = kept_solver(problem, esdirk, tableau, time)?;
             let before = solver.get_statistics().clone();
             // `set_state` gives the Newton operator the new step size and re-evaluates the
             // Jacobian at (t, x) with the new inputs, as for a checkpoint.
@@ -473,18 +484,7 @@ impl SingleJointSimulation {
 
     fn count(&mut self, after: &OdeSolverStatistics, before: &OdeSolverStatistics) {
         let op = self.problem().eqn.rhs().statistics();
-        self.statistics.calls += 1;
-        self.statistics.steps += after.number_of_steps - before.number_of_steps;
-        self.statistics.error_test_failures +=
-            after.number_of_error_test_failures - before.number_of_error_test_failures;
-        self.statistics.newton_iterations += after.number_of_nonlinear_solver_iterations
-            - before.number_of_nonlinear_solver_iterations;
-        self.statistics.jacobian_setups +=
-            after.number_of_linear_solver_setups - before.number_of_linear_solver_setups;
-        // The operator's counters run over the problem's life: keep the totals.
-        self.statistics.rhs_evaluations = op.number_of_calls;
-        self.statistics.jacobian_vector_products = op.number_of_jac_muls;
-        self.statistics.jacobian_evaluations = op.number_of_matrix_evals;
+        self.statistics.add_call(after, before, &op);
     }
 
     /// Takes the mechanical state in `reached` and the step size h the integrator reached at
@@ -612,7 +612,11 @@ fn build_problem(
 }
 
 /// Steps `solver` until it stops at `t_end` (the stop time clips the last step).
-fn run_to_stop<'a, Eqn, S>(solver: &mut S, t_end: f64, time: f64) -> Result<(), PlantError>
+pub(crate) fn run_to_stop<'a, Eqn, S>(
+    solver: &mut S,
+    t_end: f64,
+    time: f64,
+) -> Result<(), PlantError>
 where
     Eqn: OdeEquations<T = f64, V = Vect> + 'a,
     S: OdeSolverMethod<'a, Eqn>,

@@ -94,7 +94,9 @@
 // The parameter checks are written `!(x >= bound)` so that NaN fails them, as OpenSim's do.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
-use super::opensim_muscle::{common_checks, run_checks, significant_real, Check, CommonProperties};
+use super::opensim_muscle::{
+    clamp, common_checks, run_checks, sign, significant_real, Check, CommonProperties,
+};
 use serde::{Deserialize, Serialize};
 
 pub use crate::muscle::thelen::FiberDynamics;
@@ -108,26 +110,6 @@ const MIN_NONZERO_DAMPING: f64 = 0.001;
 /// `UTOL` and `MAXITER` of SmoothSegmentedFunction.cpp.
 const UTOL: f64 = f64::EPSILON * 1e2;
 const UMAXITER: usize = 20;
-
-fn clamp(low: f64, v: f64, high: f64) -> f64 {
-    if v < low {
-        low
-    } else if v > high {
-        high
-    } else {
-        v
-    }
-}
-
-fn sign(x: f64) -> f64 {
-    if x > 0.0 {
-        1.0
-    } else if x < 0.0 {
-        -1.0
-    } else {
-        0.0
-    }
-}
 
 /// `ActiveForceLengthCurve`'s properties (normalised fibre lengths).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -1,7 +1,30 @@
 //! What OpenSim's muscle classes share in this crate: the checks of the properties every
 //! `Muscle` has (its size and architecture, `MuscleFixedWidthPennationModel`'s and the
 //! first-order activation model's time constants), as OpenSim's `extendFinalizeFromProperties`
-//! accepts them, and the one error message a refused property gets.
+//! accepts them, and the one error message a refused property gets; SimTK's `clamp`, `sign` and
+//! SignificantReal as OpenSim's code uses them.
+
+/// SimTK::clamp(low, v, high).
+pub(crate) fn clamp(low: f64, v: f64, high: f64) -> f64 {
+    if v < low {
+        low
+    } else if v > high {
+        high
+    } else {
+        v
+    }
+}
+
+/// SimTK::sign for doubles: -1, 0 or 1.
+pub(crate) fn sign(x: f64) -> f64 {
+    if x > 0.0 {
+        1.0
+    } else if x < 0.0 {
+        -1.0
+    } else {
+        0.0
+    }
+}
 
 /// SimTK::SignificantReal = ε^(7/8) (`RTraits<double>::getSignificant`).
 pub(crate) fn significant_real() -> f64 {

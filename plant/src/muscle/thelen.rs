@@ -106,7 +106,9 @@
 //! a clamp is active (a outside [a_min, 1], l_m ≤ l_min, the fibre clamped) the clamped variable's
 //! derivative is 0.
 
-use super::opensim_muscle::{common_checks, run_checks, significant_real, Check, CommonProperties};
+use super::opensim_muscle::{
+    clamp, common_checks, run_checks, sign, significant_real, Check, CommonProperties,
+};
 use serde::{Deserialize, Serialize};
 
 /// SimTK::Eps, the double-precision machine epsilon.
@@ -114,28 +116,6 @@ const EPS: f64 = f64::EPSILON;
 
 /// SimTK::SqrtEps = √ε (2⁻²⁶).
 const SQRT_EPS: f64 = 1.490_116_119_384_765_6e-8;
-
-/// SimTK::clamp(low, v, high).
-fn clamp(low: f64, v: f64, high: f64) -> f64 {
-    if v < low {
-        low
-    } else if v > high {
-        high
-    } else {
-        v
-    }
-}
-
-/// SimTK::sign for doubles: -1, 0 or 1.
-fn sign(x: f64) -> f64 {
-    if x > 0.0 {
-        1.0
-    } else if x < 0.0 {
-        -1.0
-    } else {
-        0.0
-    }
-}
 
 /// The properties of an OpenSim `Thelen2003Muscle`, with OpenSim's names.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
