@@ -1,5 +1,8 @@
 //! Runs an arm plant for 1 s at 1 ms steps under arm26's smooth test excitations (midpoint
-//! samples of tests/opensim/forward_reference.py's sines), printing CSV.
+//! samples of tests/opensim/forward_reference.py's sines), printing CSV; the time and the
+//! integrator's counters go to stderr.
+//!
+//!     cargo run --release -p plant --example arm_plant_run -- MODEL [RTOL] [surrogate]
 use std::sync::Arc;
 
 use plant::integration::arm_simulation::ArmSimulation;
@@ -10,7 +13,18 @@ fn main() {
     let path = std::env::args().nth(1).expect("model path");
     let rtol: f64 = std::env::args().nth(2).map_or(1e-6, |s| s.parse().unwrap());
     let body = Musculoskeletal::load(std::path::Path::new(&path), &[]).unwrap();
-    let plant = Arc::new(ArmPlant::new(body).unwrap());
+    let mut plant = ArmPlant::new(body.clone()).unwrap();
+    if std::env::args().nth(3).as_deref() == Some("surrogate") {
+        let settings = plant::models::path_surrogate::SurrogateSettings {
+            spacing: 0.01,
+            max_samples: 160_000,
+            ..Default::default()
+        };
+        let surrogate =
+            plant::models::path_surrogate::PathSurrogate::fit(&body, &settings).unwrap();
+        plant = plant.with_path_surrogate(surrogate).unwrap();
+    }
+    let plant = Arc::new(plant);
     let sines: Vec<(f64, f64, f64, f64)> = plant
         .muscle_names()
         .iter()
