@@ -20,7 +20,6 @@ use diffsol::{
     NonLinearOp, OdeBuilder, OdeEquations, OdeSolverMethod, OdeSolverState, Op, Tableau, Vector,
     VectorCommon,
 };
-use serde::{Deserialize, Serialize};
 
 use super::arm_equations::{ArmEquations, HeldInputs};
 use super::simulation::{check_tolerances, run_to_stop, IntegratorStatistics};
@@ -36,15 +35,9 @@ pub const MIN_STEP: f64 = 1e-12;
 type Lu = diffsol::NalgebraLU<f64>;
 kept_esdirk_solver!(ArmEquations, Lu);
 
-/// What a simulation's state is saved as: time, state, tolerances and the step size.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct ArmSnapshot {
-    pub time: f64,
-    pub state: Vec<f64>,
-    pub rtol: f64,
-    pub atol: f64,
-    pub step_size: Option<f64>,
-}
+/// What an arm simulation's state is saved as: time, state, tolerances and the step size, as
+/// for the single-joint plants.
+pub type ArmSnapshot = super::simulation::SingleJointSnapshot;
 
 /// An arm plant's state over time.
 pub struct ArmSimulation {
@@ -156,16 +149,7 @@ impl ArmSimulation {
     /// Returns to `snapshot`; the next call starts from it as from any other point.
     pub fn restore(&mut self, snapshot: &ArmSnapshot) -> Result<(), PlantError> {
         Self::check_state(&self.plant, &snapshot.state)?;
-        check_tolerances(snapshot.rtol, snapshot.atol)?;
-        if let Some(h) = snapshot.step_size {
-            if !(h.is_finite() && h > 0.0) {
-                return Err(PlantError::InvalidState {
-                    name: "snapshot step_size".into(),
-                    value: h,
-                    expected: "a step size > 0 s".into(),
-                });
-            }
-        }
+        snapshot.check()?;
         if (snapshot.rtol, snapshot.atol) != (self.rtol, self.atol) {
             let problem = build_problem(
                 &self.plant,

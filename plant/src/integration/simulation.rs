@@ -150,7 +150,9 @@ impl IntegratorStatistics {
     }
 }
 
-/// Everything needed to continue a [`SingleJointSimulation`] later, serialisable.
+/// Everything needed to continue a one-step-restartable simulation later, serialisable: a
+/// [`SingleJointSimulation`]'s, and an arm plant's
+/// ([`super::arm_simulation::ArmSnapshot`]).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SingleJointSnapshot {
     /// t [s].
@@ -163,6 +165,24 @@ pub struct SingleJointSnapshot {
     pub atol: f64,
     /// The step size to restart with [s]; `None` estimates it from x and f(x, u).
     pub step_size: Option<f64>,
+}
+
+impl SingleJointSnapshot {
+    /// Checks the time, the tolerances and the step size (the state is the plant's to check).
+    pub(crate) fn check(&self) -> Result<(), PlantError> {
+        check_tolerances(self.rtol, self.atol)?;
+        check_time("snapshot time", self.time)?;
+        if let Some(h) = self.step_size {
+            if !(h.is_finite() && h > 0.0) {
+                return Err(PlantError::InvalidState {
+                    name: "snapshot step_size".into(),
+                    value: h,
+                    expected: "a step size > 0 s".into(),
+                });
+            }
+        }
+        Ok(())
+    }
 }
 
 /// A single-joint plant with its integrator (BDF or ESDIRK34) and that integrator's state.
@@ -362,18 +382,8 @@ impl SingleJointSimulation {
     /// Returns to `snapshot`; the integrator restarts at the next step (see the module docs).
     pub fn restore(&mut self, snapshot: &SingleJointSnapshot) -> Result<(), PlantError> {
         check_len("snapshot state", self.state.len(), snapshot.state.len())?;
-        check_tolerances(snapshot.rtol, snapshot.atol)?;
-        check_time("snapshot time", snapshot.time)?;
+        snapshot.check()?;
         self.plant.check_state(&snapshot.state)?;
-        if let Some(h) = snapshot.step_size {
-            if !(h.is_finite() && h > 0.0) {
-                return Err(PlantError::InvalidState {
-                    name: "snapshot step_size".into(),
-                    value: h,
-                    expected: "a step size > 0 s".into(),
-                });
-            }
-        }
         self.set_tolerances(snapshot.rtol, snapshot.atol)?;
         self.set_state(snapshot.time, &snapshot.state)?;
         self.step_size = snapshot.step_size;

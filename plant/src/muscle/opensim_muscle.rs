@@ -26,6 +26,36 @@ pub(crate) fn sign(x: f64) -> f64 {
     }
 }
 
+/// `MuscleFixedWidthPennationModel`'s geometry: the fibre at constant height h = l_opt sin α_opt.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct FixedWidthPennation {
+    /// False for α_opt = 0: the angle is then always 0.
+    pub pennated: bool,
+    pub height: f64,
+    pub max_sin_pennation: f64,
+    pub max_pennation_angle: f64,
+    /// The fibre length below which the angle is held at its maximum.
+    pub min_fiber_length: f64,
+}
+
+impl FixedWidthPennation {
+    /// `calcPennationAngle` at fibre length l with dα/dl (`calc_DPennationAngle_DfiberLength`;
+    /// 0 where the angle is constant).
+    pub(crate) fn angle(&self, fiber_length: f64) -> (f64, f64) {
+        if !self.pennated {
+            return (0.0, 0.0);
+        }
+        if fiber_length > self.min_fiber_length {
+            let sin_phi = self.height / fiber_length;
+            if sin_phi < self.max_sin_pennation {
+                let d = (-sin_phi / fiber_length) / (1.0 - sin_phi * sin_phi).sqrt();
+                return (sin_phi.asin(), d);
+            }
+        }
+        (self.max_pennation_angle, 0.0)
+    }
+}
+
 /// SimTK::SignificantReal = ε^(7/8) (`RTraits<double>::getSignificant`).
 pub(crate) fn significant_real() -> f64 {
     f64::EPSILON.powf(0.875)

@@ -108,6 +108,7 @@
 
 use super::opensim_muscle::{
     clamp, common_checks, run_checks, sign, significant_real, Check, CommonProperties,
+    FixedWidthPennation,
 };
 use serde::{Deserialize, Serialize};
 
@@ -390,18 +391,14 @@ impl ThelenMuscle {
     /// `MuscleFixedWidthPennationModel::calcPennationAngle` at a clamped fibre length, with
     /// dα/dl (0 where the angle is constant).
     fn pennation(&self, fiber_length: f64) -> (f64, f64) {
-        if !self.pennated {
-            return (0.0, 0.0);
+        FixedWidthPennation {
+            pennated: self.pennated,
+            height: self.height,
+            max_sin_pennation: self.max_sin_pennation,
+            max_pennation_angle: self.parameters.maximum_pennation_angle,
+            min_fiber_length: self.min_fiber_length,
         }
-        if fiber_length > self.min_fiber_length {
-            let sin_phi = self.height / fiber_length;
-            if sin_phi < self.max_sin_pennation {
-                // calc_DPennationAngle_DfiberLength
-                let d = (-sin_phi / fiber_length) / (1.0 - sin_phi * sin_phi).sqrt();
-                return (sin_phi.asin(), d);
-            }
-        }
-        (self.parameters.maximum_pennation_angle, 0.0)
+        .angle(fiber_length)
     }
 
     /// `Thelen2003Muscle::calcfal`.
