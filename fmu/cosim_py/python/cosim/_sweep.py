@@ -28,12 +28,14 @@ import re
 import shutil
 import sys
 import tempfile
+import threading
 import time
 import zipfile
 
 from . import run
 
 _MATERIALIZED = {}
+_MATERIALIZE_LOCK = threading.Lock()
 _WORKDIR = None
 
 
@@ -93,22 +95,25 @@ def _package(system, input_file, upload):
 
 
 def _materialize(package):
-    """The local path of a packed file, written once per worker process."""
+    """The local path of a packed file, written once per worker process. Threads of one process
+    (a ThreadPoolExecutor, a threaded Dask worker) share it: the lock keeps a second thread from
+    rewriting the file while the first already reads it."""
     global _WORKDIR
     if package is None:
         return None
     if package[0] == "path":
         return package[1]
     _, name, data, digest = package
-    if digest not in _MATERIALIZED:
-        if _WORKDIR is None:
-            _WORKDIR = tempfile.mkdtemp(prefix="cosim-sweep-")
-            atexit.register(shutil.rmtree, _WORKDIR, True)
-        folder = pathlib.Path(_WORKDIR) / digest[:16]
-        folder.mkdir(exist_ok=True)
-        (folder / name).write_bytes(data)
-        _MATERIALIZED[digest] = str(folder / name)
-    return _MATERIALIZED[digest]
+    with _MATERIALIZE_LOCK:
+        if digest not in _MATERIALIZED:
+            if _WORKDIR is None:
+                _WORKDIR = tempfile.mkdtemp(prefix="cosim-sweep-")
+                atexit.register(shutil.rmtree, _WORKDIR, True)
+            folder = pathlib.Path(_WORKDIR) / digest[:16]
+            folder.mkdir(exist_ok=True)
+            (folder / name).write_bytes(data)
+            _MATERIALIZED[digest] = str(folder / name)
+        return _MATERIALIZED[digest]
 
 
 def run_point(system, point, options):
