@@ -10,6 +10,7 @@
 //! - [`reference`]: the piecewise constant and piecewise linear references of Figs. 2 and 4;
 //! - [`pole_placement`], [`operating_point`]: the linear design tools they use.
 pub mod allocation;
+pub mod muscle_control;
 pub mod error;
 pub mod operating_point;
 pub mod output_tracking;

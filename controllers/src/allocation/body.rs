@@ -144,6 +144,19 @@ impl BodyAllocator {
         })
     }
 
+    /// Replaces the muscles' force bounds for the frames that follow (Step 1, and Step 3 with
+    /// actuators), as [`BoxQp::set_bounds`] checks them.
+    pub fn set_muscle_bounds(
+        &mut self,
+        lower: &DVector<f64>,
+        upper: &DVector<f64>,
+    ) -> Result<(), AllocationError> {
+        match &mut self.solver {
+            Solver::StaticOptimization(qp) => qp.set_bounds(lower, upper),
+            Solver::ThreeStep(allocator) => allocator.set_muscle_bounds(lower, upper),
+        }
+    }
+
     /// The warm starts of the solver's programs (one for static optimization, three for the
     /// steps): the only state that carries from frame to frame.
     pub fn warm_starts(&self) -> Vec<Option<DVector<f64>>> {

@@ -666,6 +666,33 @@ impl BoxQp {
             .solve(&self.data, g, b, self.warm_start.as_ref())
     }
 
+    /// Replaces the bounds for the frames that follow (the weights and the warm start stay):
+    /// a frame's reachable forces, as the muscle tracking controller computes them. Bounds
+    /// of the wrong length, non-finite or with ub_i <= lb_i are refused and nothing changes.
+    pub fn set_bounds(
+        &mut self,
+        lower: &DVector<f64>,
+        upper: &DVector<f64>,
+    ) -> Result<(), AllocationError> {
+        let n = self.data.len();
+        check_len("lower bounds (one per variable)", n, lower.len())?;
+        check_len("upper bounds (one per variable)", n, upper.len())?;
+        super::error::check_finite_entries(lower.as_slice(), |i| format!("lower bound {i}"))?;
+        super::error::check_finite_entries(upper.as_slice(), |i| format!("upper bound {i}"))?;
+        if let Some(i) = (0..n).find(|&i| upper[i] <= lower[i]) {
+            return Err(AllocationError::InvalidValue {
+                what: format!("upper bound {i} of {}", self.step),
+                value: upper[i],
+                expected: format!("more than its lower bound {}", lower[i]),
+            });
+        }
+        self.data.lower.copy_from(lower);
+        self.data.upper.copy_from(upper);
+        // clarabel's column scales come from the bounds.
+        self.clarabel = ClarabelBoxQp::new(self.step, &self.data, self.rows);
+        Ok(())
+    }
+
     /// Forgets the warm start (e.g. after a jump in the motion).
     pub fn reset_warm_start(&mut self) {
         self.warm_start = None;

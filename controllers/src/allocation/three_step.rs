@@ -173,6 +173,17 @@ impl Allocator {
         self.actuation.data()
     }
 
+    /// Replaces the muscles' bounds of Steps 1 and 3 for the frames that follow (the forces
+    /// the muscles can reach in this frame); see [`BoxQp::set_bounds`].
+    pub fn set_muscle_bounds(
+        &mut self,
+        lower: &DVector<f64>,
+        upper: &DVector<f64>,
+    ) -> Result<(), AllocationError> {
+        self.nominal.set_bounds(lower, upper)?;
+        self.controlled.set_bounds(lower, upper)
+    }
+
     /// Forgets every warm start (after a jump in the motion).
     pub fn reset_warm_starts(&mut self) {
         self.nominal.reset_warm_start();

@@ -4,6 +4,9 @@
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
+#[cfg(feature = "arm")]
+pub mod arm;
+
 /// An exportable FMU kind: its settings file in `resources/` and the library `make fmus` builds.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum ExportKind {
@@ -11,6 +14,8 @@ pub enum ExportKind {
     Allocator,
     /// ArmPlant: the forward-dynamic arm.
     Plant,
+    /// MuscleController: muscle-level tracking control of the forward-dynamic arm.
+    Controller,
 }
 
 impl ExportKind {
@@ -19,6 +24,7 @@ impl ExportKind {
         match self {
             ExportKind::Allocator => "allocator.toml",
             ExportKind::Plant => "plant.toml",
+            ExportKind::Controller => "controller.toml",
         }
     }
 
@@ -27,6 +33,7 @@ impl ExportKind {
         match self {
             ExportKind::Allocator => "libmuscle_allocator.so",
             ExportKind::Plant => "libarm_plant.so",
+            ExportKind::Controller => "libmuscle_controller.so",
         }
     }
 
@@ -35,6 +42,7 @@ impl ExportKind {
         match self {
             ExportKind::Allocator => "allocator",
             ExportKind::Plant => "plant",
+            ExportKind::Controller => "controller",
         }
     }
 }
@@ -50,7 +58,7 @@ pub struct ExportSettings {
     /// Coordinates held at their default values (no variables for them).
     #[serde(default)]
     pub locked: Vec<String>,
-    /// ArmPlant only: the muscle paths from a surrogate fitted once to the exact geometry
+    /// ArmPlant and MuscleController: the muscle paths from a surrogate fitted once to the exact geometry
     /// (`plant::models::path_surrogate`), kept in `resources/` as [`PATH_SURROGATE_FILE`].
     #[serde(default)]
     pub path_surrogate: bool,

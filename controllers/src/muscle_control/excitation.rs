@@ -1,0 +1,265 @@
+//! The excitation that makes one muscle deliver a force at the end of a horizon T.
+//!
+//! Over [t, t + T] the excitation u is held and the muscle-tendon length follows the predicted
+//! motion, l_mt(s) = l_mt(t) + l̇_mt s + ½ l̈_mt s². The muscle's own states (activation a and
+//! fibre length l_m) are integrated with the plant's equations,
+//!
+//! ```text
+//! ȧ   = g(u, a)                  activation dynamics
+//! l̇_m = v(a, l_m, l_mt(s))       fibre velocity
+//! ```
+//!
+//! by linearly implicit Euler steps (the 2 x 2 Jacobian is lower triangular, so each step is two
+//! divisions and stays stable on the stiff fibre dynamics). The predicted tendon force
+//! F(u) = f_T(a(T), l_m(T), l_mt(T)) grows with u: F(0) and F(1) are the forces the muscle can
+//! reach at t + T, and the excitation for a force between them is the root of F(u) = f, found
+//! by the Illinois variant of regula falsi inside [0, 1]. A force outside [F(0), F(1)] gets
+//! the nearest end, reported as unreachable.
+
+use plant::models::arm_plant::ArmMuscle;
+
+/// The longest implicit Euler step of the prediction [s].
+const MAX_SUBSTEP: f64 = 2e-3;
+/// Force tolerance of the root, relative to F0.
+const FORCE_TOLERANCE: f64 = 1e-7;
+/// Illinois iterations before the bracket's best point is taken.
+const MAX_ITERATIONS: usize = 40;
+
+/// One muscle's state and path at the start of the horizon.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MuscleStart {
+    /// a.
+    pub activation: f64,
+    /// l_m [m].
+    pub fiber_length: f64,
+    /// l_mt [m].
+    pub length: f64,
+    /// l̇_mt [m/s].
+    pub lengthening_speed: f64,
+    /// l̈_mt [m/s²].
+    pub lengthening_acceleration: f64,
+}
+
+/// The muscle's prediction over one horizon: the forces it can reach.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ReachableForces {
+    /// F(0) [N]: with no excitation.
+    pub min: f64,
+    /// F(1) [N]: with full excitation.
+    pub max: f64,
+}
+
+/// The excitation chosen for a requested force.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Excitation {
+    /// u in [0, 1].
+    pub excitation: f64,
+    /// F(u) [N]: the force predicted at t + T.
+    pub predicted_force: f64,
+    /// Whether the requested force lies within [F(0), F(1)].
+    pub reachable: bool,
+}
+
+/// The force prediction of one muscle from one start over one horizon.
+#[derive(Debug, Clone, Copy)]
+pub struct ForcePrediction<'a> {
+    muscle: &'a ArmMuscle,
+    start: MuscleStart,
+    substeps: usize,
+    substep: f64,
+}
+
+impl<'a> ForcePrediction<'a> {
+    /// The prediction of `muscle` from `start` over `horizon` > 0 seconds.
+    pub fn new(muscle: &'a ArmMuscle, start: MuscleStart, horizon: f64) -> Self {
+        let substeps = (horizon / MAX_SUBSTEP).ceil().max(1.0) as usize;
+        Self {
+            muscle,
+            start,
+            substeps,
+            substep: horizon / substeps as f64,
+        }
+    }
+
+    /// F(u) [N]: the tendon force at the end of the horizon with excitation u held.
+    pub fn force(&self, excitation: f64) -> f64 {
+        let s = &self.start;
+        let h = self.substep;
+        let (mut a, mut l_m) = (s.activation, s.fiber_length);
+        let length_at = |time: f64| {
+            s.length + time * (s.lengthening_speed + 0.5 * time * s.lengthening_acceleration)
+        };
+        for k in 0..self.substeps {
+            let end = (k + 1) as f64 * h;
+            let (rate, d_rate) = self.muscle.activation_rate(excitation, a);
+            let da = h * rate / (1.0 - h * d_rate);
+            let fiber = self.muscle.fiber_dynamics(a, l_m, length_at(end - h));
+            let d_length = length_at(end) - length_at(end - h);
+            let dl = h
+                * (fiber.fiber_velocity
+                    + fiber.d_velocity_d_activation * da
+                    + fiber.d_velocity_d_mt_length * d_length)
+                / (1.0 - h * fiber.d_velocity_d_fiber_length);
+            a += da;
+            l_m = (l_m + dl).max(self.muscle.minimum_fiber_length());
+        }
+        self.muscle
+            .fiber_dynamics(a, l_m, length_at(self.substeps as f64 * h))
+            .tendon_force
+    }
+
+    /// F(0) and F(1).
+    pub fn reachable(&self) -> ReachableForces {
+        ReachableForces {
+            min: self.force(0.0),
+            max: self.force(1.0),
+        }
+    }
+
+    /// The excitation whose F(u) is `force`, given the ends `reach` of [`Self::reachable`].
+    pub fn excitation_for(&self, force: f64, reach: ReachableForces) -> Excitation {
+        let tolerance = FORCE_TOLERANCE * self.muscle.max_isometric_force();
+        solve_increasing(|u| self.force(u), force, reach, tolerance)
+    }
+}
+
+/// The static force of a muscle at rest: the tendon force with the fibre in equilibrium at
+/// activation a and path length l_mt (ȧ = 0 needs u = a).
+pub fn resting_force(muscle: &ArmMuscle, activation: f64, length: f64) -> Result<f64, String> {
+    let fiber = muscle.equilibrium_fiber_length(activation, length)?;
+    Ok(muscle
+        .fiber_dynamics(activation, fiber, length)
+        .tendon_force)
+}
+
+/// The activation (= excitation) whose resting force at `length` is `force`.
+pub fn resting_activation(
+    muscle: &ArmMuscle,
+    force: f64,
+    length: f64,
+) -> Result<Excitation, String> {
+    let reach = ReachableForces {
+        min: resting_force(muscle, 0.0, length)?,
+        max: resting_force(muscle, 1.0, length)?,
+    };
+    let tolerance = FORCE_TOLERANCE * muscle.max_isometric_force();
+    // The equilibrium exists for every a in [0, 1] once it does at both ends.
+    let at = |a: f64| resting_force(muscle, a, length).unwrap_or(f64::NAN);
+    Ok(solve_increasing(at, force, reach, tolerance))
+}
+
+/// The u in [0, 1] with F(u) = `force` for an increasing F with F(0), F(1) = `reach`: the Illinois
+/// variant of regula falsi; a force outside the reach gets the nearest end, reported.
+fn solve_increasing(
+    f: impl Fn(f64) -> f64,
+    force: f64,
+    reach: ReachableForces,
+    tolerance: f64,
+) -> Excitation {
+    let end = |excitation, predicted_force, reachable| Excitation {
+        excitation,
+        predicted_force,
+        reachable,
+    };
+    if force <= reach.min || reach.max <= reach.min {
+        return end(0.0, reach.min, force >= reach.min - tolerance);
+    }
+    if force >= reach.max {
+        return end(1.0, reach.max, force <= reach.max + tolerance);
+    }
+    let (mut lo, mut hi) = ((0.0, reach.min - force), (1.0, reach.max - force));
+    let mut last_side = 0i8;
+    for _ in 0..MAX_ITERATIONS {
+        let u = (lo.0 * hi.1 - hi.0 * lo.1) / (hi.1 - lo.1);
+        let r = f(u) - force;
+        if !r.is_finite() {
+            break;
+        }
+        if r.abs() <= tolerance || hi.0 - lo.0 <= f64::EPSILON {
+            return end(u, r + force, true);
+        }
+        // Illinois: halve the kept end's residual when the same end stays twice.
+        if r < 0.0 {
+            lo = (u, r);
+            if last_side < 0 {
+                hi.1 *= 0.5;
+            }
+            last_side = -1;
+        } else {
+            hi = (u, r);
+            if last_side > 0 {
+                lo.1 *= 0.5;
+            }
+            last_side = 1;
+        }
+    }
+    let u = 0.5 * (lo.0 + hi.0);
+    end(u, f(u), true)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use plant::muscle::thelen::{ThelenMuscle, ThelenParameters};
+
+    fn muscle() -> ArmMuscle {
+        let p = ThelenParameters::with_defaults(500.0, 0.1, 0.2, 0.0);
+        ArmMuscle::Thelen(ThelenMuscle::new(p).unwrap())
+    }
+
+    fn start(m: &ArmMuscle, a: f64) -> MuscleStart {
+        let length = 0.3;
+        MuscleStart {
+            activation: a,
+            fiber_length: m.equilibrium_fiber_length(a, length).unwrap(),
+            length,
+            lengthening_speed: -0.05,
+            lengthening_acceleration: 0.2,
+        }
+    }
+
+    #[test]
+    fn the_reachable_forces_grow_with_excitation_and_bracket_the_current_force() {
+        let m = muscle();
+        let s = start(&m, 0.3);
+        let p = ForcePrediction::new(&m, s, 0.01);
+        let reach = p.reachable();
+        let now = m
+            .fiber_dynamics(s.activation, s.fiber_length, s.length)
+            .tendon_force;
+        assert!(reach.min < now && now < reach.max, "{reach:?} around {now}");
+        let mut last = reach.min;
+        for k in 1..=10 {
+            let f = p.force(k as f64 / 10.0);
+            assert!(f > last, "F({}) = {f} after {last}", k as f64 / 10.0);
+            last = f;
+        }
+    }
+
+    #[test]
+    fn the_excitation_delivers_the_requested_force_within_the_tolerance() {
+        let m = muscle();
+        let p = ForcePrediction::new(&m, start(&m, 0.2), 0.01);
+        let reach = p.reachable();
+        for fraction in [0.01, 0.3, 0.5, 0.99] {
+            let target = reach.min + fraction * (reach.max - reach.min);
+            let e = p.excitation_for(target, reach);
+            assert!(e.reachable && (0.0..=1.0).contains(&e.excitation));
+            assert!(
+                (p.force(e.excitation) - target).abs() <= 1e-7 * 500.0,
+                "{e:?}"
+            );
+        }
+    }
+
+    #[test]
+    fn an_unreachable_force_gets_the_nearest_end_and_is_reported() {
+        let m = muscle();
+        let p = ForcePrediction::new(&m, start(&m, 0.2), 0.01);
+        let reach = p.reachable();
+        let high = p.excitation_for(reach.max + 50.0, reach);
+        assert_eq!((high.excitation, high.reachable), (1.0, false));
+        let low = p.excitation_for(reach.min - 50.0, reach);
+        assert_eq!((low.excitation, low.reachable), (0.0, false));
+    }
+}

@@ -1,0 +1,197 @@
+//! `MuscleController.fmu`: muscle-level tracking control of the forward-dynamic arm
+//! ([`controllers::muscle_control`]) for the shipped forearm with its exoskeleton, or for the
+//! model in `resources/` as `cosim export controller` writes it. Its inputs are named as
+//! Motion's and ArmPlant's outputs, so an SSP connects them name to name.
+
+mod variables;
+
+use std::path::Path;
+
+use controllers::muscle_control::{Measurement, MuscleController, Reference};
+use export_settings::arm::load_plant;
+use export_settings::ExportKind;
+use fmu::{Context, Declaration, DefaultExperiment, Model, ModelError, ModelInfo, Values};
+use nalgebra::DVector;
+use plant::models::arm_plant::ArmPlant;
+use plant::models::musculoskeletal::Musculoskeletal;
+use serde::{Deserialize, Serialize};
+
+use variables::Variables;
+
+pub const SETTINGS_FILE: &str = ExportKind::Controller.settings_file();
+
+pub struct MuscleControllerFmu {
+    controller: MuscleController,
+    vars: Variables,
+    /// The last communication step [s]: the horizon is max(T_lookahead, step).
+    last_step: f64,
+}
+
+/// What carries from one instant to the next: the allocation's warm starts and the last step.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct ControllerSnapshot {
+    warm_starts: Vec<Option<Vec<f64>>>,
+    last_step: f64,
+}
+
+const DOCUMENTATION: &str = "\
+Muscle-level tracking control of a forward-dynamic arm (ArmPlant.fmu), in the manner of
+OpenSim's computed muscle control (Thelen, Anderson and Delp 2003), with the exoskeleton's share
+from the three-step muscle force control of Ueda et al. At each instant t, with horizon
+T = max(T_lookahead, communication step):
+
+  qdd_d = qdd_ref + kv (qd_ref - qd) + kp (q_ref - q)           desired accelerations
+  tau0  = M(q) qdd_d + C(q, qd) qd + G(q) - tau_limit(q, qd)     inverse dynamics
+  [F_j(0), F_j(1)]  the tendon forces muscle j reaches at t + T with its excitation held at 0 or
+                    1, from its measured a_j, l_m_j and its path length along the desired motion
+                    (the plant's own activation and fibre dynamics, linearly implicit Euler)
+  Step 1: f0 = argmin sum (f_j / PCSA_j)^2  s.t.  A(q) f = tau0,  F(0) <= f <= F(1)
+  Step 2: fd = alpha o f0;  pd = argmin sum (p_i / C_i)^2  s.t.  E(q) p = tau0 - A fd,
+          0 <= p <= p_max
+  Step 3: f = argmin sum (f_j / PCSA_j)^2  s.t.  A f = tau0 - E pd,  F(0) <= f <= F(1)
+  u_j:    F_j(u_j) = f_j (Illinois regula falsi in [0, 1])
+
+Outputs: u_<m>, fd_<m> (Step 3's f, the force each muscle is asked to deliver at t + T), f0_<m>,
+pd_<a> (the driving forces PneumaticActuators.fmu turns into pressures), qdd_d_<c>, tau_<c>,
+residual and feasible. Without exoskeleton actuators (OpenSim models) Steps 2 and 3 drop out:
+static optimization with the muscles' reachable forces as bounds. An unreachable request is not
+an error: the nearest admissible forces and excitations are used and feasible is false.
+
+The outputs feed through from the inputs: computed at initialization, whenever inputs changed
+and are read, and in each doStep from the inputs set before it (for the step that follows, as a
+Gauss-Seidel master steps the controller before the plant). The allocation's warm starts and the
+last step size are the FMU state, so a restored state continues bit for bit. a_ in [0, 1], l_m_
+>= 0, alpha_ in [0, 100], kp, kv >= 0, T_lookahead in [1e-4, 1] s; NaN is refused by name.";
+
+impl MuscleControllerFmu {
+    fn declare_for(d: &mut Declaration, plant: ArmPlant) -> Result<Self, String> {
+        let q0: Vec<f64> = plant
+            .body()
+            .free_coordinates()
+            .iter()
+            .map(|c| c.default)
+            .collect();
+        let n = plant.n_coordinates();
+        let a0 = vec![variables::START_ACTIVATION; plant.n_muscles()];
+        let x0 = plant
+            .equilibrium_state(&q0, &vec![0.0; n], &a0)
+            .map_err(|e| format!("the muscles' start state: {e}"))?;
+        let start_lengths = &x0[2 * n + plant.n_muscles()..];
+        let controller = MuscleController::new(plant).map_err(|e| e.to_string())?;
+        let vars = Variables::declare(
+            d,
+            controller.plant(),
+            &controller.actuator_names(),
+            start_lengths,
+        );
+        Ok(Self {
+            controller,
+            vars,
+            last_step: 0.0,
+        })
+    }
+
+    fn compute(&mut self, v: &mut Values) -> Result<(), ModelError> {
+        let i = self.vars.inputs(v);
+        let horizon = self.vars.lookahead(v).max(self.last_step);
+        let output = self
+            .controller
+            .control(
+                Reference {
+                    q: &i.q_ref,
+                    qd: &i.qd_ref,
+                    qdd: &i.qdd_ref,
+                },
+                Measurement {
+                    q: &i.q,
+                    qd: &i.qd,
+                    activation: &i.activation,
+                    fiber_length: &i.fiber_length,
+                },
+                &i.ratios,
+                self.vars.gains(v),
+                horizon,
+            )
+            .map_err(|e| ModelError::Error(e.to_string()))?;
+        self.vars.write(v, &output);
+        Ok(())
+    }
+}
+
+impl Model for MuscleControllerFmu {
+    type Snapshot = ControllerSnapshot;
+
+    fn info() -> ModelInfo {
+        ModelInfo::new(
+            "MuscleController",
+            "Muscle-level tracking control of the forward-dynamic arm: PD, inverse dynamics, three-step allocation with the exoskeleton, excitations",
+            DOCUMENTATION,
+            DefaultExperiment::until(4.0, 1e-3),
+        )
+    }
+
+    fn declare(d: &mut Declaration) -> Self {
+        let plant = ArmPlant::new(Musculoskeletal::forearm())
+            .unwrap_or_else(|e| panic!("the shipped forearm makes no plant: {e}"));
+        Self::declare_for(d, plant)
+            .unwrap_or_else(|e| panic!("the shipped forearm makes no controller: {e}"))
+    }
+
+    fn configure(resources: Option<&Path>) -> Result<(ModelInfo, Declaration, Self), String> {
+        let (identifier, plant) =
+            load_plant(resources, ExportKind::Controller, "MuscleController")?;
+        let mut info = Self::info();
+        if identifier != info.model_identifier {
+            info.description = format!("{} for {}", info.description, identifier).into();
+            info.model_identifier = identifier.into();
+        }
+        let mut d = Declaration::new();
+        let model = Self::declare_for(&mut d, plant)?;
+        Ok((info, d, model))
+    }
+
+    fn initialize(&mut self, v: &mut Values, _: &Context) -> Result<(), ModelError> {
+        self.controller
+            .set_warm_starts(vec![None; self.controller.warm_starts().len()])
+            .map_err(|e| ModelError::Error(e.to_string()))?;
+        self.last_step = 0.0;
+        self.compute(v)
+    }
+
+    fn do_step(&mut self, v: &mut Values, _t: f64, h: f64, _: &Context) -> Result<(), ModelError> {
+        self.last_step = h;
+        self.compute(v)
+    }
+
+    fn update_outputs(&mut self, v: &mut Values) -> Result<(), ModelError> {
+        self.compute(v)
+    }
+
+    fn snapshot(&self) -> ControllerSnapshot {
+        let saved = |w: Option<DVector<f64>>| w.map(|v| v.as_slice().to_vec());
+        ControllerSnapshot {
+            warm_starts: self
+                .controller
+                .warm_starts()
+                .into_iter()
+                .map(saved)
+                .collect(),
+            last_step: self.last_step,
+        }
+    }
+
+    fn restore(&mut self, _: &Values, s: &ControllerSnapshot) -> Result<(), ModelError> {
+        let warm = s
+            .warm_starts
+            .iter()
+            .map(|w| w.as_ref().map(|v| DVector::from_vec(v.clone())))
+            .collect();
+        self.controller
+            .set_warm_starts(warm)
+            .map_err(|e| ModelError::Error(format!("saved warm start: {e}")))?;
+        self.last_step = s.last_step;
+        Ok(())
+    }
+}
+
+fmu::export_fmu!(MuscleControllerFmu);
