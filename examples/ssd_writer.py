@@ -39,3 +39,31 @@ def component(name, fmu, connectors, parameters):
                   '        </ssd:ParameterBindings>']
     lines.append('      </ssd:Component>')
     return lines
+
+
+NAMESPACES = ('xmlns:ssd="http://ssp-standard.org/SSP1/SystemStructureDescription" '
+              'xmlns:ssc="http://ssp-standard.org/SSP1/SystemStructureCommon" '
+              'xmlns:ssv="http://ssp-standard.org/SSP1/SystemStructureParameterValues"')
+
+
+def system_document(name, elements, connections, stop_time):
+    """An SSD of the component lines `elements` and `connections` as (start element, start
+    connector, end element, end connector, factor or None) tuples, a factor becoming a
+    LinearTransformation."""
+    lines = ['<?xml version="1.0" encoding="UTF-8"?>',
+             f'<ssd:SystemStructureDescription {NAMESPACES} version="1.0" name="{name}">',
+             f'  <ssd:System name="{name}">', '    <ssd:Elements>']
+    lines += elements
+    lines += ['    </ssd:Elements>', '    <ssd:Connections>']
+    for a, ac, b, bc, factor in connections:
+        head = (f'      <ssd:Connection startElement="{a}" startConnector="{ac}" '
+                f'endElement="{b}" endConnector="{bc}"')
+        if factor is None:
+            lines.append(head + '/>')
+        else:
+            lines += [head + '>', f'        <ssc:LinearTransformation factor="{factor!r}" offset="0.0"/>',
+                      '      </ssd:Connection>']
+    lines += ['    </ssd:Connections>', '  </ssd:System>',
+              f'  <ssd:DefaultExperiment startTime="0.0" stopTime="{stop_time!r}"/>',
+              '</ssd:SystemStructureDescription>']
+    return "\n".join(lines) + "\n"

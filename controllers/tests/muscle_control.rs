@@ -54,6 +54,7 @@ fn measure<'a>(x: &'a [f64], n: usize, m: usize) -> Measurement<'a> {
         qd: &x[n..2 * n],
         activation: &x[2 * n..2 * n + m],
         fiber_length: &x[2 * n + m..],
+        assist: None,
     }
 }
 

@@ -34,12 +34,9 @@ import pathlib
 import sys
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1]))
-from ssd_writer import component  # noqa: E402
+from ssd_writer import component, system_document  # noqa: E402
 
 HERE = pathlib.Path(__file__).resolve().parent
-NS = ('xmlns:ssd="http://ssp-standard.org/SSP1/SystemStructureDescription" '
-      'xmlns:ssc="http://ssp-standard.org/SSP1/SystemStructureCommon" '
-      'xmlns:ssv="http://ssp-standard.org/SSP1/SystemStructureParameterValues"')
 COORDINATES = ["elbow_flexion", "pronation", "wrist_flexion", "wrist_deviation"]
 ACTUATORS = ["exo_elbow_flexor", "exo_elbow_extensor", "exo_supinator", "exo_pronator",
              "exo_wrist_flexor", "exo_wrist_extensor", "exo_radial_deviator", "exo_ulnar_deviator"]
@@ -64,10 +61,7 @@ def system(name, ratio, period):
     connections += [("pneumatics", f"F_{a}", "exoskeleton", f"F_{a}", None) for a in ACTUATORS]
     connections += [("exoskeleton", f"tau_assist_{c}", "delivered", f"tau_{c}", -1.0)
                     for c in COORDINATES]
-    lines = ['<?xml version="1.0" encoding="UTF-8"?>',
-             f'<ssd:SystemStructureDescription {NS} version="1.0" name="{name}">',
-             f'  <ssd:System name="{name}">', '    <ssd:Elements>']
-    lines += component("motion", "Motion", [(v, "output") for v in kinematics],
+    lines = component("motion", "Motion", [(v, "output") for v in kinematics],
                        {"period": period, "amplitude_elbow_flexion": AMPLITUDE})
     alphas = {f"alpha_{m}": ratio for m in CONTROLLED}
     lines += component("allocator", "MuscleAllocator",
@@ -85,19 +79,7 @@ def system(name, ratio, period):
     lines += component("delivered", "MuscleAllocator",
                        [(v, "input") for v in kinematics] + [(f"tau_{c}", "input") for c in COORDINATES],
                        {"inverse_dynamics": True})
-    lines += ['    </ssd:Elements>', '    <ssd:Connections>']
-    for a, ac, b, bc, factor in connections:
-        head = (f'      <ssd:Connection startElement="{a}" startConnector="{ac}" '
-                f'endElement="{b}" endConnector="{bc}"')
-        if factor is None:
-            lines.append(head + '/>')
-        else:
-            lines += [head + '>', f'        <ssc:LinearTransformation factor="{factor!r}" offset="0.0"/>',
-                      '      </ssd:Connection>']
-    lines += ['    </ssd:Connections>', '  </ssd:System>',
-              f'  <ssd:DefaultExperiment startTime="0.0" stopTime="{period!r}"/>',
-              '</ssd:SystemStructureDescription>']
-    return "\n".join(lines) + "\n"
+    return system_document(name, lines, connections, period)
 
 
 if __name__ == "__main__":

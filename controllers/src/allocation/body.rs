@@ -103,6 +103,19 @@ impl BodyAllocator {
         tau: &DVector<f64>,
         ratios: &DVector<f64>,
     ) -> Result<BodyAllocation, AllocationError> {
+        self.solve_with_assist(a, e, tau, ratios, None)
+    }
+
+    /// [`Self::solve`] with Step 3 against the actuator forces `delivered` [N] (what the
+    /// actuators really pull, lagging behind p_d) where given, instead of p_d.
+    pub fn solve_with_assist(
+        &mut self,
+        a: &DMatrix<f64>,
+        e: &DMatrix<f64>,
+        tau: &DVector<f64>,
+        ratios: &DVector<f64>,
+        delivered: Option<&DVector<f64>>,
+    ) -> Result<BodyAllocation, AllocationError> {
         let mut residual = 0.0f64;
         let mut settle = |r: Result<DVector<f64>, AllocationError>| match r {
             Ok(x) => Ok(x),
@@ -131,7 +144,8 @@ impl BodyAllocator {
                 let f0 = settle(allocator.nominal_forces(a, tau).map(|s| s.x))?;
                 let fd = allocator.desired_forces(&f0, ratios)?;
                 let p = settle(allocator.actuator_forces(&frame, &fd).map(|s| s.x))?;
-                let f = settle(allocator.controlled_forces(&frame, &p).map(|s| s.x))?;
+                let assist = delivered.unwrap_or(&p);
+                let f = settle(allocator.controlled_forces(&frame, assist).map(|s| s.x))?;
                 (f0, fd, p, f)
             }
         };

@@ -12,7 +12,8 @@
 //! [F_j(0), F_j(1)]                                            forces muscle j can reach at t + T
 //! Step 1: f0 = argmin Σ (f_j/PCSA_j)²  s.t. A f = τ0, F(0) ≤ f ≤ F(1)
 //! Step 2: f_d = α ∘ f0;  p_d = argmin Σ (p_i/C_i)²  s.t. E p = τ0 − A f_d, 0 ≤ p ≤ p_max
-//! Step 3: f̂ = argmin Σ (f_j/PCSA_j)²  s.t. A f = τ0 − E p_d, F(0) ≤ f ≤ F(1)
+//! Step 3: f̂ = argmin Σ (f_j/PCSA_j)²  s.t. A f = τ0 − E p, F(0) ≤ f ≤ F(1)
+//!         (p = p_d, or the actuators' delivered forces where they are measured)
 //! u_j  : F_j(u_j) = f̂_j                                      excitation per muscle
 //! ```
 //!
@@ -59,13 +60,17 @@ pub struct Reference<'a> {
     pub qdd: &'a [f64],
 }
 
-/// What the controller measures of the plant: x = [q, q̇, a, l_m] as the plant outputs it.
+/// What the controller measures of the plant: x = [q, q̇, a, l_m] as the plant outputs it, and
+/// where measured the forces the actuators deliver.
 #[derive(Debug, Clone, Copy)]
 pub struct Measurement<'a> {
     pub q: &'a [f64],
     pub qd: &'a [f64],
     pub activation: &'a [f64],
     pub fiber_length: &'a [f64],
+    /// The actuators' delivered forces [N]: Step 3 then balances τ0 against E F (what the
+    /// exoskeleton really applies, lagging behind p_d) instead of E p_d.
+    pub assist: Option<&'a [f64]>,
 }
 
 /// One control instant's result.
@@ -208,6 +213,7 @@ impl MuscleController {
             .map(|j| ForcePrediction::new(&muscles[j], starts[j], horizon))
             .collect();
         let reachable: Vec<ReachableForces> = predictions.iter().map(|p| p.reachable()).collect();
+        let assist = measured.assist.filter(|_| self.allocator.has_actuators());
         let allocation = Self::allocate(
             &mut self.allocator,
             muscles,
@@ -216,6 +222,7 @@ impl MuscleController {
             &torque,
             &reachable,
             ratios,
+            assist,
         )?;
         let chosen: Vec<Excitation> = (0..m)
             .map(|j| predictions[j].excitation_for(allocation.controlled[j], reachable[j]))
@@ -226,7 +233,8 @@ impl MuscleController {
     /// The excitations that hold the measured posture at rest: τ0 at the horizon's start (T = 0)
     /// met by muscles in static equilibrium (ȧ = 0, so u = a; fibres at rest), each within the
     /// resting forces of activations 0 and 1. A plant started with these activations (ArmPlant's
-    /// `a0_from_u`) begins balanced; the measured activations and fibre lengths are not used.
+    /// `a0_from_u`) begins balanced; the measured activations, fibre lengths and assist are not
+    /// used (settled actuators deliver p_d).
     pub fn hold(
         &mut self,
         reference: Reference,
@@ -263,6 +271,7 @@ impl MuscleController {
             &torque,
             &reachable,
             ratios,
+            None,
         )?;
         let chosen = (0..muscles.len())
             .map(|j| {
@@ -274,7 +283,9 @@ impl MuscleController {
         Ok(output(qdd_d, torque, allocation, reachable, &chosen))
     }
 
-    /// The allocation with the muscles' bounds from their reachable forces.
+    /// The allocation with the muscles' bounds from their reachable forces (Step 3 against the
+    /// delivered `assist` where given).
+    #[allow(clippy::too_many_arguments)]
     fn allocate(
         allocator: &mut BodyAllocator,
         muscles: &[ArmMuscle],
@@ -283,6 +294,7 @@ impl MuscleController {
         torque: &DVector<f64>,
         reachable: &[ReachableForces],
         ratios: &[f64],
+        assist: Option<&[f64]>,
     ) -> Result<BodyAllocation, ControllerError> {
         let m = muscles.len();
         let lower = DVector::from_fn(m, |j, _| reachable[j].min.max(0.0));
@@ -294,7 +306,10 @@ impl MuscleController {
             .set_muscle_bounds(&lower, &upper)
             .map_err(design)?;
         let ratios = DVector::from_column_slice(ratios);
-        allocator.solve(a, e, torque, &ratios).map_err(design)
+        let assist = assist.map(DVector::from_column_slice);
+        allocator
+            .solve_with_assist(a, e, torque, &ratios, assist.as_ref())
+            .map_err(design)
     }
 
     /// τ0 = M q̈_d + C q̇ + G − τ_limit at the target's state.
@@ -353,6 +368,25 @@ impl MuscleController {
                     name: format!("{prefix}_{name}"),
                     value: *v,
                     expected: "a finite value".into(),
+                });
+            }
+        }
+        if let Some(assist) = measured.assist {
+            let names = self.actuator_names();
+            if assist.len() != names.len() {
+                return Err(ControllerError::Design {
+                    message: format!("F: {} values for {} actuators", assist.len(), names.len()),
+                });
+            }
+            if let Some((name, v)) = names
+                .iter()
+                .zip(assist)
+                .find(|(_, v)| !(**v >= 0.0 && v.is_finite()))
+            {
+                return Err(ControllerError::InvalidMeasurement {
+                    name: format!("F_{name}"),
+                    value: *v,
+                    expected: "a finite pulling force >= 0 N".into(),
                 });
             }
         }

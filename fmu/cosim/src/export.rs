@@ -1,6 +1,6 @@
-//! `cosim export allocator` and `cosim export plant`: the MuscleAllocator or ArmPlant library
-//! packed with a user's model in its `resources/` (the model file and `allocator.toml` or
-//! `plant.toml`), so that the FMU's variables are that model's coordinates and muscles. The
+//! `cosim export allocator`, `cosim export plant` and `cosim export controller`: the
+//! MuscleAllocator, ArmPlant or MuscleController library packed with a user's model in its
+//! `resources/` (the model file and `allocator.toml`, `plant.toml` or `controller.toml`), so that the FMU's variables are that model's coordinates and muscles. The
 //! library describes itself from those resources, so the modelDescription.xml and the
 //! instance's GUID come from one code path.
 
@@ -24,7 +24,7 @@ pub struct ExportOptions<'a> {
     pub locked: &'a [String],
     /// The model library [default: the one `make fmus` builds, next to cosim].
     pub library: Option<&'a Path>,
-    /// Plant only: fit the path surrogate at export and use it.
+    /// Plant and controller only: fit the path surrogate at export and use it.
     pub path_surrogate: bool,
 }
 
@@ -36,9 +36,9 @@ pub fn export(
     options: &ExportOptions,
 ) -> Result<PathBuf> {
     let (locked, library) = (options.locked, options.library);
-    if options.path_surrogate && kind != ExportKind::Plant {
+    if options.path_surrogate && kind == ExportKind::Allocator {
         return Err(crate::err!(
-            "--path-surrogate is for plant FMUs (cosim export plant), not {}",
+            "--path-surrogate is for plant and controller FMUs, not {}",
             kind.command()
         ));
     }

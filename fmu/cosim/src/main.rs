@@ -161,6 +161,10 @@ enum ExportCommand {
     /// compliant tendons and external torques) for an OpenSim .osim model or a model in this
     /// project's TOML format.
     Plant(ExportArgs),
+    /// A MuscleController FMU (muscle-level tracking control of the forward-dynamic arm: PD,
+    /// inverse dynamics, the three-step allocation, excitations) for the same models, with
+    /// inputs named as the plant's outputs.
+    Controller(ExportArgs),
 }
 
 #[derive(clap::Args)]
@@ -174,12 +178,13 @@ struct ExportArgs {
     /// Coordinates to hold at their default values (no variables for them).
     #[arg(long, value_name = "COORD", num_args = 1..)]
     lock: Vec<String>,
-    /// The built model library [default: libmuscle_allocator.so or libarm_plant.so next to
-    /// cosim].
+    /// The built model library [default: libmuscle_allocator.so, libarm_plant.so or
+    /// libmuscle_controller.so next to cosim].
     #[arg(long, value_name = "LIB.so")]
     library: Option<PathBuf>,
-    /// Plant only: muscle paths from a surrogate fitted once at export to the exact geometry
-    /// (interpolated lengths and moment arms: much faster for OpenSim models with wrapping).
+    /// Plant and controller: muscle paths from a surrogate fitted once at export to the exact
+    /// geometry (interpolated lengths and moment arms: much faster for OpenSim models with
+    /// wrapping).
     #[arg(long)]
     path_surrogate: bool,
 }
@@ -406,6 +411,7 @@ fn main() -> ExitCode {
             let (kind, a) = match what {
                 ExportCommand::Allocator(a) => (cosim::export::ExportKind::Allocator, a),
                 ExportCommand::Plant(a) => (cosim::export::ExportKind::Plant, a),
+                ExportCommand::Controller(a) => (cosim::export::ExportKind::Controller, a),
             };
             let options = cosim::export::ExportOptions {
                 locked: &a.lock,

@@ -1,10 +1,10 @@
 //! ArmPlant's variables, declared once from the plant's coordinates and muscles: by coordinate
 //! `<c>` and muscle `<m>` the inputs `u_<m>`, `tau_ext_<c>`, the parameters `q0_<c>`,
 //! `qd0_<c>`, `a0_<m>`, `rtol`, `atol`, the state outputs `q_<c>`, `qd_<c>`, `a_<m>`,
-//! `l_m_<m>`, and the outputs computed when read: `qdd_<c>`, `tau_muscle_<c>`, `f_<m>`,
+//! `l_m_<m>`, `a0_from_u`, and the outputs computed when read: `qdd_<c>`, `tau_muscle_<c>`, `f_<m>`,
 //! `v_m_<m>`, `l_mt_<m>`, `r_<c>_<m>`.
 
-use fmu::{Declaration, Handle, Real, Values, VariableId};
+use fmu::{Boolean, Declaration, Handle, Real, Values, VariableId};
 use plant::models::arm_plant::{ArmOutputs, ArmPlant};
 
 /// The start value of every excitation, and so of every initial activation.
@@ -56,6 +56,8 @@ struct MuscleVars {
 pub(crate) struct Variables {
     coordinates: Vec<CoordinateVars>,
     muscles: Vec<MuscleVars>,
+    /// a0_from_u: every activation starts at its excitation u_<m>, not at a0_<m>.
+    a0_from_u: Boolean,
     rtol: Real,
     atol: Real,
 }
@@ -134,10 +136,19 @@ impl Variables {
             })
             .collect();
         let (rtol, atol) = d.integrator_tolerances(1e-6, 1e-6, "q, qd, a, l_m in their units");
+        let a0_from_u: Boolean = d
+            .boolean(
+                "a0_from_u",
+                "Start every activation at its excitation u_<m> as set at initialization (a muscle at rest when a controller's initial excitations hold the posture), not at a0_<m>",
+            )
+            .parameter()
+            .start(false)
+            .into();
         let initial: Vec<VariableId> = coordinate_inputs
             .iter()
             .flat_map(|[_, q0, qd0]| [q0.id(), qd0.id()])
-            .chain(muscle_inputs.iter().map(|[_, a0]| a0.id()))
+            .chain(muscle_inputs.iter().flat_map(|[u, a0]| [u.id(), a0.id()]))
+            .chain([a0_from_u.id()])
             .collect();
         let state = |d: &mut Declaration, name: String, unit: &str, what: String| -> Real {
             d.real(&name, &what)
@@ -229,17 +240,22 @@ impl Variables {
         Self {
             coordinates,
             muscles,
+            a0_from_u,
             rtol,
             atol,
         }
     }
 
-    /// (q0, q̇0, a0) from the parameters.
+    /// (q0, q̇0, a0) from the parameters (a0 from the excitations with a0_from_u).
     pub(crate) fn initial_state(&self, v: &Values) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
+        let from_u = v[self.a0_from_u];
         (
             self.coordinates.iter().map(|c| v[c.q0]).collect(),
             self.coordinates.iter().map(|c| v[c.qd0]).collect(),
-            self.muscles.iter().map(|m| v[m.a0]).collect(),
+            self.muscles
+                .iter()
+                .map(|m| if from_u { v[m.excitation] } else { v[m.a0] })
+                .collect(),
         )
     }
 

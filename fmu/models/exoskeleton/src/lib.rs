@@ -10,6 +10,11 @@ use fmu::{
 use nalgebra::DVector;
 use plant::arm::ArmModel;
 
+/// How far beyond a coordinate's range q_ is accepted [rad]: a forward-dynamic arm's range stops
+/// (ArmPlant) are stiff springs, not constraints, so the arm it measures passes its range by a
+/// little; the wire geometry holds there.
+const RANGE_MARGIN: f64 = 0.1;
+
 pub struct Exoskeleton {
     model: ArmModel,
     /// q_<coordinate> [rad].
@@ -46,7 +51,7 @@ at most 19 % of their rest length (rated stroke 20 %, [McKibben]) and E(q) has r
 
 Outputs follow the inputs at once (declared feedthrough: l_ on q_, tau_assist_ on q_ and F_)
 and are recomputed at initialization and after each doStep. q_ inputs are limited to the
-model's coordinate ranges, F_ to [0, infinity) (an actuator only pulls).";
+model's coordinate ranges widened by 0.1 rad (an arm's stiff range stops let it pass them a little), F_ to [0, infinity) (an actuator only pulls).";
 
 impl Exoskeleton {
     fn compute(&self, v: &mut Values) {
@@ -94,7 +99,7 @@ impl Model for Exoskeleton {
                 d.real(&format!("q_{c}"), &format!("Coordinate {c}"))
                     .input()
                     .unit("rad")
-                    .range(r[0], r[1])
+                    .range(r[0] - RANGE_MARGIN, r[1] + RANGE_MARGIN)
                     .start(0.0f64.clamp(r[0], r[1]))
                     .into()
             })

@@ -48,7 +48,9 @@ T = max(T_lookahead, communication step):
   Step 1: f0 = argmin sum (f_j / PCSA_j)^2  s.t.  A(q) f = tau0,  F(0) <= f <= F(1)
   Step 2: fd = alpha o f0;  pd = argmin sum (p_i / C_i)^2  s.t.  E(q) p = tau0 - A fd,
           0 <= p <= p_max
-  Step 3: f = argmin sum (f_j / PCSA_j)^2  s.t.  A f = tau0 - E pd,  F(0) <= f <= F(1)
+  Step 3: f = argmin sum (f_j / PCSA_j)^2  s.t.  A f = tau0 - E p,  F(0) <= f <= F(1), with
+          p = pd, or with assist_measured = true the delivered forces F_<a> (inputs, from
+          PneumaticActuators: the muscles then make up for the actuators' pressure lag)
   u_j:    F_j(u_j) = f_j (Illinois regula falsi in [0, 1])
 
 Outputs: u_<m>, fd_<m> (Step 3's f, the force each muscle is asked to deliver at t + T), f0_<m>,
@@ -57,11 +59,13 @@ residual and feasible. Without exoskeleton actuators (OpenSim models) Steps 2 an
 static optimization with the muscles' reachable forces as bounds. An unreachable request is not
 an error: the nearest admissible forces and excitations are used and feasible is false.
 
-The outputs feed through from the inputs: computed at initialization, whenever inputs changed
-and are read, and in each doStep from the inputs set before it (for the step that follows, as a
-Gauss-Seidel master steps the controller before the plant). The allocation's warm starts and the
-last step size are the FMU state, so a restored state continues bit for bit. a_ in [0, 1], l_m_
->= 0, alpha_ in [0, 100], kp, kv >= 0, T_lookahead in [1e-4, 1] s; NaN is refused by name.";
+The outputs feed through from the inputs: computed whenever inputs changed and are read, and in
+each doStep from the inputs set before it (for the step that follows, as a Gauss-Seidel master
+steps the controller before the plant). At initialization they are instead the excitations
+that hold the measured posture at rest: tau0 met by muscles in static equilibrium (activation
+= excitation, fibres at rest, within the resting forces of activations 0 and 1), so that a plant
+that starts its activations at its excitations (ArmPlant's a0_from_u = true) begins balanced. The allocation's warm starts and the
+last step size are the FMU state, so a restored state continues bit for bit. l_m_ >= 0, alpha_ in [0, 100], kp, kv >= 0, T_lookahead in [1e-4, 1] s; NaN is refused by name.";
 
 impl MuscleControllerFmu {
     fn declare_for(d: &mut Declaration, plant: ArmPlant) -> Result<Self, String> {
@@ -91,28 +95,31 @@ impl MuscleControllerFmu {
         })
     }
 
-    fn compute(&mut self, v: &mut Values) -> Result<(), ModelError> {
+    /// The outputs from the inputs: the tracking law, or at initialization the excitations
+    /// that hold the measured posture at rest.
+    fn compute(&mut self, v: &mut Values, at_rest: bool) -> Result<(), ModelError> {
         let i = self.vars.inputs(v);
-        let horizon = self.vars.lookahead(v).max(self.last_step);
-        let output = self
-            .controller
-            .control(
-                Reference {
-                    q: &i.q_ref,
-                    qd: &i.qd_ref,
-                    qdd: &i.qdd_ref,
-                },
-                Measurement {
-                    q: &i.q,
-                    qd: &i.qd,
-                    activation: &i.activation,
-                    fiber_length: &i.fiber_length,
-                },
-                &i.ratios,
-                self.vars.gains(v),
-                horizon,
-            )
-            .map_err(|e| ModelError::Error(e.to_string()))?;
+        let reference = Reference {
+            q: &i.q_ref,
+            qd: &i.qd_ref,
+            qdd: &i.qdd_ref,
+        };
+        let measured = Measurement {
+            q: &i.q,
+            qd: &i.qd,
+            activation: &i.activation,
+            fiber_length: &i.fiber_length,
+            assist: i.assist.as_deref(),
+        };
+        let gains = self.vars.gains(v);
+        let output = if at_rest {
+            self.controller.hold(reference, measured, &i.ratios, gains)
+        } else {
+            let horizon = self.vars.lookahead(v).max(self.last_step);
+            self.controller
+                .control(reference, measured, &i.ratios, gains, horizon)
+        }
+        .map_err(|e| ModelError::Error(e.to_string()))?;
         self.vars.write(v, &output);
         Ok(())
     }
@@ -155,16 +162,16 @@ impl Model for MuscleControllerFmu {
             .set_warm_starts(vec![None; self.controller.warm_starts().len()])
             .map_err(|e| ModelError::Error(e.to_string()))?;
         self.last_step = 0.0;
-        self.compute(v)
+        self.compute(v, true)
     }
 
     fn do_step(&mut self, v: &mut Values, _t: f64, h: f64, _: &Context) -> Result<(), ModelError> {
         self.last_step = h;
-        self.compute(v)
+        self.compute(v, false)
     }
 
     fn update_outputs(&mut self, v: &mut Values) -> Result<(), ModelError> {
-        self.compute(v)
+        self.compute(v, false)
     }
 
     fn snapshot(&self) -> ControllerSnapshot {

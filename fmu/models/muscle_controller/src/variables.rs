@@ -2,8 +2,8 @@
 //! body's actuators: by coordinate `<c>` the inputs `q_ref_<c>`, `qd_ref_<c>`, `qdd_ref_<c>`,
 //! `q_<c>`, `qd_<c>` and the outputs `qdd_d_<c>`, `tau_<c>`; by muscle `<m>` the inputs `a_<m>`,
 //! `l_m_<m>` (named as ArmPlant's outputs), `alpha_<m>` and the outputs `u_<m>`, `f0_<m>`,
-//! `fd_<m>`; by actuator `<a>` the output `pd_<a>`; `feasible`, `residual`; the parameters
-//! `kp`, `kv`, `T_lookahead`.
+//! `fd_<m>`; by actuator `<a>` the input `F_<a>` and the output `pd_<a>`; `feasible`,
+//! `residual`; the parameters `kp`, `kv`, `T_lookahead`, `assist_measured`.
 
 use controllers::muscle_control::{ControlOutput, TrackingGains};
 use export_settings::arm::coordinate_units;
@@ -33,10 +33,18 @@ struct MuscleVars {
     desired: Real,
 }
 
+/// One exoskeleton actuator: its Step 2 driving force and its measured delivered force.
+struct ActuatorVars {
+    driving_force: Real,
+    delivered: Real,
+}
+
 pub(crate) struct Variables {
     coordinates: Vec<CoordinateVars>,
     muscles: Vec<MuscleVars>,
-    actuators: Vec<Real>,
+    actuators: Vec<ActuatorVars>,
+    /// assist_measured: Step 3 against the F_<a> inputs instead of p_d.
+    assist_measured: Boolean,
     kp: Real,
     kv: Real,
     lookahead: Real,
@@ -54,6 +62,8 @@ pub(crate) struct Inputs {
     pub activation: Vec<f64>,
     pub fiber_length: Vec<f64>,
     pub ratios: Vec<f64>,
+    /// F_<a> when assist_measured.
+    pub assist: Option<Vec<f64>>,
 }
 
 fn input(d: &mut Declaration, name: String, unit: &str, start: f64, what: String) -> Real {
@@ -116,11 +126,10 @@ fn declare_muscles(d: &mut Declaration, plant: &ArmPlant, start_lengths: &[f64])
             let activation: Real = d
                 .real(
                     &format!("a_{m}"),
-                    &format!("Measured activation of {m} (the plant's a_{m})"),
+                    &format!("Measured activation state of {m} (the plant's a_{m}; the muscle clamps it to [a_min, 1])"),
                 )
                 .input()
                 .unit("1")
-                .range(0.0, 1.0)
                 .start(START_ACTIVATION)
                 .into();
             let fiber_length: Real = d
@@ -178,14 +187,37 @@ impl Variables {
             .parameter()
             .unit("s")
             .range(1e-4, 1.0)
-            .start(0.01)
+            .start(0.005)
+            .into();
+        let assist_measured: Boolean = d
+            .boolean(
+                "assist_measured",
+                "Step 3 balances tau0 against the actuators' delivered forces F_<a> (connected from PneumaticActuators) instead of the driving forces pd_<a>",
+            )
+            .parameter()
+            .start(false)
             .into();
         let coordinate_inputs = declare_coordinates(d, plant);
         let muscle_inputs = declare_muscles(d, plant, start_lengths);
+        let delivered: Vec<Real> = actuator_names
+            .iter()
+            .map(|a| {
+                d.real(
+                    &format!("F_{a}"),
+                    &format!("Force actuator {a} delivers (PneumaticActuators' F_{a}; used with assist_measured)"),
+                )
+                .input()
+                .unit("N")
+                .min(0.0)
+                .start(0.0)
+                .into()
+            })
+            .collect();
         let inputs: Vec<VariableId> = coordinate_inputs
             .iter()
             .flatten()
             .chain(muscle_inputs.iter().flatten())
+            .chain(&delivered)
             .map(|h| h.id())
             .collect();
         let mut out = |name: String, unit: &str, what: String| -> Real {
@@ -239,12 +271,14 @@ impl Variables {
             .collect();
         let actuators = actuator_names
             .iter()
-            .map(|a| {
-                out(
+            .zip(delivered)
+            .map(|(a, delivered)| ActuatorVars {
+                driving_force: out(
                     format!("pd_{a}"),
                     "N",
                     format!("Step 2 driving force of actuator {a}"),
-                )
+                ),
+                delivered,
             })
             .collect();
         let residual = out(
@@ -265,6 +299,7 @@ impl Variables {
             coordinates,
             muscles,
             actuators,
+            assist_measured,
             kp,
             kv,
             lookahead,
@@ -285,6 +320,8 @@ impl Variables {
             activation: m(|x| x.activation),
             fiber_length: m(|x| x.fiber_length),
             ratios: m(|x| x.ratio),
+            assist: v[self.assist_measured]
+                .then(|| self.actuators.iter().map(|a| v[a.delivered]).collect()),
         }
     }
 
@@ -309,8 +346,8 @@ impl Variables {
             v[m.nominal] = o.nominal_forces[j];
             v[m.desired] = o.desired_forces[j];
         }
-        for (k, p) in self.actuators.iter().enumerate() {
-            v[*p] = o.actuation[k];
+        for (k, a) in self.actuators.iter().enumerate() {
+            v[a.driving_force] = o.actuation[k];
         }
         v[self.residual] = o.residual;
         v[self.feasible] = o.feasible;
