@@ -48,16 +48,15 @@ impl HeldInputs {
         self.generation.fetch_add(1, Ordering::Relaxed);
     }
 
-    fn read(&self) -> (Vec<f64>, Vec<f64>) {
-        let all: Vec<f64> = self
-            .values
-            .iter()
-            .map(|v| f64::from_bits(v.load(Ordering::Relaxed)))
-            .collect();
-        let tau = all[self.muscles..].to_vec();
-        let mut u = all;
-        u.truncate(self.muscles);
-        (u, tau)
+    /// [u, τ_ext] into `buffer` (its storage reused); returns the split point.
+    fn read_into(&self, buffer: &mut Vec<f64>) -> usize {
+        buffer.clear();
+        buffer.extend(
+            self.values
+                .iter()
+                .map(|v| f64::from_bits(v.load(Ordering::Relaxed))),
+        );
+        self.muscles
     }
 }
 
@@ -67,7 +66,7 @@ struct JacobianCache {
     y: Vec<f64>,
     generation: u64,
     valid: bool,
-    /// Row-major n_states x n_states.
+    /// Column-major n_states x n_states (nalgebra's order).
     matrix: Vec<f64>,
 }
 
@@ -76,12 +75,32 @@ fn same_bits(a: &[f64], b: &[f64]) -> bool {
 }
 
 /// The plant's evaluation at the last point the right-hand side was asked for, which the
-/// Jacobian asked for next at the same point (every step's first stage) reuses.
-#[derive(Default)]
+/// Jacobian asked for next at the same point (every step's first stage) reuses; its storage
+/// is reused by the next evaluation.
 struct EvaluationCache {
     y: Vec<f64>,
     generation: u64,
-    point: Option<ArmOutputs>,
+    /// Whether `point` is the evaluation at (y, generation).
+    valid: bool,
+    point: ArmOutputs,
+    /// The held inputs [u, τ_ext], read per call.
+    inputs: Vec<f64>,
+}
+
+impl EvaluationCache {
+    fn new(plant: &ArmPlant) -> Self {
+        Self {
+            y: Vec::new(),
+            generation: 0,
+            valid: false,
+            point: plant.empty_outputs(),
+            inputs: Vec::new(),
+        }
+    }
+
+    fn is_at(&self, y: &[f64], generation: u64) -> bool {
+        self.valid && self.generation == generation && same_bits(&self.y, y)
+    }
 }
 
 /// dx/dt = f(x) with the call's inputs.
@@ -128,16 +147,25 @@ impl ArmRhs {
         cache.valid = true;
         cache.matrix.clear();
         cache.matrix.resize(n * n, 0.0);
-        let (u, tau) = self.inputs.read();
         let matrix = &mut cache.matrix;
-        let last = self.last.borrow_mut().take_if_at(y, generation);
-        let point = match last {
-            Some(point) => Ok(point),
-            None => self.plant.evaluate(y, &u, &tau),
-        };
-        let result = point.and_then(|point| {
+        let mut last = self.last.borrow_mut();
+        let last = &mut *last;
+        let split = self.inputs.read_into(&mut last.inputs);
+        let (u, tau) = last.inputs.split_at(split);
+        let mut result = Ok(());
+        if !last.is_at(y, generation) {
+            last.valid = false;
+            result = self.plant.evaluate_into(y, u, tau, &mut last.point);
+            if result.is_ok() {
+                last.y.clear();
+                last.y.extend_from_slice(y);
+                last.generation = generation;
+                last.valid = true;
+            }
+        }
+        let result = result.and_then(|()| {
             self.plant
-                .jacobian(&point, y, &tau, |r, c, v| matrix[r * n + c] = v)
+                .jacobian(&last.point, y, tau, |r, c, v| matrix[c * n + r] = v)
         });
         if let Err(e) = result {
             matrix.fill(f64::NAN);
@@ -146,30 +174,22 @@ impl ArmRhs {
     }
 }
 
-impl EvaluationCache {
-    /// The kept evaluation if it was made at `y` with the inputs of `generation`.
-    fn take_if_at(&mut self, y: &[f64], generation: u64) -> Option<ArmOutputs> {
-        if self.generation == generation && same_bits(&self.y, y) {
-            self.point.take()
-        } else {
-            None
-        }
-    }
-}
-
 impl NonLinearOp for ArmRhs {
     fn call_inplace(&self, x: &Vect, _t: f64, y: &mut Vect) {
         self.calls.set(self.calls.get() + 1);
-        let (u, tau) = self.inputs.read();
         let (x, out) = (x.inner().as_slice(), y.inner_mut().as_mut_slice());
-        match self.plant.evaluate(x, &u, &tau) {
-            Ok(point) => {
-                self.plant.derivatives_from(&point, x, out);
-                let mut last = self.last.borrow_mut();
+        let mut last = self.last.borrow_mut();
+        let last = &mut *last;
+        let split = self.inputs.read_into(&mut last.inputs);
+        let (u, tau) = last.inputs.split_at(split);
+        last.valid = false;
+        match self.plant.evaluate_into(x, u, tau, &mut last.point) {
+            Ok(()) => {
+                self.plant.derivatives_from(&last.point, x, out);
                 last.y.clear();
                 last.y.extend_from_slice(x);
                 last.generation = self.inputs.generation.load(Ordering::Relaxed);
-                last.point = Some(point);
+                last.valid = true;
             }
             Err(e) => {
                 out.fill(f64::NAN);
@@ -186,12 +206,11 @@ impl NonLinearOpJacobian for ArmRhs {
         let cache = self.cache.borrow();
         let n = self.plant.n_states();
         let (v, y) = (v.inner().as_slice(), y.inner_mut().as_mut_slice());
-        for (r, out) in y.iter_mut().enumerate() {
-            *out = cache.matrix[r * n..(r + 1) * n]
-                .iter()
-                .zip(v)
-                .map(|(a, b)| a * b)
-                .sum();
+        y.fill(0.0);
+        for (column, &vc) in cache.matrix.chunks_exact(n).zip(v) {
+            for (out, a) in y.iter_mut().zip(column) {
+                *out += a * vc;
+            }
         }
     }
 
@@ -200,13 +219,7 @@ impl NonLinearOpJacobian for ArmRhs {
             .set(self.matrix_evaluations.get() + 1);
         self.update_jacobian(x.inner().as_slice());
         let cache = self.cache.borrow();
-        let n = self.plant.n_states();
-        let matrix = y.inner_mut();
-        for r in 0..n {
-            for c in 0..n {
-                matrix[(r, c)] = cache.matrix[r * n + c];
-            }
-        }
+        y.inner_mut().copy_from_slice(&cache.matrix);
     }
 }
 
@@ -235,10 +248,10 @@ impl ArmEquations {
         let context = NalgebraContext::default();
         Self {
             rhs: ArmRhs {
+                last: RefCell::new(EvaluationCache::new(&plant)),
                 plant,
                 inputs,
                 cache: RefCell::new(JacobianCache::default()),
-                last: RefCell::new(EvaluationCache::default()),
                 error: RefCell::new(None),
                 calls: Cell::new(0),
                 jacobian_products: Cell::new(0),

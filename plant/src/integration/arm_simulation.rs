@@ -32,7 +32,12 @@ pub const MAX_STEPS_PER_CALL: usize = 100_000;
 /// The smallest step before the solver gives up [s].
 pub const MIN_STEP: f64 = 1e-12;
 
-type Lu = diffsol::NalgebraLU<f64>;
+// Declared here so that the arm's files stay together (`arm_lu.rs` beside this one).
+#[path = "arm_lu.rs"]
+mod arm_lu;
+
+/// The Newton systems solved through the muscles' elimination ([`arm_lu`]).
+type Lu = arm_lu::ArmLu;
 kept_esdirk_solver!(ArmEquations, Lu);
 
 /// What an arm simulation's state is saved as: time, state, tolerances and the step size, as

@@ -86,17 +86,20 @@ const SURROGATE: SurrogateSettings = SurrogateSettings {
     threads: 0,
 };
 
-/// The surrogate in `path`, or, where there is none yet (when the packager describes the
-/// library for its staged resources), fitted to `body` and written there to be packed.
+/// The surrogate in `path` (its own binary format, [`PathSurrogate::read`]), or, where there is
+/// none yet (when the packager describes the library for its staged resources), fitted to
+/// `body` and written there to be packed.
 fn path_surrogate(path: &Path, body: &Musculoskeletal) -> Result<PathSurrogate, String> {
     let named = |e: String| format!("{}: {e}", path.display());
     if path.exists() {
-        let bytes = std::fs::read(path).map_err(|e| named(e.to_string()))?;
-        return bincode::deserialize(&bytes).map_err(|e| named(e.to_string()));
+        let file = std::fs::File::open(path).map_err(|e| named(e.to_string()))?;
+        return PathSurrogate::read(std::io::BufReader::new(file)).map_err(named);
     }
     let surrogate = PathSurrogate::fit(body, &SURROGATE).map_err(named)?;
-    let bytes = bincode::serialize(&surrogate).map_err(|e| named(e.to_string()))?;
-    std::fs::write(path, bytes).map_err(|e| named(e.to_string()))?;
+    let file = std::fs::File::create(path).map_err(|e| named(e.to_string()))?;
+    surrogate
+        .write(std::io::BufWriter::new(file))
+        .map_err(|e| named(e.to_string()))?;
     Ok(surrogate)
 }
 

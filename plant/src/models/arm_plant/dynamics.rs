@@ -30,6 +30,16 @@ pub struct ArmOutputs {
     pub accelerations: Vec<f64>,
 }
 
+/// A f_T, per coordinate, into `torques`.
+fn muscle_torques(geometry: &MuscleGeometry, fibers: &[FiberDynamics], torques: &mut [f64]) {
+    torques.fill(0.0);
+    for (j, fiber) in fibers.iter().enumerate() {
+        for (c, t) in torques.iter_mut().enumerate() {
+            *t += geometry.moment_arms[(c, j)] * fiber.tendon_force;
+        }
+    }
+}
+
 /// The smallest forward-difference step of a ∂q̈/∂q column [rad or m]: the path lengths and
 /// moment arms through wrapping carry round-off of about 1e-7 relative (their own derivatives
 /// are central differences over 1e-6, the wrap solutions iterative), so a smaller step measures
@@ -64,31 +74,55 @@ impl ArmPlant {
         u: &[f64],
         tau_ext: &[f64],
     ) -> Result<ArmOutputs, PlantError> {
+        let mut out = self.empty_outputs();
+        self.evaluate_into(x, u, tau_ext, &mut out)?;
+        Ok(out)
+    }
+
+    /// Outputs of this plant's shapes, zero, for [`ArmPlant::evaluate_into`] to fill.
+    pub fn empty_outputs(&self) -> ArmOutputs {
+        let (n, m) = (self.n_coordinates(), self.n_muscles());
+        ArmOutputs {
+            geometry: MuscleGeometry {
+                lengths: DVector::zeros(m),
+                moment_arms: DMatrix::zeros(n, m),
+            },
+            activation_rates: Vec::with_capacity(m),
+            fibers: Vec::with_capacity(m),
+            muscle_torques: vec![0.0; n],
+            limit_torques: vec![0.0; n],
+            accelerations: vec![0.0; n],
+        }
+    }
+
+    /// [`ArmPlant::evaluate`] into `out`, reusing its storage (no allocation with the path
+    /// surrogate once `out` has this plant's shapes). On error `out` holds partial results.
+    pub fn evaluate_into(
+        &self,
+        x: &[f64],
+        u: &[f64],
+        tau_ext: &[f64],
+        out: &mut ArmOutputs,
+    ) -> Result<(), PlantError> {
         self.check_sizes(x, u, tau_ext)?;
         let (n, m) = (self.n_coordinates(), self.n_muscles());
         let (q, qd) = (&x[..n], &x[n..2 * n]);
         let (a, l_m) = (&x[2 * n..2 * n + m], &x[2 * n + m..]);
-        let geometry = self.geometry(q)?;
-        let activation_rates = (0..m)
-            .map(|j| self.muscles[j].activation_rate(u[j], a[j]))
-            .collect();
-        let fibers: Vec<FiberDynamics> = (0..m)
-            .map(|j| self.muscles[j].fiber_dynamics(a[j], l_m[j], geometry.lengths[j]))
-            .collect();
-        let forces = DVector::from_iterator(m, fibers.iter().map(|f| f.tendon_force));
-        let muscle_torques: Vec<f64> = (&geometry.moment_arms * forces).as_slice().to_vec();
-        let mut limit_torques = vec![0.0; n];
-        self.limits.add_torques(q, qd, &mut limit_torques);
-        let mut accelerations = vec![0.0; n];
-        self.rigid_accelerations(q, qd, &muscle_torques, tau_ext, &mut accelerations)?;
-        Ok(ArmOutputs {
-            geometry,
-            activation_rates,
-            fibers,
-            muscle_torques,
-            limit_torques,
-            accelerations,
-        })
+        self.geometry_into(q, &mut out.geometry)?;
+        out.activation_rates.clear();
+        out.activation_rates
+            .extend((0..m).map(|j| self.muscles[j].activation_rate(u[j], a[j])));
+        out.fibers.clear();
+        out.fibers.extend(
+            (0..m).map(|j| self.muscles[j].fiber_dynamics(a[j], l_m[j], out.geometry.lengths[j])),
+        );
+        out.muscle_torques.resize(n, 0.0);
+        muscle_torques(&out.geometry, &out.fibers, &mut out.muscle_torques);
+        out.limit_torques.clear();
+        out.limit_torques.resize(n, 0.0);
+        self.limits.add_torques(q, qd, &mut out.limit_torques);
+        out.accelerations.resize(n, 0.0);
+        self.rigid_accelerations(q, qd, &out.muscle_torques, tau_ext, &mut out.accelerations)
     }
 
     /// q̈ for muscle torques `muscle` and external torques at (q, q̇), the limits added.
@@ -100,10 +134,20 @@ impl ArmPlant {
         tau_ext: &[f64],
         qdd: &mut [f64],
     ) -> Result<(), PlantError> {
-        let mut tau: Vec<f64> = muscle.iter().zip(tau_ext).map(|(a, b)| a + b).collect();
-        self.limits.add_torques(q, qd, &mut tau);
+        let mut stack = [0.0; 16];
+        let mut heap;
+        let tau: &mut [f64] = if muscle.len() <= stack.len() {
+            &mut stack[..muscle.len()]
+        } else {
+            heap = vec![0.0; muscle.len()];
+            &mut heap
+        };
+        for (t, (a, b)) in tau.iter_mut().zip(muscle.iter().zip(tau_ext)) {
+            *t = a + b;
+        }
+        self.limits.add_torques(q, qd, tau);
         self.dynamics
-            .forward_dynamics(q, qd, &tau, qdd)
+            .forward_dynamics(q, qd, tau, qdd)
             .map_err(|e| PlantError::InvalidState {
                 name: "q".into(),
                 value: f64::NAN,
@@ -135,29 +179,39 @@ impl ArmPlant {
         Ok(())
     }
 
-    /// q̈ at q (geometry recomputed) with the muscle states and q̇ of `x`; returns the path
-    /// lengths at q.
+    /// q̈ at q (geometry recomputed into `geometry`) with the muscle states and q̇ of `x`, the
+    /// tendon forces linearised about the evaluation `point` at x in the path lengths
+    /// (f_T + ∂f_T/∂l_mt Δl_mt: for a forward-difference column the difference from the
+    /// forces themselves is of the order of the quotient's own truncation error, and it saves
+    /// every muscle's fibre velocity).
     fn accelerations_at(
         &self,
         x: &[f64],
         q: &[f64],
+        point: &ArmOutputs,
         tau_ext: &[f64],
+        geometry: &mut MuscleGeometry,
         qdd: &mut [f64],
-    ) -> Result<DVector<f64>, PlantError> {
-        let (n, m) = (self.n_coordinates(), self.n_muscles());
-        let (qd, a, l_m) = (&x[n..2 * n], &x[2 * n..2 * n + m], &x[2 * n + m..]);
-        let geometry = self.geometry(q)?;
-        let forces = DVector::from_iterator(
-            m,
-            (0..m).map(|j| {
-                self.muscles[j]
-                    .fiber_dynamics(a[j], l_m[j], geometry.lengths[j])
-                    .tendon_force
-            }),
-        );
-        let torques = &geometry.moment_arms * forces;
-        self.rigid_accelerations(q, qd, torques.as_slice(), tau_ext, qdd)?;
-        Ok(geometry.lengths)
+    ) -> Result<(), PlantError> {
+        let n = self.n_coordinates();
+        let qd = &x[n..2 * n];
+        self.geometry_into(q, geometry)?;
+        let mut torques = [0.0; 16];
+        let mut heap;
+        let torques: &mut [f64] = if n <= torques.len() {
+            &mut torques[..n]
+        } else {
+            heap = vec![0.0; n];
+            &mut heap
+        };
+        for (j, fiber) in point.fibers.iter().enumerate() {
+            let stretch = geometry.lengths[j] - point.geometry.lengths[j];
+            let force = fiber.tendon_force + fiber.d_force_d_mt_length * stretch;
+            for (c, t) in torques.iter_mut().enumerate() {
+                *t += geometry.moment_arms[(c, j)] * force;
+            }
+        }
+        self.rigid_accelerations(q, qd, torques, tau_ext, qdd)
     }
 
     /// The Jacobian ∂f/∂x at the evaluation `point` of x, entry by entry through `set(row,
@@ -179,11 +233,13 @@ impl ArmPlant {
         // derivative, which OpenSim's virtual-work moment arm need not equal across a wrap).
         let mut shifted = vec![0.0; n];
         let mut qdd = vec![0.0; n];
+        let mut geometry = point.geometry.clone();
         for c in 0..n {
             let h = POSITION_STEP * q[c].abs().max(1.0);
             shifted.copy_from_slice(q);
             shifted[c] += h;
-            let lengths = self.accelerations_at(x, &shifted, tau_ext, &mut qdd)?;
+            self.accelerations_at(x, &shifted, point, tau_ext, &mut geometry, &mut qdd)?;
+            let lengths = &geometry.lengths;
             for (r, (a, a0)) in qdd.iter().zip(&point.accelerations).enumerate() {
                 set(n + r, c, (a - a0) / h);
             }

@@ -271,28 +271,53 @@ impl ArmPlant {
 
     /// The lengths l_mt(q) and moment arms A(q) of every muscle.
     pub fn geometry(&self, q: &[f64]) -> Result<MuscleGeometry, PlantError> {
-        let (lengths, moment_arms) = match &self.paths {
-            Some(paths) if q.len() == self.n_coordinates() => paths.geometry(q),
-            Some(_) => {
-                return Err(PlantError::DimensionMismatch {
-                    what: "the posture".into(),
-                    expected: self.n_coordinates(),
-                    found: q.len(),
-                })
-            }
-            None => self
-                .body
-                .muscle_geometry(q)
-                .map_err(|e| PlantError::InvalidState {
-                    name: "q".into(),
-                    value: f64::NAN,
-                    expected: e,
-                })?,
+        let (n, m) = (self.n_coordinates(), self.n_muscles());
+        let mut geometry = MuscleGeometry {
+            lengths: nalgebra::DVector::zeros(m),
+            moment_arms: DMatrix::zeros(n, m),
         };
-        Ok(MuscleGeometry {
-            lengths: lengths + nalgebra::DVector::from_column_slice(&self.length_offsets),
-            moment_arms,
-        })
+        self.geometry_into(q, &mut geometry)?;
+        Ok(geometry)
+    }
+
+    /// [`ArmPlant::geometry`] into `geometry`, reusing its storage where it has the plant's
+    /// shapes (without allocating, with the path surrogate).
+    pub fn geometry_into(
+        &self,
+        q: &[f64],
+        geometry: &mut MuscleGeometry,
+    ) -> Result<(), PlantError> {
+        let (n, m) = (self.n_coordinates(), self.n_muscles());
+        if q.len() != n {
+            return Err(PlantError::DimensionMismatch {
+                what: "the posture".into(),
+                expected: n,
+                found: q.len(),
+            });
+        }
+        if geometry.lengths.len() != m || geometry.moment_arms.shape() != (n, m) {
+            geometry.lengths = nalgebra::DVector::zeros(m);
+            geometry.moment_arms = DMatrix::zeros(n, m);
+        }
+        match &self.paths {
+            Some(paths) => paths.geometry_into(q, &mut geometry.lengths, &mut geometry.moment_arms),
+            None => {
+                let (lengths, moment_arms) =
+                    self.body
+                        .muscle_geometry(q)
+                        .map_err(|e| PlantError::InvalidState {
+                            name: "q".into(),
+                            value: f64::NAN,
+                            expected: e,
+                        })?;
+                geometry.lengths = lengths;
+                geometry.moment_arms = moment_arms;
+            }
+        }
+        for (l, offset) in geometry.lengths.iter_mut().zip(&self.length_offsets) {
+            *l += offset;
+        }
+        Ok(())
     }
 
     /// The moment arms A(q) (free coordinates x muscles) [m].

@@ -1,0 +1,91 @@
+//! Times the stages of an arm plant's run as ArmPlant.fmu makes them: loading the model,
+//! building the plant, reading a path surrogate, the equilibrium start and 1000 steps of 1 ms
+//! under arm26's smooth test excitations (midpoint samples), with the integrator's counters.
+//!
+//!     cargo run --release -p plant --example arm_plant_timing -- MODEL [SURROGATE_FILE] [RTOL]
+use std::sync::Arc;
+use std::time::Instant;
+
+use plant::integration::arm_simulation::ArmSimulation;
+use plant::models::arm_plant::ArmPlant;
+use plant::models::musculoskeletal::Musculoskeletal;
+use plant::models::path_surrogate::PathSurrogate;
+
+fn main() {
+    let path = std::env::args().nth(1).expect("model path");
+    let surrogate = std::env::args().nth(2).filter(|s| s != "-");
+    let rtol: f64 = std::env::args().nth(3).map_or(1e-5, |s| s.parse().unwrap());
+    let t = Instant::now();
+    let body = Musculoskeletal::load(std::path::Path::new(&path), &[]).unwrap();
+    let load = t.elapsed();
+    let t = Instant::now();
+    let mut plant = ArmPlant::new(body).unwrap();
+    let build = t.elapsed();
+    if let Some(file) = surrogate
+        .as_ref()
+        .filter(|f| !std::path::Path::new(f).exists())
+    {
+        // Fitted as ArmPlant.fmu's export fits it.
+        let settings = plant::models::path_surrogate::SurrogateSettings {
+            spacing: 0.01,
+            max_samples: 160_000,
+            ..Default::default()
+        };
+        let s = PathSurrogate::fit(plant.body(), &settings).unwrap();
+        s.write(std::fs::File::create(file).unwrap()).unwrap();
+    }
+    let t = Instant::now();
+    if let Some(file) = &surrogate {
+        let file = std::io::BufReader::new(std::fs::File::open(file).unwrap());
+        let s = PathSurrogate::read(file).unwrap();
+        plant = plant.with_path_surrogate(s).unwrap();
+    }
+    let read = t.elapsed();
+    let plant = Arc::new(plant);
+    let sines: Vec<(f64, f64, f64, f64)> = plant
+        .muscle_names()
+        .iter()
+        .map(|m| match m.as_str() {
+            "BIClong" => (0.19, 0.145, 1.0, 0.0),
+            "BICshort" => (0.19, 0.145, 0.9, 0.25),
+            "BRA" => (0.19, 0.145, 1.1, -0.25),
+            "TRIlong" => (0.065, 0.045, 1.0, -1.3),
+            "TRIlat" => (0.21, 0.16, 0.9, -1.05),
+            "TRImed" => (0.21, 0.16, 1.1, -1.55),
+            _ => (0.3, 0.0, 1.0, 0.0),
+        })
+        .collect();
+    let u_at = |t: f64| -> Vec<f64> {
+        sines
+            .iter()
+            .map(|(o, a, f, p)| o + a * (2.0 * std::f64::consts::PI * f * t + p).sin())
+            .collect()
+    };
+    let n = plant.n_coordinates();
+    let t = Instant::now();
+    let q0 = plant.dynamics().default_coordinates();
+    let x0 = plant
+        .equilibrium_state(&q0, &vec![0.0; n], &u_at(0.0))
+        .unwrap();
+    let mut sim = ArmSimulation::new(plant.clone(), &x0, 0.0, rtol, rtol).unwrap();
+    let start = t.elapsed();
+    let tau = vec![0.0; n];
+    let t = Instant::now();
+    let repeats: usize = std::env::var("REPEATS").map_or(1, |s| s.parse().unwrap());
+    for k in 0..1000 * repeats {
+        let u = u_at(((k % 1000) as f64 + 0.5) * 1e-3);
+        sim.advance_to((k + 1) as f64 * 1e-3, &u, &tau).unwrap();
+    }
+    let steps = t.elapsed();
+    let t = Instant::now();
+    for _ in 0..1000 {
+        let _ = sim.outputs(&u_at(1.0), &tau).unwrap();
+    }
+    let outputs = t.elapsed();
+    println!(
+        "load {load:?} build {build:?} surrogate {read:?} start {start:?} 1000 steps {steps:?} \
+         1000 outputs {outputs:?}"
+    );
+    println!("q(1 s) = {:?}", &sim.state()[..n]);
+    println!("{:?}", sim.statistics());
+}

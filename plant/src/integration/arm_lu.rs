@@ -1,0 +1,481 @@
+//! The arm plant's Newton systems (I - c J) x = b solved through their structure.
+//!
+//! With x = [q, q̇, a, l_m] (n coordinates, m muscles) the plant's Jacobian
+//! ([`crate::models::arm_plant::ArmPlant::jacobian`]) couples the muscles only through the
+//! mechanical states: a muscle's activation row has its diagonal alone, its fibre row the
+//! activation and fibre diagonals and the q columns (∂l̇_m/∂q, through the path length), and
+//! the q̇ rows take the fibre columns (∂q̈/∂l_m). Eliminating each muscle's two unknowns leaves
+//! the 2n x 2n Schur complement of the mechanical states,
+//!
+//! ```text
+//! S = A_mech - Σ_j B_j C_j / d_ll,j     (B_j: the q̇ rows of fibre column j, C_j: the q
+//!                                        columns of fibre row j, d_ll,j its diagonal)
+//! ```
+//!
+//! factorised by dense LU with partial pivoting: O(m n² + n³) instead of O((n + m)³), and
+//! the solves O(m n + n²). For arm26 (16 states) the factorisation is a 4 x 4 one, for the
+//! shipped forearm (44 states) an 8 x 8 one.
+//!
+//! The structure is read off the matrix itself: n from the first row (its one off-diagonal
+//! entry, -c at q̇_0), and every entry outside the pattern checked to be exactly zero. A matrix
+//! that does not have the pattern, or whose muscle diagonals are not safely away from zero (the
+//! elimination does not pivot there), is factorised densely instead, with the same partial
+//! pivoting as diffsol's `NalgebraLU`.
+
+use std::cell::RefCell;
+
+use diffsol::{LaError, LaLinearOp as LinearOp, Matrix, MatrixCommon, NalgebraContext, Vector};
+use diffsol_la::error::LinearSolverError;
+use diffsol_la::LinearSolver;
+
+use crate::integration::{Mat, Vect};
+
+/// A muscle diagonal smaller than this (relative to 1, the identity's) is not eliminated
+/// without pivoting.
+const SMALLEST_MUSCLE_PIVOT: f64 = 1e-6;
+
+/// Dense LU with partial pivoting of a column-major k x k matrix, in place.
+#[derive(Debug, Clone, Default)]
+struct Lu {
+    k: usize,
+    /// L (unit diagonal, below) and U (on and above), column-major.
+    factors: Vec<f64>,
+    /// Row i was swapped with row `pivots[i]` at elimination step i.
+    pivots: Vec<usize>,
+}
+
+impl Lu {
+    /// Factorises `factors` (column-major k x k); false at a zero or non-finite pivot.
+    fn factor(&mut self) -> bool {
+        let k = self.k;
+        self.pivots.resize(k, 0);
+        for s in 0..k {
+            let column = &self.factors[s * k..(s + 1) * k];
+            let (mut p, mut largest) = (s, column[s].abs());
+            for (i, v) in column.iter().enumerate().skip(s + 1) {
+                if v.abs() > largest {
+                    (p, largest) = (i, v.abs());
+                }
+            }
+            self.pivots[s] = p;
+            if largest == 0.0 || !largest.is_finite() {
+                return false;
+            }
+            if p != s {
+                for column in self.factors.chunks_exact_mut(k) {
+                    column.swap(s, p);
+                }
+            }
+            let (left, right) = self.factors.split_at_mut((s + 1) * k);
+            let pivot_column = &mut left[s * k..];
+            let inverse = 1.0 / pivot_column[s];
+            for l in &mut pivot_column[s + 1..] {
+                *l *= inverse;
+            }
+            let multipliers = &pivot_column[s + 1..];
+            for column in right.chunks_exact_mut(k) {
+                let a = column[s];
+                if a != 0.0 {
+                    for (x, l) in column[s + 1..].iter_mut().zip(multipliers) {
+                        *x -= l * a;
+                    }
+                }
+            }
+        }
+        true
+    }
+
+    fn solve(&self, b: &mut [f64]) {
+        let k = self.k;
+        for (i, &p) in self.pivots.iter().enumerate() {
+            b.swap(i, p);
+        }
+        for (j, column) in self.factors.chunks_exact(k).enumerate() {
+            let (head, tail) = b.split_at_mut(j + 1);
+            let bj = head[j];
+            if bj != 0.0 {
+                for (x, l) in tail.iter_mut().zip(&column[j + 1..]) {
+                    *x -= l * bj;
+                }
+            }
+        }
+        for (j, column) in self.factors.chunks_exact(k).enumerate().rev() {
+            let (head, tail) = b.split_at_mut(j);
+            tail[0] /= column[j];
+            let bj = tail[0];
+            for (x, u) in head.iter_mut().zip(&column[..j]) {
+                *x -= u * bj;
+            }
+        }
+    }
+
+    /// Solves Aᵀ x = b: Uᵀ z = b, Lᵀ w = z, then the row swaps undone.
+    fn solve_transpose(&self, b: &mut [f64]) {
+        let k = self.k;
+        for (j, column) in self.factors.chunks_exact(k).enumerate() {
+            let (head, tail) = b.split_at_mut(j);
+            let s: f64 = head.iter().zip(&column[..j]).map(|(x, u)| x * u).sum();
+            tail[0] = (tail[0] - s) / column[j];
+        }
+        for (j, column) in self.factors.chunks_exact(k).enumerate().rev() {
+            let (head, tail) = b.split_at_mut(j + 1);
+            let s: f64 = tail.iter().zip(&column[j + 1..]).map(|(x, l)| x * l).sum();
+            head[j] -= s;
+        }
+        for (i, &p) in self.pivots.iter().enumerate().rev() {
+            b.swap(i, p);
+        }
+    }
+}
+
+/// How the last matrix was factorised.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+enum Form {
+    /// Through the muscles' elimination, with n coordinates and m muscles.
+    Structured { n: usize, m: usize },
+    /// Densely (the matrix lacks the pattern).
+    #[default]
+    Dense,
+}
+
+/// The linear solver of the arm plant's Newton systems (see the module docs).
+#[derive(Debug, Clone, Default)]
+pub struct ArmLu {
+    /// The matrix diffsol writes the Newton matrix into.
+    matrix: Option<Mat>,
+    size: usize,
+    form: Form,
+    /// Structured: the Schur complement's LU; dense: the whole matrix's.
+    lu: Lu,
+    /// Structured, per muscle: the activation diagonal, the fibre row's activation entry and
+    /// its diagonal.
+    muscle_diagonals: Vec<[f64; 3]>,
+    /// Structured, per muscle: B_j (the q̇ rows of its fibre column, n) and C_j (the q columns
+    /// of its fibre row, n), muscle after muscle.
+    coupling: Vec<f64>,
+    /// The whole matrix's dense LU, made when a transposed solve first asks for it.
+    transpose: RefCell<Option<Lu>>,
+    /// The last factorisation met a zero pivot.
+    singular: bool,
+}
+
+/// n and m if the column-major N x N matrix `a` has the arm's pattern, with muscle diagonals
+/// safely away from zero.
+fn arm_pattern(a: &[f64], size: usize) -> Option<(usize, usize)> {
+    let at = |r: usize, c: usize| a[c * size + r];
+    // Row 0 is [1, 0 .., -c at q̇_0, 0 ..]: its one off-diagonal entry is column n.
+    let mut off = (1..size).filter(|&c| at(0, c) != 0.0);
+    let n = off.next()?;
+    if off.next().is_some() || 2 * n > size || !(size - 2 * n).is_multiple_of(2) {
+        return None;
+    }
+    let m = (size - 2 * n) / 2;
+    let (p, activation, fibre) = (2 * n, |j: usize| 2 * n + j, |j: usize| 2 * n + m + j);
+    // Whether rows `rows` of `column` are zero, except row `except`.
+    let zero = |column: &[f64], rows: std::ops::Range<usize>, except: usize| {
+        let all_zero = |r: &[f64]| r.iter().fold(0.0f64, |s, v| s + v.abs()) == 0.0;
+        if rows.contains(&except) {
+            all_zero(&column[rows.start..except]) && all_zero(&column[except + 1..rows.end])
+        } else {
+            all_zero(&column[rows])
+        }
+    };
+    let none = usize::MAX;
+    for (c, column) in a.chunks_exact(size).enumerate() {
+        let fits = if c < n {
+            // A q column: its own q row, the q̇ rows and the fibre rows.
+            zero(column, 0..n, c) && zero(column, p..p + m, none)
+        } else if c < p {
+            // A q̇ column: dq/dt = q̇ and the q̇ rows.
+            zero(column, 0..n, c - n) && zero(column, p..size, none)
+        } else if c < p + m {
+            // An activation column: its own activation and fibre rows.
+            zero(column, 0..p, none)
+                && zero(column, p..p + m, c)
+                && zero(column, p + m..size, c + m)
+        } else {
+            // A fibre column: the q̇ rows and its own fibre row.
+            zero(column, 0..n, none) && zero(column, p..p + m, none) && zero(column, p + m..size, c)
+        };
+        if !fits {
+            return None;
+        }
+    }
+    let safe = |v: f64| v.is_finite() && v.abs() >= SMALLEST_MUSCLE_PIVOT;
+    (0..m)
+        .all(|j| safe(at(activation(j), activation(j))) && safe(at(fibre(j), fibre(j))))
+        .then_some((n, m))
+}
+
+impl ArmLu {
+    fn factor(&mut self) {
+        let Some(matrix) = self.matrix.as_ref() else {
+            return;
+        };
+        let a = matrix.inner().as_slice();
+        let size = self.size;
+        *self.transpose.get_mut() = None;
+        self.form = match arm_pattern(a, size) {
+            Some((n, m)) => Form::Structured { n, m },
+            None => Form::Dense,
+        };
+
+        let at = |r: usize, c: usize| a[c * size + r];
+        match self.form {
+            Form::Dense => {
+                self.lu.k = size;
+                self.lu.factors.clear();
+                self.lu.factors.extend_from_slice(a);
+            }
+            Form::Structured { n, m } => {
+                let p = 2 * n;
+                self.lu.k = p;
+                self.lu.factors.clear();
+                for c in 0..p {
+                    self.lu
+                        .factors
+                        .extend_from_slice(&a[c * size..c * size + p]);
+                }
+                self.muscle_diagonals.clear();
+                self.coupling.clear();
+                for j in 0..m {
+                    let (ra, rl) = (p + j, p + m + j);
+                    let diagonals = [at(ra, ra), at(rl, ra), at(rl, rl)];
+                    self.muscle_diagonals.push(diagonals);
+                    let start = self.coupling.len();
+                    self.coupling.extend((0..n).map(|r| at(n + r, rl)));
+                    self.coupling.extend((0..n).map(|c| at(rl, c)));
+                    let (b, cc) = self.coupling[start..].split_at(n);
+                    // S[q̇ rows, q columns] -= B_j C_j / d_ll,j.
+                    for (c, &cj) in cc.iter().enumerate() {
+                        let scale = cj / diagonals[2];
+                        if scale != 0.0 {
+                            let column = &mut self.lu.factors[c * p + n..c * p + p];
+                            for (s, &bj) in column.iter_mut().zip(b) {
+                                *s -= bj * scale;
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        self.singular = !self.lu.factor();
+    }
+
+    fn ready(&self, len: usize) -> Result<(), LaError> {
+        if self.matrix.is_none() {
+            return Err(LinearSolverError::LuNotInitialized.into());
+        }
+        if len != self.size {
+            return Err(LinearSolverError::LinearSolverMatrixVectorNotCompatible.into());
+        }
+        if self.singular {
+            return Err(LinearSolverError::LuSolveFailed.into());
+        }
+        Ok(())
+    }
+
+    /// Solves A x = b in place.
+    fn solve_slice(&self, b: &mut [f64]) -> Result<(), LaError> {
+        self.ready(b.len())?;
+        let Form::Structured { n, m } = self.form else {
+            self.lu.solve(b);
+            return Ok(());
+        };
+        let p = 2 * n;
+        let (mechanical, muscles) = b.split_at_mut(p);
+        let (activations, fibres) = muscles.split_at_mut(m);
+        for (j, [d_aa, d_la, d_ll]) in self.muscle_diagonals.iter().enumerate() {
+            activations[j] /= d_aa;
+            // r_j = (b_l - d_la x_a) / d_ll, then b_mech -= B_j r_j.
+            fibres[j] = (fibres[j] - d_la * activations[j]) / d_ll;
+            let b_j = &self.coupling[2 * n * j..2 * n * j + n];
+            for (x, &bj) in mechanical[n..].iter_mut().zip(b_j) {
+                *x -= bj * fibres[j];
+            }
+        }
+        self.lu.solve(mechanical);
+        for (j, [_, _, d_ll]) in self.muscle_diagonals.iter().enumerate() {
+            let c_j = &self.coupling[2 * n * j + n..2 * n * (j + 1)];
+            let cx: f64 = c_j.iter().zip(&mechanical[..n]).map(|(c, x)| c * x).sum();
+            fibres[j] -= cx / d_ll;
+        }
+        Ok(())
+    }
+
+    /// Solves Aᵀ x = b in place (densely: only adjoint solves ask for it).
+    fn solve_transpose_slice(&self, b: &mut [f64]) -> Result<(), LaError> {
+        self.ready(b.len())?;
+        if self.form == Form::Dense {
+            self.lu.solve_transpose(b);
+            return Ok(());
+        }
+        let mut dense = self.transpose.borrow_mut();
+        if dense.is_none() {
+            let matrix = self.matrix.as_ref().expect("checked by ready");
+            let mut lu = Lu {
+                k: self.size,
+                factors: matrix.inner().as_slice().to_vec(),
+                pivots: Vec::new(),
+            };
+            if !lu.factor() {
+                return Err(LinearSolverError::LuSolveFailed.into());
+            }
+            *dense = Some(lu);
+        }
+        dense.as_ref().expect("just made").solve_transpose(b);
+        Ok(())
+    }
+}
+
+impl LinearSolver<Mat> for ArmLu {
+    fn set_linearisation<C>(&mut self, op: &C)
+    where
+        C: LinearOp<V = Vect, T = f64, M = Mat, C = NalgebraContext>,
+    {
+        let Some(matrix) = self.matrix.as_mut() else {
+            // diffsol always sets the sparsity first; a solve will report the missing setup.
+            return;
+        };
+        op.matrix_inplace(matrix);
+        self.factor();
+    }
+
+    fn set_sparsity<C>(&mut self, op: &C)
+    where
+        C: LinearOp<V = Vect, T = f64, M = Mat, C = NalgebraContext>,
+    {
+        let (rows, cols) = (op.nrows(), op.ncols());
+        let matrix = Mat::new_from_sparsity(rows, cols, op.sparsity(), *op.context());
+        // A non-square or batched operator is refused at the first solve.
+        self.size = if rows == cols && matrix.inner().ncols() == cols {
+            rows
+        } else {
+            usize::MAX
+        };
+        self.matrix = Some(matrix);
+        self.singular = self.size == usize::MAX;
+    }
+
+    fn solve_in_place(&self, b: &mut Vect) -> Result<(), LaError> {
+        self.solve_slice(b.inner_mut().as_mut_slice())
+    }
+
+    fn solve_transpose_in_place(&self, b: &mut Vect) -> Result<(), LaError> {
+        self.solve_transpose_slice(b.inner_mut().as_mut_slice())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::integration::test_numbers;
+    use nalgebra::{DMatrix, DVector};
+
+    /// A Newton matrix I - c J of the arm's pattern with random entries.
+    fn arm_matrix(n: usize, m: usize, seed: u64) -> DMatrix<f64> {
+        let size = 2 * (n + m);
+        let mut random = test_numbers(seed);
+        let c = 4e-4;
+        let mut j = DMatrix::zeros(size, size);
+        for r in 0..n {
+            j[(r, n + r)] = 1.0;
+            for col in 0..2 * n {
+                j[(n + r, col)] = 1e3 * random();
+            }
+            for k in 0..m {
+                j[(n + r, 2 * n + m + k)] = 1e5 * random();
+            }
+        }
+        for k in 0..m {
+            let (ra, rl) = (2 * n + k, 2 * n + m + k);
+            j[(ra, ra)] = -50.0 - 10.0 * random();
+            j[(rl, ra)] = 3.0 * random();
+            j[(rl, rl)] = -1e3 * (1.0 + random());
+            for col in 0..n {
+                j[(rl, col)] = 0.05 * random();
+            }
+        }
+        DMatrix::identity(size, size) - j * c
+    }
+
+    fn factored(m: &DMatrix<f64>) -> ArmLu {
+        let size = m.nrows();
+        let mut lu = ArmLu {
+            matrix: Some(Mat::zeros(size, size, Default::default())),
+            size,
+            ..ArmLu::default()
+        };
+        lu.matrix
+            .as_mut()
+            .unwrap()
+            .inner_mut()
+            .copy_from_slice(m.as_slice());
+        lu.factor();
+        lu
+    }
+
+    #[test]
+    fn solves_agree_with_nalgebra_structured_and_dense() {
+        for (n, m, seed, structured) in [
+            (2, 6, 1, true),
+            (4, 18, 2, true),
+            (1, 1, 3, true),
+            (3, 0, 4, true),
+            (2, 6, 5, false),
+        ] {
+            let mut a = arm_matrix(n, m, seed);
+            if !structured {
+                // An entry outside the pattern: a dense factorisation.
+                a[(2 * n, 0)] = 0.3;
+            }
+            let size = a.nrows();
+            let b = DVector::from_fn(size, |i, _| (i as f64 * 0.37).sin() + 0.1);
+            let lu = factored(&a);
+            assert_eq!(
+                matches!(lu.form, Form::Structured { .. }),
+                structured,
+                "n {n}, m {m}"
+            );
+            for transposed in [false, true] {
+                let mut x = b.as_slice().to_vec();
+                let matrix = if transposed {
+                    lu.solve_transpose_slice(&mut x).unwrap();
+                    a.transpose()
+                } else {
+                    lu.solve_slice(&mut x).unwrap();
+                    a.clone()
+                };
+                let expected = matrix.clone().lu().solve(&b).unwrap();
+                let error = (DVector::from_vec(x) - &expected).amax();
+                assert!(
+                    error <= 1e-12 * expected.amax(),
+                    "n {n}, m {m}, transposed {transposed}: {error:e}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn a_tiny_muscle_diagonal_falls_back_to_pivoting() {
+        let mut a = arm_matrix(2, 3, 7);
+        let rl = 2 * 2 + 3 + 1;
+        a[(rl, rl)] = 1e-9;
+        let lu = factored(&a);
+        assert_eq!(lu.form, Form::Dense);
+        let b = DVector::from_element(a.nrows(), 1.0);
+        let mut x = b.as_slice().to_vec();
+        lu.solve_slice(&mut x).unwrap();
+        let x = DVector::from_vec(x);
+        let residual = (&a * &x - b).amax();
+        let scale = a.abs().row_sum().amax() * x.amax();
+        assert!(residual <= 1e-14 * scale, "{residual:e} of {scale:e}");
+    }
+
+    #[test]
+    fn a_singular_matrix_is_an_error() {
+        let a = DMatrix::<f64>::zeros(4, 4);
+        let lu = factored(&a);
+        assert!(lu.solve_slice(&mut [1.0; 4]).is_err());
+    }
+}
