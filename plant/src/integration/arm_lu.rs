@@ -22,7 +22,7 @@
 //! elimination does not pivot there), is factorised densely instead, with the same partial
 //! pivoting as diffsol's `NalgebraLU`.
 
-use std::cell::RefCell;
+use std::cell::{Cell, RefCell};
 
 use diffsol::{LaError, LaLinearOp as LinearOp, Matrix, MatrixCommon, NalgebraContext, Vector};
 use diffsol_la::error::LinearSolverError;
@@ -138,12 +138,9 @@ enum Form {
     Dense,
 }
 
-/// The linear solver of the arm plant's Newton systems (see the module docs).
+/// A factorisation of the Newton matrix.
 #[derive(Debug, Clone, Default)]
-pub struct ArmLu {
-    /// The matrix diffsol writes the Newton matrix into.
-    matrix: Option<Mat>,
-    size: usize,
+struct Factors {
     form: Form,
     /// Structured: the Schur complement's LU; dense: the whole matrix's.
     lu: Lu,
@@ -153,10 +150,27 @@ pub struct ArmLu {
     /// Structured, per muscle: B_j (the q̇ rows of its fibre column, n) and C_j (the q columns
     /// of its fibre row, n), muscle after muscle.
     coupling: Vec<f64>,
+    /// The factorisation met a zero pivot.
+    singular: bool,
+}
+
+/// The linear solver of the arm plant's Newton systems (see the module docs).
+///
+/// The factorisation is made at the first solve after a new matrix, not when diffsol sets
+/// it: after every accepted step diffsol refreshes the Newton matrix for the next step size,
+/// and a co-simulation call that ends there never solves with it (the next call starts from
+/// a new Jacobian).
+#[derive(Debug, Clone, Default)]
+pub struct ArmLu {
+    /// The matrix diffsol writes the Newton matrix into.
+    matrix: Option<Mat>,
+    size: usize,
+    /// The factorisation of `matrix`, once a solve has asked for it.
+    factors: RefCell<Factors>,
+    /// Whether `factors` are of an older matrix.
+    stale: Cell<bool>,
     /// The whole matrix's dense LU, made when a transposed solve first asks for it.
     transpose: RefCell<Option<Lu>>,
-    /// The last factorisation met a zero pivot.
-    singular: bool,
 }
 
 /// n and m if the column-major N x N matrix `a` has the arm's pattern, with muscle diagonals
@@ -207,19 +221,13 @@ fn arm_pattern(a: &[f64], size: usize) -> Option<(usize, usize)> {
         .then_some((n, m))
 }
 
-impl ArmLu {
-    fn factor(&mut self) {
-        let Some(matrix) = self.matrix.as_ref() else {
-            return;
-        };
-        let a = matrix.inner().as_slice();
-        let size = self.size;
-        *self.transpose.get_mut() = None;
+impl Factors {
+    /// Factorises the column-major `size` x `size` matrix `a`.
+    fn factor(&mut self, a: &[f64], size: usize) {
         self.form = match arm_pattern(a, size) {
             Some((n, m)) => Form::Structured { n, m },
             None => Form::Dense,
         };
-
         let at = |r: usize, c: usize| a[c * size + r];
         match self.form {
             Form::Dense => {
@@ -262,22 +270,11 @@ impl ArmLu {
         self.singular = !self.lu.factor();
     }
 
-    fn ready(&self, len: usize) -> Result<(), LaError> {
-        if self.matrix.is_none() {
-            return Err(LinearSolverError::LuNotInitialized.into());
-        }
-        if len != self.size {
-            return Err(LinearSolverError::LinearSolverMatrixVectorNotCompatible.into());
-        }
+    /// Solves A x = b in place.
+    fn solve(&self, b: &mut [f64]) -> Result<(), LaError> {
         if self.singular {
             return Err(LinearSolverError::LuSolveFailed.into());
         }
-        Ok(())
-    }
-
-    /// Solves A x = b in place.
-    fn solve_slice(&self, b: &mut [f64]) -> Result<(), LaError> {
-        self.ready(b.len())?;
         let Form::Structured { n, m } = self.form else {
             self.lu.solve(b);
             return Ok(());
@@ -302,17 +299,36 @@ impl ArmLu {
         }
         Ok(())
     }
+}
+
+impl ArmLu {
+    fn ready(&self, len: usize) -> Result<&Mat, LaError> {
+        let Some(matrix) = self.matrix.as_ref() else {
+            return Err(LinearSolverError::LuNotInitialized.into());
+        };
+        if len != self.size {
+            return Err(LinearSolverError::LinearSolverMatrixVectorNotCompatible.into());
+        }
+        Ok(matrix)
+    }
+
+    /// Solves A x = b in place, factorising A first if it is new.
+    fn solve_slice(&self, b: &mut [f64]) -> Result<(), LaError> {
+        let matrix = self.ready(b.len())?;
+        if self.stale.get() {
+            self.factors
+                .borrow_mut()
+                .factor(matrix.inner().as_slice(), self.size);
+            self.stale.set(false);
+        }
+        self.factors.borrow().solve(b)
+    }
 
     /// Solves Aᵀ x = b in place (densely: only adjoint solves ask for it).
     fn solve_transpose_slice(&self, b: &mut [f64]) -> Result<(), LaError> {
-        self.ready(b.len())?;
-        if self.form == Form::Dense {
-            self.lu.solve_transpose(b);
-            return Ok(());
-        }
+        let matrix = self.ready(b.len())?;
         let mut dense = self.transpose.borrow_mut();
         if dense.is_none() {
-            let matrix = self.matrix.as_ref().expect("checked by ready");
             let mut lu = Lu {
                 k: self.size,
                 factors: matrix.inner().as_slice().to_vec(),
@@ -338,7 +354,8 @@ impl LinearSolver<Mat> for ArmLu {
             return;
         };
         op.matrix_inplace(matrix);
-        self.factor();
+        self.stale.set(true);
+        *self.transpose.get_mut() = None;
     }
 
     fn set_sparsity<C>(&mut self, op: &C)
@@ -354,7 +371,8 @@ impl LinearSolver<Mat> for ArmLu {
             usize::MAX
         };
         self.matrix = Some(matrix);
-        self.singular = self.size == usize::MAX;
+        self.stale.set(true);
+        *self.transpose.get_mut() = None;
     }
 
     fn solve_in_place(&self, b: &mut Vect) -> Result<(), LaError> {
@@ -411,7 +429,7 @@ mod tests {
             .unwrap()
             .inner_mut()
             .copy_from_slice(m.as_slice());
-        lu.factor();
+        lu.stale.set(true);
         lu
     }
 
@@ -432,11 +450,6 @@ mod tests {
             let size = a.nrows();
             let b = DVector::from_fn(size, |i, _| (i as f64 * 0.37).sin() + 0.1);
             let lu = factored(&a);
-            assert_eq!(
-                matches!(lu.form, Form::Structured { .. }),
-                structured,
-                "n {n}, m {m}"
-            );
             for transposed in [false, true] {
                 let mut x = b.as_slice().to_vec();
                 let matrix = if transposed {
@@ -447,6 +460,13 @@ mod tests {
                     a.clone()
                 };
                 let expected = matrix.clone().lu().solve(&b).unwrap();
+                if !transposed {
+                    assert_eq!(
+                        matches!(lu.factors.borrow().form, Form::Structured { .. }),
+                        structured,
+                        "n {n}, m {m}"
+                    );
+                }
                 let error = (DVector::from_vec(x) - &expected).amax();
                 assert!(
                     error <= 1e-12 * expected.amax(),
@@ -462,10 +482,10 @@ mod tests {
         let rl = 2 * 2 + 3 + 1;
         a[(rl, rl)] = 1e-9;
         let lu = factored(&a);
-        assert_eq!(lu.form, Form::Dense);
         let b = DVector::from_element(a.nrows(), 1.0);
         let mut x = b.as_slice().to_vec();
         lu.solve_slice(&mut x).unwrap();
+        assert_eq!(lu.factors.borrow().form, Form::Dense);
         let x = DVector::from_vec(x);
         let residual = (&a * &x - b).amax();
         let scale = a.abs().row_sum().amax() * x.amax();
