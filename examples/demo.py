@@ -8,6 +8,11 @@
   control with brachialis and brachioradialis x 0.5 (Fig. 8), x 0 and x 2 (Tables I and II);
 - the forward-dynamic forearm (ArmPlant.fmu, examples/arm_plant/run.py) moving under an excitation
   pattern: its angles and muscle forces;
+- the same elbow flexion/extension in closed loop (examples/exo_closed_loop/run.py): the forearm
+  moved by its muscles under MuscleController, the exoskeleton taking alpha's share (x 1, 0.5, 0,
+  2), with the closed-loop force ratios beside the open-loop ones;
+- arm26 tracking its IK motion with exported plant and controller against OpenSim's CMC
+  (examples/arm26_cmc/run.py; needs ../shared, CMC needs the opensim package);
 - parameter sweeps on Dask with the cosim Python package (examples/sweeps/run.py): the exoskeleton
   assist ratio against the actuators' pressure limit, and the output tracking gains against the
   tracking error, as heat maps.
@@ -121,6 +126,12 @@ def main():
                    cwd=ROOT, check=True)
     # The forward-dynamic forearm (ArmPlant.fmu) moving under an excitation pattern.
     subprocess.run([sys.executable, str(ROOT / "examples" / "arm_plant" / "run.py"), "--output",
+                    str(out)], cwd=ROOT, check=True)
+    # The elbow flexion in closed loop on the forward-dynamic forearm, with the exoskeleton.
+    subprocess.run([sys.executable, str(ROOT / "examples" / "exo_closed_loop" / "run.py"), "--output",
+                    str(out)], cwd=ROOT, check=True)
+    # arm26 with exported plant and controller against OpenSim's CMC (skips without ../shared).
+    subprocess.run([sys.executable, str(ROOT / "examples" / "arm26_cmc" / "run.py"), "--output",
                     str(out)], cwd=ROOT, check=True)
     # Sweeps over the exoskeleton's assist and the tracking controller's gains.
     subprocess.run([sys.executable, str(ROOT / "examples" / "sweeps" / "run.py"), "--output", str(out)],

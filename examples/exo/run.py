@@ -26,12 +26,12 @@ import numpy as np
 HERE = pathlib.Path(__file__).resolve().parent
 ROOT = HERE.parent.parent
 sys.path.insert(0, str(HERE))
+sys.path.insert(1, str(HERE.parent))
 import make_systems  # noqa: E402
+from csv_ratios import load, time_averaged_ratio  # noqa: E402
 
 MUSCLES = ["BRA", "BRD", "BIClong", "BICshort", "FCU", "FCR", "PT", "ECRL"]
 FIGURE_MUSCLES = ["BIClong", "BICshort", "BRA", "BRD", "FCU", "FCR", "PT"]
-NEGLIGIBLE_FRACTION = 0.05  # of the muscle's largest f0 in the run
-UNLOADED = 1.0  # N: largest f0 below this: no ratio
 
 
 def run_system(cosim, name, output, step):
@@ -42,20 +42,6 @@ def run_system(cosim, name, output, step):
     if done.returncode != 0:
         raise SystemExit(f"{' '.join(command)} failed:\n{done.stderr}")
     return csv
-
-
-def load(csv):
-    data = np.genfromtxt(csv, delimiter=",", names=True, deletechars="")
-    return {n: data[n] for n in data.dtype.names}
-
-
-def time_averaged_ratio(nominal, obtained):
-    """sum f / sum f0 over the samples where f0 >= 5 % of its largest value; None if unloaded."""
-    largest = float(np.max(nominal))
-    if largest < UNLOADED:
-        return None
-    loaded = nominal >= NEGLIGIBLE_FRACTION * largest
-    return float(np.sum(obtained[loaded]) / np.sum(nominal[loaded]))
 
 
 def ratios(d, ratio):
