@@ -75,6 +75,7 @@ bench: venv fmus python-package bench-deps
 	$(PY) tests/bench/sweep_vs_fmpy.py
 	$(PY) tests/bench/allocator_dostep.py
 	$(PY) tests/bench/arm_plant_vs_opensim.py
+	$(PY) tests/bench/closed_loop_vs_cmc.py
 	$(MAKE) fuzz
 
 # Random calls into every FMU's C ABI (tests/fuzz/fmi2_fuzz.c: 1e6 per FMU, each FMU in a child

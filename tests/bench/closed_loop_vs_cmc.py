@@ -1,0 +1,110 @@
+"""Benchmark (not a test): muscle-level tracking control in closed loop, against OpenSim 4.6's
+computed muscle control (CMC) on the same motion, both measured in this run (issue 14).
+
+1. arm26 tracking ../shared/models/opensim/arm26_InverseKinematics.mot for 1 s: plant and
+   controller exported from arm26.osim (with the path surrogate), run by cosim (Python package,
+   in this process) at 1 ms, Gauss-Seidel; the whole run as a user sees it (load, instantiate,
+   initialize, 1000 steps, results) with its parts (each FMU's doSteps summed, timed from
+   outside the FMU; the step loop), against CMCTool.run() on the CMC setup of
+   ../shared/models/opensim/reference (kp 100, kv 20, no reserves), each with its largest
+   tracking error after 0.2 s. Goal: at least 1000x faster than CMC; moonshot 10 000x.
+2. The shipped forearm with the exoskeleton, examples/exo_closed_loop/elbow_x0.5.ssd (4 s, BRA and
+   BRD x 0.5): the whole run against real time. Goal: at least 10x faster than real time;
+   moonshot 100x.
+
+Usage: python tests/bench/closed_loop_vs_cmc.py [--cmc-cache FILE.npz]
+"""
+import argparse
+import importlib.util
+import pathlib
+import sys
+import tempfile
+
+import numpy as np
+
+import cosim
+
+ROOT = pathlib.Path(__file__).resolve().parents[2]
+SHARED = ROOT.parent / "shared"
+sys.path.insert(0, str(ROOT / "tests" / "opensim"))
+import cmc_reference  # noqa: E402
+
+REPEATS = 5
+
+
+def example():
+    spec = importlib.util.spec_from_file_location("arm26_cmc_run", ROOT / "examples" / "arm26_cmc" / "run.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def median_run(system, stop, input_file=None):
+    """The median of REPEATS whole runs (by wall time), with its timings and results."""
+    runs = []
+    for _ in range(REPEATS):
+        timings = {}
+        result = cosim.run(system, stop, step=1e-3, algorithm="gauss-seidel", input_file=input_file,
+                           threads=1, timings=timings)
+        runs.append((timings["wall"], timings, result))
+    runs.sort(key=lambda r: r[0])
+    return runs[len(runs) // 2][1:]
+
+
+def parts(timings):
+    return ", ".join(f"{k} {v * 1e3:.1f} ms" for k, v in timings.items() if k != "wall")
+
+
+def arm26(cmc_cache):
+    if not (SHARED / "models" / "opensim" / "arm26.osim").exists():
+        print(f"arm26: skipped ({SHARED} is absent)")
+        return
+    ex = example()
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = pathlib.Path(tmp)
+        ours, coordinates, _, _, _ = ex.run_ours(ex.ROOT / "target/release/cosim", folder, SHARED)
+        timings, result = median_run(folder / "arm26_cmc.ssd", 1.0, folder / "arm26_reference.csv")
+    desired = cmc_reference.desired_trajectory(result["time"], shared_dir=SHARED)
+    late = result["time"] >= 0.2
+    error = max(float(np.max(np.abs(result[f"plant.q_{c}"][late] - desired["q"][c][late])))
+                for c in coordinates)
+    wall = timings["wall"]
+    print("arm26 tracking its IK motion for 1 s at 1 ms (plant and controller FMUs, surrogate paths):")
+    print(f"  ours (cosim.run, median of {REPEATS}): whole run {wall * 1e3:.1f} ms ({parts(timings)}); "
+          f"max tracking error after 0.2 s {error:.2e} rad")
+    if not cmc_reference.have_opensim():
+        print("  OpenSim is not installed: no CMC reference")
+        return
+    cmc = cmc_reference.run_cmc(SHARED, cache=cmc_cache, isolate=True)
+    note = " (from the cache: timed when it was made)" if cmc["cached"] else ""
+    print(f"  OpenSim 4.6 CMC: CMCTool.run() {cmc['wall_time']:.2f} s{note}; max tracking error "
+          f"after 0.2 s {cmc['max_tracking_error_overall']:.2e} rad")
+    print(f"  CMC / ours (whole run): {cmc['wall_time'] / wall:.0f}x   "
+          f"(goal 1000x, moonshot 10 000x); CMC / ours (step loop): "
+          f"{cmc['wall_time'] / timings['loop']:.0f}x")
+
+
+def forearm():
+    ssd = ROOT / "examples" / "exo_closed_loop" / "elbow_x0.5.ssd"
+    timings, result = median_run(ssd, 4.0)
+    wall = timings["wall"]
+    late = result["time"] >= 0.2
+    error = max(float(np.max(np.abs(result[f"plant.q_{c}"][late] - result[f"motion.q_{c}"][late])))
+                for c in ["elbow_flexion", "pronation", "wrist_flexion", "wrist_deviation"])
+    print("forearm (18 muscles) with the exoskeleton, elbow_x0.5, 4 s at 1 ms, five FMUs:")
+    print(f"  whole run {wall * 1e3:.1f} ms ({parts(timings)}); max tracking error after 0.2 s "
+          f"{error:.2e} rad")
+    print(f"  real time / whole run: {4.0 / wall:.1f}x   (goal 10x, moonshot 100x)")
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--cmc-cache", type=pathlib.Path,
+                        help="keep CMC's results (and its timing) between runs")
+    args = parser.parse_args(argv)
+    arm26(args.cmc_cache)
+    forearm()
+
+
+if __name__ == "__main__":
+    main()
