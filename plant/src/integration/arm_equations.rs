@@ -1,6 +1,8 @@
 //! The arm plant's ODE as diffsol equations: the right-hand side of x = [q, q̇, a, l_m] and its
 //! Jacobian, assembled once per linearisation point ([`ArmPlant::jacobian`]) and cached, so the
-//! products diffsol asks for at that point are matrix-vector products.
+//! products diffsol asks for at that point are matrix-vector products. The evaluations reuse
+//! their storage ([`ArmPlant::evaluate_into`]); the Newton systems are solved by
+//! eliminating the muscles (`arm_lu`).
 //!
 //! The inputs held over a call (excitations u and external torques τ_ext) live in
 //! [`HeldInputs`], shared with the right-hand side: a solver kept alive across calls borrows the

@@ -26,6 +26,13 @@
 //!   point; a local stencil keeps it within two cells. The samples of a grid are stored interleaved (all functions at
 //!   one grid point together), so an evaluation computes 4 weights per coordinate once per grid
 //!   and then runs 4^d contiguous multiply-adds over the grid's functions.
+//! - **Storage.** Each function's samples are kept as f32 deviations from its sample at the
+//!   grid's first node (an f64 base): the deviations are at most the path's excursion over the
+//!   grid (centimetres), so their rounding stays below 1e-9 m, far below the interpolation
+//!   error, and the samples take half the memory (arm26's exported surrogate 3.9 MB instead of
+//!   7.8). [`PathSurrogate::write`] and [`PathSurrogate::read`] keep a surrogate in its own
+//!   little-endian format (the samples raw), which loads at about the speed of a copy (arm26:
+//!   2-3 ms, where bincode of the f64 samples took 7-9 ms); serde still works for other uses.
 //! - **Outside the grid.** The moment arms are held at the grid's edge (each coordinate clamped
 //!   into its grid range), and the length is continued linearly with those edge moment arms,
 //!   l(q) = l(q_c) - Σ_k r_k(q_c) (q_k - q_c,k), so that it stays continuous and consistent
@@ -207,6 +214,22 @@ fn weights(t: f64) -> [f64; 4] {
     ]
 }
 
+/// values[f] += Σ_i w[i] row[i nf + f] over the 4 nodes of a stencil row (nf = values.len()).
+#[inline]
+fn accumulate_row(values: &mut [f64], row: &[f32], w: &[f64; 4]) {
+    let nf = values.len();
+    let (c0, rest) = row.split_at(nf);
+    let (c1, rest) = rest.split_at(nf);
+    let (c2, c3) = rest.split_at(nf);
+    let (c1, c2, c3) = (&c1[..nf], &c2[..nf], &c3[..nf]);
+    for f in 0..nf {
+        values[f] += w[0] * f64::from(c0[f])
+            + w[1] * f64::from(c1[f])
+            + w[2] * f64::from(c2[f])
+            + w[3] * f64::from(c3[f]);
+    }
+}
+
 impl Grid {
     /// The grid's points along grid coordinate `k`.
     fn point(&self, k: usize, i: usize) -> f64 {
@@ -263,16 +286,13 @@ impl Grid {
                 weight *= wk[i];
             }
             let c = &self.values[node * nf..(node + 4) * nf];
-            let (c0, rest) = c.split_at(nf);
-            let (c1, rest) = rest.split_at(nf);
-            let (c2, c3) = rest.split_at(nf);
-            for ((((v, &a), &b), &e), &g) in values.iter_mut().zip(c0).zip(c1).zip(c2).zip(c3) {
-                let along = w0[0] * f64::from(a)
-                    + w0[1] * f64::from(b)
-                    + w0[2] * f64::from(e)
-                    + w0[3] * f64::from(g);
-                *v += weight * along;
-            }
+            let w = [
+                w0[0] * weight,
+                w0[1] * weight,
+                w0[2] * weight,
+                w0[3] * weight,
+            ];
+            accumulate_row(values, c, &w);
         }
         // The weights sum to 1, so the bases add unweighted.
         for (v, b) in values.iter_mut().zip(&self.base) {

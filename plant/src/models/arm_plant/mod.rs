@@ -22,7 +22,11 @@
 //! through the paths' dependence on q (M, C, G, A(q) and l_mt(q), whose derivatives cross
 //! wrapping) is differenced: ∂q̈/∂q and ∂q̈/∂q̇ are forward differences of q̈ at fixed muscle
 //! states, and ∂l̇_m,j/∂q_c = (∂v_j/∂l_mt) ∂l_mt,j/∂q_c with the length's slope from the same
-//! shifted postures: 2n evaluations of the rigid part per Jacobian.
+//! shifted postures: 2n evaluations of the rigid part per Jacobian. In the q columns the tendon
+//! forces are linearised in the path lengths (f_T + ∂f_T/∂l_mt Δl_mt), which differs from the
+//! shifted forces by the order of the quotient's own truncation error and saves the fibre
+//! velocities. [`ArmPlant::evaluate_into`] and [`ArmPlant::geometry_into`] evaluate into
+//! existing storage (no allocation with the path surrogate), as the integrator calls them.
 mod dynamics;
 pub mod muscle;
 mod statics;
