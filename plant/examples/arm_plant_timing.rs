@@ -2,7 +2,11 @@
 //! building the plant, reading a path surrogate, the equilibrium start and 1000 steps of 1 ms
 //! under arm26's smooth test excitations (midpoint samples), with the integrator's counters.
 //!
-//!     cargo run --release -p plant --example arm_plant_timing -- MODEL [SURROGATE_FILE] [RTOL]
+//!     cargo run --release -p plant --example arm_plant_timing -- MODEL [SURROGATE_FILE|-] [RTOL]
+//!
+//! A surrogate file that does not exist is fitted as ArmPlant.fmu's export fits it and written
+//! there. REPEATS=k runs k seconds; OUTPUTS=1 reads the outputs after every step (as a master
+//! recording an FMU's outputs does).
 use std::sync::Arc;
 use std::time::Instant;
 
@@ -72,9 +76,14 @@ fn main() {
     let tau = vec![0.0; n];
     let t = Instant::now();
     let repeats: usize = std::env::var("REPEATS").map_or(1, |s| s.parse().unwrap());
+    // As an FMU whose outputs are all read: the plant's outputs after every step.
+    let read_outputs = std::env::var_os("OUTPUTS").is_some();
     for k in 0..1000 * repeats {
         let u = u_at(((k % 1000) as f64 + 0.5) * 1e-3);
         sim.advance_to((k + 1) as f64 * 1e-3, &u, &tau).unwrap();
+        if read_outputs {
+            std::hint::black_box(sim.outputs(&u, &tau).unwrap());
+        }
     }
     let steps = t.elapsed();
     let t = Instant::now();

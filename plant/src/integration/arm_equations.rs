@@ -264,6 +264,18 @@ impl ArmEquations {
         }
     }
 
+    /// ẋ into `dx` from `point`, an evaluation at x with the current inputs, which becomes the
+    /// evaluation the right-hand side keeps (as if it had made it at x).
+    pub(crate) fn start_from(&self, x: &[f64], point: ArmOutputs, dx: &mut [f64]) {
+        self.rhs.plant.derivatives_from(&point, x, dx);
+        let mut last = self.rhs.last.borrow_mut();
+        last.point = point;
+        last.y.clear();
+        last.y.extend_from_slice(x);
+        last.generation = self.rhs.inputs.generation.load(Ordering::Relaxed);
+        last.valid = true;
+    }
+
     /// The first evaluation error since the last call, if any.
     pub(crate) fn take_error(&self) -> Option<PlantError> {
         self.rhs.error.borrow_mut().take()

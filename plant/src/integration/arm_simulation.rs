@@ -14,6 +14,7 @@
 //! mass matrix breaks down, a state that is not finite) the simulation stays at its time and
 //! state before the call.
 
+use std::cell::RefCell;
 use std::sync::Arc;
 
 use diffsol::{
@@ -57,6 +58,21 @@ pub struct ArmSimulation {
     atol: f64,
     step_size: Option<f64>,
     statistics: IntegratorStatistics,
+    /// The last evaluation [`ArmSimulation::outputs`] made, which the next call's first
+    /// right-hand side reuses where it is at the same state and external torques.
+    kept: RefCell<Option<KeptEvaluation>>,
+}
+
+/// An evaluation at `state` with external torques `tau_ext` (any excitations: only the
+/// activation rates depend on them).
+struct KeptEvaluation {
+    state: Vec<f64>,
+    tau_ext: Vec<f64>,
+    point: ArmOutputs,
+}
+
+fn same_bits(a: &[f64], b: &[f64]) -> bool {
+    a.len() == b.len() && a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits())
 }
 
 fn solver_error(time: f64, error: impl std::fmt::Display) -> PlantError {
@@ -96,6 +112,7 @@ impl ArmSimulation {
             atol,
             step_size: None,
             statistics: IntegratorStatistics::default(),
+            kept: RefCell::new(None),
             plant,
             inputs,
         })
@@ -137,8 +154,38 @@ impl ArmSimulation {
     }
 
     /// Everything the plant computes at the current state with inputs (u, τ_ext).
+    ///
+    /// The evaluation is kept: the next [`ArmSimulation::advance_to`] from this state with the
+    /// same external torques starts from it (its activation rates recomputed for the call's
+    /// excitations), which is the evaluation it would make, bit for bit.
     pub fn outputs(&self, u: &[f64], tau_ext: &[f64]) -> Result<ArmOutputs, PlantError> {
-        self.plant.evaluate(&self.state, u, tau_ext)
+        let point = self.plant.evaluate(&self.state, u, tau_ext)?;
+        *self.kept.borrow_mut() = Some(KeptEvaluation {
+            state: self.state.clone(),
+            tau_ext: tau_ext.to_vec(),
+            point: point.clone(),
+        });
+        Ok(point)
+    }
+
+    /// The kept evaluation if it is at the current state with `tau_ext`, made for `u`.
+    fn take_kept(&self, u: &[f64], tau_ext: &[f64]) -> Option<ArmOutputs> {
+        let kept = self.kept.borrow_mut().take()?;
+        if !(same_bits(&kept.state, &self.state) && same_bits(&kept.tau_ext, tau_ext)) {
+            return None;
+        }
+        let mut point = kept.point;
+        let (n, m) = (self.plant.n_coordinates(), self.plant.n_muscles());
+        let activations = &self.state[2 * n..2 * n + m];
+        for (j, (rate, muscle)) in point
+            .activation_rates
+            .iter_mut()
+            .zip(self.plant.muscles())
+            .enumerate()
+        {
+            *rate = muscle.activation_rate(u[j], activations[j]);
+        }
+        Some(point)
     }
 
     pub fn snapshot(&self) -> ArmSnapshot {
@@ -170,6 +217,7 @@ impl ArmSimulation {
         self.time = snapshot.time;
         self.state.clone_from(&snapshot.state);
         self.step_size = snapshot.step_size;
+        *self.kept.get_mut() = None;
         Ok(())
     }
 
@@ -187,13 +235,14 @@ impl ArmSimulation {
             return Ok(());
         }
         self.inputs.set(u, tau_ext);
-        let mut result = self.integrate(t_end);
+        let kept = self.take_kept(u, tau_ext);
+        let mut result = self.integrate(t_end, kept);
         if result.is_err() {
             // Once more from a fresh solver and a fresh step-size estimate: a step size carried
             // into a sudden change (a stop engaging, an input jump) can starve the first try.
             self.forget_solver();
             let kept = self.step_size.take();
-            result = self.integrate(t_end);
+            result = self.integrate(t_end, None);
             if result.is_err() {
                 self.step_size = kept;
             }
@@ -221,8 +270,10 @@ impl ArmSimulation {
         }
     }
 
-    /// ESDIRK34 from (t, x, f(x, u), h) to `t_end`; returns the step size it reached.
-    fn integrate(&mut self, t_end: f64) -> Result<f64, PlantError> {
+    /// ESDIRK34 from (t, x, f(x, u), h) to `t_end`, f(x, u) from `start` where given (an
+    /// evaluation at x with the call's inputs); returns the step size it reached.
+    fn integrate(&mut self, t_end: f64, start: Option<ArmOutputs>) -> Result<f64, PlantError> {
+        let mut start_point = start;
         let tableau = self.esdirk34;
         let (time, state, step_size) = (self.time, &self.state, self.step_size);
         let reached = &mut self.reached;
@@ -234,7 +285,14 @@ impl ArmSimulation {
             {
                 let mut s = start.as_mut();
                 s.y.inner_mut().as_mut_slice().copy_from_slice(state);
-                problem.eqn.rhs().call_inplace(s.y, time, s.dy);
+                match start_point.take() {
+                    Some(point) => {
+                        problem
+                            .eqn
+                            .start_from(state, point, s.dy.inner_mut().as_mut_slice())
+                    }
+                    None => problem.eqn.rhs().call_inplace(s.y, time, s.dy),
+                }
                 *s.t = time;
                 match step_size {
                     Some(h) => *s.h = h,
@@ -299,6 +357,48 @@ fn build_problem(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The kept evaluation of `outputs` changes nothing: runs that read the outputs after every
+    /// step, or read them and then restore an earlier state, agree bit for bit with one that
+    /// never reads them.
+    #[test]
+    fn reading_outputs_changes_no_bit() {
+        use crate::models::musculoskeletal::Musculoskeletal;
+        let plant = Arc::new(ArmPlant::new(Musculoskeletal::forearm()).unwrap());
+        let (n, m) = (plant.n_coordinates(), plant.n_muscles());
+        let q0 = plant.dynamics().default_coordinates();
+        let x0 = plant
+            .equilibrium_state(&q0, &vec![0.0; n], &vec![0.2; m])
+            .unwrap();
+        let u_at = |k: usize| -> Vec<f64> {
+            (0..m)
+                .map(|j| 0.3 + 0.25 * (0.02 * k as f64 + j as f64).sin())
+                .collect()
+        };
+        let tau = vec![0.0; n];
+        let run = |read: bool, detour: bool| {
+            let mut sim = ArmSimulation::new(plant.clone(), &x0, 0.0, 1e-6, 1e-6).unwrap();
+            for k in 0..40 {
+                let u = u_at(k);
+                if detour && k == 20 {
+                    let back = sim.snapshot();
+                    sim.advance_to((k + 1) as f64 * 1e-3, &u_at(99), &tau)
+                        .unwrap();
+                    sim.outputs(&u, &tau).unwrap();
+                    sim.restore(&back).unwrap();
+                }
+                sim.advance_to((k + 1) as f64 * 1e-3, &u, &tau).unwrap();
+                if read {
+                    sim.outputs(&u, &tau).unwrap();
+                }
+            }
+            sim.state().iter().map(|v| v.to_bits()).collect::<Vec<_>>()
+        };
+        let plain = run(false, false);
+        assert_eq!(run(true, false), plain);
+        assert_eq!(run(true, true), plain);
+        assert_eq!(run(false, true), plain);
+    }
 
     #[test]
     fn simulation_is_send() {
