@@ -65,15 +65,35 @@ fn load_plant(resources: Option<&Path>) -> Result<(String, ArmPlant), String> {
     };
     let named = |e: String| format!("{}: {e}", settings_path.display());
     let model_path = settings_path.with_file_name(&settings.model_file);
-    let body = Musculoskeletal::load(&model_path, &settings.locked).map_err(named)?;
-    let mut plant = ArmPlant::new(body.clone()).map_err(|e| named(e.to_string()))?;
-    if settings.path_surrogate {
-        let path = settings_path.with_file_name(PATH_SURROGATE_FILE);
-        plant = plant
-            .with_path_surrogate(path_surrogate(&path, &body)?)
-            .map_err(|e| named(e.to_string()))?;
-    }
-    Ok((settings.model_identifier, plant))
+    let surrogate_path = settings
+        .path_surrogate
+        .then(|| settings_path.with_file_name(PATH_SURROGATE_FILE));
+    std::thread::scope(|scope| {
+        // An exported surrogate is read on a second thread while the model file is parsed.
+        let reading = surrogate_path.as_deref().filter(|p| p.exists()).map(|p| {
+            std::thread::Builder::new()
+                .spawn_scoped(scope, move || read_surrogate(p))
+                .map_err(|_| p)
+        });
+        let body = Musculoskeletal::load(&model_path, &settings.locked).map_err(named)?;
+        let surrogate = match (&surrogate_path, reading) {
+            (_, Some(Ok(thread))) => Some(
+                thread
+                    .join()
+                    .map_err(|_| named("reading the path surrogate panicked".into()))??,
+            ),
+            (_, Some(Err(path))) => Some(read_surrogate(path)?),
+            (Some(path), None) => Some(fit_surrogate(path, &body)?),
+            (None, None) => None,
+        };
+        let mut plant = ArmPlant::new(body).map_err(|e| named(e.to_string()))?;
+        if let Some(surrogate) = surrogate {
+            plant = plant
+                .with_path_surrogate(surrogate)
+                .map_err(|e| named(e.to_string()))?;
+        }
+        Ok((settings.model_identifier, plant))
+    })
 }
 
 /// How an exported plant's path surrogate is fitted: half the default spacing, so that on arm26
@@ -86,15 +106,17 @@ const SURROGATE: SurrogateSettings = SurrogateSettings {
     threads: 0,
 };
 
-/// The surrogate in `path` (its own binary format, [`PathSurrogate::read`]), or, where there is
-/// none yet (when the packager describes the library for its staged resources), fitted to
-/// `body` and written there to be packed.
-fn path_surrogate(path: &Path, body: &Musculoskeletal) -> Result<PathSurrogate, String> {
+/// The surrogate in `path` (its own binary format, [`PathSurrogate::read`]).
+fn read_surrogate(path: &Path) -> Result<PathSurrogate, String> {
     let named = |e: String| format!("{}: {e}", path.display());
-    if path.exists() {
-        let file = std::fs::File::open(path).map_err(|e| named(e.to_string()))?;
-        return PathSurrogate::read(std::io::BufReader::new(file)).map_err(named);
-    }
+    let file = std::fs::File::open(path).map_err(|e| named(e.to_string()))?;
+    PathSurrogate::read(std::io::BufReader::new(file)).map_err(named)
+}
+
+/// The surrogate fitted to `body` and written to `path` to be packed (where there is none yet:
+/// when the packager describes the library for its staged resources).
+fn fit_surrogate(path: &Path, body: &Musculoskeletal) -> Result<PathSurrogate, String> {
+    let named = |e: String| format!("{}: {e}", path.display());
     let surrogate = PathSurrogate::fit(body, &SURROGATE).map_err(named)?;
     let file = std::fs::File::create(path).map_err(|e| named(e.to_string()))?;
     surrogate
