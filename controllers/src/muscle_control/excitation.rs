@@ -83,29 +83,57 @@ impl<'a> ForcePrediction<'a> {
 
     /// F(u) [N]: the tendon force at the end of the horizon with excitation u held.
     pub fn force(&self, excitation: f64) -> f64 {
+        self.force_and_slope(excitation).0
+    }
+
+    /// F(u) and an approximation of dF/du (the sensitivities carried through the same steps,
+    /// the steps' denominators held), for Newton's method.
+    pub fn force_and_slope(&self, excitation: f64) -> (f64, f64) {
         let s = &self.start;
         let h = self.substep;
         let (mut a, mut l_m) = (s.activation, s.fiber_length);
+        // ∂a/∂u and ∂l_m/∂u.
+        let (mut sa, mut sl) = (0.0, 0.0);
         let length_at = |time: f64| {
             s.length + time * (s.lengthening_speed + 0.5 * time * s.lengthening_acceleration)
         };
         for k in 0..self.substeps {
             let end = (k + 1) as f64 * h;
             let (rate, d_rate) = self.muscle.activation_rate(excitation, a);
-            let da = h * rate / (1.0 - h * d_rate);
+            let d_rate_du = self.activation_slope(excitation, a, rate);
+            let activation_scale = h / (1.0 - h * d_rate);
+            let da = activation_scale * rate;
+            let dsa = activation_scale * (d_rate_du + d_rate * sa);
             let fiber = self.muscle.fiber_dynamics(a, l_m, length_at(end - h));
             let d_length = length_at(end) - length_at(end - h);
-            let dl = h
+            let fiber_scale = h / (1.0 - h * fiber.d_velocity_d_fiber_length);
+            let dl = fiber_scale
                 * (fiber.fiber_velocity
                     + fiber.d_velocity_d_activation * da
-                    + fiber.d_velocity_d_mt_length * d_length)
-                / (1.0 - h * fiber.d_velocity_d_fiber_length);
+                    + fiber.d_velocity_d_mt_length * d_length);
+            let dsl = fiber_scale
+                * (fiber.d_velocity_d_activation * (sa + dsa)
+                    + fiber.d_velocity_d_fiber_length * sl);
             a += da;
-            l_m = (l_m + dl).max(self.muscle.minimum_fiber_length());
+            sa += dsa;
+            if l_m + dl > self.muscle.minimum_fiber_length() {
+                l_m += dl;
+                sl += dsl;
+            } else {
+                l_m = self.muscle.minimum_fiber_length();
+                sl = 0.0;
+            }
         }
-        self.muscle
-            .fiber_dynamics(a, l_m, length_at(self.substeps as f64 * h))
-            .tendon_force
+        let end = self
+            .muscle
+            .fiber_dynamics(a, l_m, length_at(self.substeps as f64 * h));
+        (end.tendon_force, end.d_force_d_fiber_length * sl)
+    }
+
+    /// ∂ȧ/∂u at (u, a) by a one-sided difference on u's side of the branch switch at u = a.
+    fn activation_slope(&self, excitation: f64, activation: f64, rate: f64) -> f64 {
+        let step = if excitation > activation { 1e-6 } else { -1e-6 };
+        (self.muscle.activation_rate(excitation + step, activation).0 - rate) / step
     }
 
     /// F(0) and F(1).
@@ -119,7 +147,7 @@ impl<'a> ForcePrediction<'a> {
     /// The excitation whose F(u) is `force`, given the ends `reach` of [`Self::reachable`].
     pub fn excitation_for(&self, force: f64, reach: ReachableForces) -> Excitation {
         let tolerance = FORCE_TOLERANCE * self.muscle.max_isometric_force();
-        solve_increasing(|u| self.force(u), force, reach, tolerance)
+        solve_increasing(|u| self.force_and_slope(u), force, reach, tolerance)
     }
 }
 
@@ -144,14 +172,21 @@ pub fn resting_activation(
     };
     let tolerance = FORCE_TOLERANCE * muscle.max_isometric_force();
     // The equilibrium exists for every a in [0, 1] once it does at both ends.
-    let at = |a: f64| resting_force(muscle, a, length).unwrap_or(f64::NAN);
+    let at = |a: f64| {
+        (
+            resting_force(muscle, a, length).unwrap_or(f64::NAN),
+            f64::NAN,
+        )
+    };
     Ok(solve_increasing(at, force, reach, tolerance))
 }
 
-/// The u in [0, 1] with F(u) = `force` for an increasing F with F(0), F(1) = `reach`: the Illinois
-/// variant of regula falsi; a force outside the reach gets the nearest end, reported.
+/// The u in [0, 1] with F(u) = `force` for an increasing F with F(0), F(1) = `reach`: Newton's
+/// method where `f` gives a slope (u ↦ (F, dF/du), a NaN slope for none) and its step stays
+/// inside the bracket, else the Illinois variant of regula falsi; a force outside the reach
+/// gets the nearest end, reported.
 fn solve_increasing(
-    f: impl Fn(f64) -> f64,
+    f: impl Fn(f64) -> (f64, f64),
     force: f64,
     reach: ReachableForces,
     tolerance: f64,
@@ -169,14 +204,15 @@ fn solve_increasing(
     }
     let (mut lo, mut hi) = ((0.0, reach.min - force), (1.0, reach.max - force));
     let mut last_side = 0i8;
+    let mut u = (lo.0 * hi.1 - hi.0 * lo.1) / (hi.1 - lo.1);
     for _ in 0..MAX_ITERATIONS {
-        let u = (lo.0 * hi.1 - hi.0 * lo.1) / (hi.1 - lo.1);
-        let r = f(u) - force;
+        let (value, slope) = f(u);
+        let r = value - force;
         if !r.is_finite() {
             break;
         }
         if r.abs() <= tolerance || hi.0 - lo.0 <= f64::EPSILON {
-            return end(u, r + force, true);
+            return end(u, value, true);
         }
         // Illinois: halve the kept end's residual when the same end stays twice.
         if r < 0.0 {
@@ -192,9 +228,15 @@ fn solve_increasing(
             }
             last_side = 1;
         }
+        let newton = u - r / slope;
+        u = if slope > 0.0 && newton > lo.0 && newton < hi.0 {
+            newton
+        } else {
+            (lo.0 * hi.1 - hi.0 * lo.1) / (hi.1 - lo.1)
+        };
     }
     let u = 0.5 * (lo.0 + hi.0);
-    end(u, f(u), true)
+    end(u, f(u).0, true)
 }
 
 #[cfg(test)]
@@ -248,6 +290,21 @@ mod tests {
             assert!(
                 (p.force(e.excitation) - target).abs() <= 1e-7 * 500.0,
                 "{e:?}"
+            );
+        }
+    }
+
+    #[test]
+    fn the_slope_approximates_the_force_s_derivative() {
+        // Within 15 %: the steps' denominators are held, enough for Newton to converge fast.
+        let m = muscle();
+        let p = ForcePrediction::new(&m, start(&m, 0.2), 0.01);
+        for u in [0.05, 0.4, 0.9] {
+            let (_, slope) = p.force_and_slope(u);
+            let difference = (p.force(u + 1e-6) - p.force(u - 1e-6)) / 2e-6;
+            assert!(
+                (slope - difference).abs() <= 0.15 * difference.abs(),
+                "{u}: {slope} vs {difference}"
             );
         }
     }
