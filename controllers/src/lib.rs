@@ -10,8 +10,8 @@
 //! - [`reference`]: the piecewise constant and piecewise linear references of Figs. 2 and 4;
 //! - [`pole_placement`], [`operating_point`]: the linear design tools they use.
 pub mod allocation;
-pub mod muscle_control;
 pub mod error;
+pub mod muscle_control;
 pub mod operating_point;
 pub mod output_tracking;
 pub mod pole_placement;
