@@ -8,7 +8,10 @@
 //! - [`switching`]: the SISO split into an active-flexor and an active-extensor part, and how
 //!   the excitations stay in [0, 1];
 //! - [`reference`]: the piecewise constant and piecewise linear references of Figs. 2 and 4;
-//! - [`pole_placement`], [`operating_point`]: the linear design tools they use.
+//! - [`pole_placement`], [`operating_point`]: the linear design tools they use;
+//! - [`allocation`]: the three-step muscle force allocation of the exoskeleton paper;
+//! - [`muscle_control`]: muscle-level tracking control of the forward-dynamic arm (computed
+//!   muscle control with the exoskeleton's share from the three steps).
 pub mod allocation;
 pub mod error;
 pub mod muscle_control;
