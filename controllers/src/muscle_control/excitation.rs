@@ -17,6 +17,7 @@
 //! the nearest end, reported as unreachable.
 
 use plant::models::arm_plant::ArmMuscle;
+use plant::muscle::thelen::FiberDynamics;
 
 /// The longest implicit Euler step of the prediction [s].
 const MAX_SUBSTEP: f64 = 2e-3;
@@ -47,6 +48,9 @@ pub struct ReachableForces {
     pub min: f64,
     /// F(1) [N]: with full excitation.
     pub max: f64,
+    /// dF/du at u = 0 and 1 [N] where the prediction gives them (NaN otherwise): they shape
+    /// the first guess of the excitation.
+    pub slopes: [f64; 2],
 }
 
 /// The excitation chosen for a requested force.
@@ -65,6 +69,8 @@ pub struct Excitation {
 pub struct ForcePrediction<'a> {
     muscle: &'a ArmMuscle,
     start: MuscleStart,
+    /// The fibre at the start, the same for every excitation.
+    start_fiber: FiberDynamics,
     substeps: usize,
     substep: f64,
 }
@@ -75,6 +81,7 @@ impl<'a> ForcePrediction<'a> {
         let substeps = (horizon / MAX_SUBSTEP).ceil().max(1.0) as usize;
         Self {
             muscle,
+            start_fiber: muscle.fiber_dynamics(start.activation, start.fiber_length, start.length),
             start,
             substeps,
             substep: horizon / substeps as f64,
@@ -104,7 +111,11 @@ impl<'a> ForcePrediction<'a> {
             let activation_scale = h / (1.0 - h * d_rate);
             let da = activation_scale * rate;
             let dsa = activation_scale * (d_rate_du + d_rate * sa);
-            let fiber = self.muscle.fiber_dynamics(a, l_m, length_at(end - h));
+            let fiber = if k == 0 {
+                self.start_fiber
+            } else {
+                self.muscle.fiber_dynamics(a, l_m, length_at(end - h))
+            };
             let d_length = length_at(end) - length_at(end - h);
             let fiber_scale = h / (1.0 - h * fiber.d_velocity_d_fiber_length);
             let dl = fiber_scale
@@ -138,9 +149,12 @@ impl<'a> ForcePrediction<'a> {
 
     /// F(0) and F(1).
     pub fn reachable(&self) -> ReachableForces {
+        let (min, low) = self.force_and_slope(0.0);
+        let (max, high) = self.force_and_slope(1.0);
         ReachableForces {
-            min: self.force(0.0),
-            max: self.force(1.0),
+            min,
+            max,
+            slopes: [low, high],
         }
     }
 
@@ -169,6 +183,7 @@ pub fn resting_activation(
     let reach = ReachableForces {
         min: resting_force(muscle, 0.0, length)?,
         max: resting_force(muscle, 1.0, length)?,
+        slopes: [f64::NAN; 2],
     };
     let tolerance = FORCE_TOLERANCE * muscle.max_isometric_force();
     // The equilibrium exists for every a in [0, 1] once it does at both ends.
@@ -179,6 +194,34 @@ pub fn resting_activation(
         )
     };
     Ok(solve_increasing(at, force, reach, tolerance))
+}
+
+/// Where the cubic Hermite interpolant of F(0), F(1) and their slopes meets `force` (Newton on
+/// the cubic from the linear guess), or the linear guess where the slopes are unknown or the
+/// cubic is not increasing.
+fn first_guess(force: f64, reach: ReachableForces) -> f64 {
+    let (f0, f1) = (reach.min, reach.max);
+    let linear = (force - f0) / (f1 - f0);
+    let [d0, d1] = reach.slopes;
+    if !(d0 > 0.0 && d1 > 0.0) {
+        return linear;
+    }
+    // p(u) = f0 + d0 u + c u² + d u³ with p(1) = f1, p'(1) = d1.
+    let c = 3.0 * (f1 - f0) - 2.0 * d0 - d1;
+    let d = d0 + d1 - 2.0 * (f1 - f0);
+    let mut u = linear;
+    for _ in 0..4 {
+        let slope = d0 + u * (2.0 * c + 3.0 * d * u);
+        if slope <= 0.0 {
+            return linear;
+        }
+        u -= (f0 + u * (d0 + u * (c + d * u)) - force) / slope;
+    }
+    if u > 0.0 && u < 1.0 {
+        u
+    } else {
+        linear
+    }
 }
 
 /// The u in [0, 1] with F(u) = `force` for an increasing F with F(0), F(1) = `reach`: Newton's
@@ -204,7 +247,7 @@ fn solve_increasing(
     }
     let (mut lo, mut hi) = ((0.0, reach.min - force), (1.0, reach.max - force));
     let mut last_side = 0i8;
-    let mut u = (lo.0 * hi.1 - hi.0 * lo.1) / (hi.1 - lo.1);
+    let mut u = first_guess(force, reach);
     for _ in 0..MAX_ITERATIONS {
         let (value, slope) = f(u);
         let r = value - force;

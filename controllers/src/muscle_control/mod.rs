@@ -185,25 +185,27 @@ impl MuscleController {
         let target = Target::at_horizon(&reference, &measured, gains, horizon);
         let torque = self.torque(&target);
         let qdd_d = DVector::from_column_slice(&target.qdd);
-        let geometry = self.plant.geometry(measured.q)?;
-        // The allocation's moment arms at the posture the forces are for.
+        // The paths at the posture the forces are for; at the measured posture to first order
+        // (over one horizon the posture moves by about q̇ T): l(q) = l(q_T) + Aᵀ (q_T − q).
         let then = self.plant.geometry(&target.q)?;
         let a = &then.moment_arms;
+        let shift = DVector::from_iterator(
+            target.q.len(),
+            target.q.iter().zip(measured.q).map(|(t, q)| t - q),
+        );
+        let lengths_now = &then.lengths + a.tr_mul(&shift);
         let e = self.actuator_moment_arms(&target.q);
         let starts: Vec<MuscleStart> = (0..m)
             .map(|j| {
-                let speed = -geometry
-                    .moment_arms
-                    .column(j)
-                    .dot(&DVector::from_column_slice(measured.qd));
+                let speed = -a.column(j).dot(&DVector::from_column_slice(measured.qd));
                 MuscleStart {
                     activation: measured.activation[j],
                     fiber_length: measured.fiber_length[j],
-                    length: geometry.lengths[j],
+                    length: lengths_now[j],
                     // r = −∂l/∂q: l̇ = −rᵀ q̇; l̈ such that l(T) is the length at the target.
                     lengthening_speed: speed,
                     lengthening_acceleration: 2.0
-                        * (then.lengths[j] - geometry.lengths[j] - speed * horizon)
+                        * (then.lengths[j] - lengths_now[j] - speed * horizon)
                         / (horizon * horizon),
                 }
             })
@@ -260,6 +262,7 @@ impl MuscleController {
                 Ok(ReachableForces {
                     min: resting_force(&muscles[j], 0.0, l).map_err(no_rest(j))?,
                     max: resting_force(&muscles[j], 1.0, l).map_err(no_rest(j))?,
+                    slopes: [f64::NAN; 2],
                 })
             })
             .collect::<Result<Vec<_>, ControllerError>>()?;
