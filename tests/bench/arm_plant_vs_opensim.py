@@ -43,13 +43,14 @@ def write_inputs(path, columns):
 
 
 def plant_run(fmu, inputs, params, t_end, repeats=3):
-    """Median of `repeats` runs: (doStep seconds summed, whole run seconds, result)."""
+    """Median of `repeats` runs (by doStep time): (doStep seconds summed, whole run seconds,
+    seconds before the step loop (instantiation, the model's loading, initialization), result)."""
     spent = []
     for _ in range(repeats):
         timings = {}
         result = cosim.run(fmu, t_end, step=STEP, input_file=inputs, params=params, threads=1,
                            timings=timings)
-        spent.append((timings[fmu.stem], timings["wall"]))
+        spent.append((timings[fmu.stem], timings["wall"], timings["wall"] - timings["loop"]))
     spent.sort()
     return spent[len(spent) // 2] + (result,)
 
@@ -79,10 +80,11 @@ def arm26(work):
     for (paths, fmu), tolerance in [(p, t) for p in (("exact", exact), ("surrogate", surrogate))
                                     for t in (1e-5, 1e-6)]:
         params = dict(tight["start_values"], rtol=tolerance, atol=tolerance)
-        steps, wall, r = plant_run(fmu, inputs, params, 1.0)
+        steps, wall, before, r = plant_run(fmu, inputs, params, 1.0)
         error = max(np.max(np.abs(r[f"q_{c}"] - tight[f"q_{c}"])) for c in tight["coordinates"])
         print(f"  plant, {paths} paths, rtol = atol = {tolerance:g}: whole run {wall * 1e3:7.1f} ms (doSteps "
-              f"{steps * 1e3:7.1f} ms, {steps * 1e6 / 1000:6.1f} us each); angle error "
+              f"{steps * 1e3:7.1f} ms, {steps * 1e6 / 1000:6.1f} us each; before the step loop "
+              f"{before * 1e3:5.1f} ms); angle error "
               f"{error:.2e} rad; OpenSim's integrate / plant's whole run = "
               f"{reference_seconds / wall:5.2f}")
     print("  goal: the plant 20x faster than OpenSim at 1e-5 at no worse accuracy (moonshot 100x)")
@@ -97,7 +99,7 @@ def forearm(work):
     t, u = demo.excitation_pattern(muscles)
     inputs = work / "forearm_excitations.csv"
     write_inputs(inputs, {"time": t, **{f"u_{m}": u[m] for m in muscles}})
-    steps, wall, _ = plant_run(fmu, inputs, {}, demo.T_END)
+    steps, wall, _, _ = plant_run(fmu, inputs, {}, demo.T_END)
     n = int(round(demo.T_END / STEP))
     print(f"shipped forearm (ArmPlant.fmu, 18 muscles, 4 coordinates), {demo.T_END:g} s of the "
           f"demo's pattern: whole doStep {steps * 1e6 / n:.1f} us per 1 ms step ({1e-3 * n / steps:.1f}x "
