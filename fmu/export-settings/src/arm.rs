@@ -10,7 +10,8 @@ use plant::models::path_surrogate::{PathSurrogate, SurrogateSettings};
 use crate::{ExportKind, ExportSettings, PATH_SURROGATE_FILE};
 
 /// The plant of the model in `resources/` (as `cosim export` writes it for `kind`), or of the
-/// shipped forearm under `default_identifier`, with its modelIdentifier.
+/// shipped forearm under `default_identifier`, with its modelIdentifier. An exported path
+/// surrogate is read on a second thread while the model file is parsed.
 pub fn load_plant(
     resources: Option<&Path>,
     kind: ExportKind,
@@ -22,15 +23,34 @@ pub fn load_plant(
     };
     let named = |e: String| format!("{}: {e}", settings_path.display());
     let model_path = settings_path.with_file_name(&settings.model_file);
-    let body = Musculoskeletal::load(&model_path, &settings.locked).map_err(named)?;
-    let mut plant = ArmPlant::new(body.clone()).map_err(|e| named(e.to_string()))?;
-    if settings.path_surrogate {
-        let path = settings_path.with_file_name(PATH_SURROGATE_FILE);
-        plant = plant
-            .with_path_surrogate(path_surrogate(&path, &body)?)
-            .map_err(|e| named(e.to_string()))?;
-    }
-    Ok((settings.model_identifier, plant))
+    let surrogate_path = settings
+        .path_surrogate
+        .then(|| settings_path.with_file_name(PATH_SURROGATE_FILE));
+    std::thread::scope(|scope| {
+        let reading = surrogate_path.as_deref().filter(|p| p.exists()).map(|p| {
+            std::thread::Builder::new()
+                .spawn_scoped(scope, move || read_surrogate(p))
+                .map_err(|_| p)
+        });
+        let body = Musculoskeletal::load(&model_path, &settings.locked).map_err(named)?;
+        let surrogate = match (&surrogate_path, reading) {
+            (_, Some(Ok(thread))) => Some(
+                thread
+                    .join()
+                    .map_err(|_| named("reading the path surrogate panicked".into()))??,
+            ),
+            (_, Some(Err(path))) => Some(read_surrogate(path)?),
+            (Some(path), None) => Some(fit_surrogate(path, &body)?),
+            (None, None) => None,
+        };
+        let mut plant = ArmPlant::new(body).map_err(|e| named(e.to_string()))?;
+        if let Some(surrogate) = surrogate {
+            plant = plant
+                .with_path_surrogate(surrogate)
+                .map_err(|e| named(e.to_string()))?;
+        }
+        Ok((settings.model_identifier, plant))
+    })
 }
 
 /// How an exported model's path surrogate is fitted: half the default spacing, so that on
@@ -43,17 +63,22 @@ pub const SURROGATE: SurrogateSettings = SurrogateSettings {
     threads: 0,
 };
 
-/// The surrogate in `path`, or, where there is none yet (when the packager describes the
-/// library for its staged resources), fitted to `body` and written there to be packed.
-pub fn path_surrogate(path: &Path, body: &Musculoskeletal) -> Result<PathSurrogate, String> {
+/// The surrogate in `path` (its own binary format, [`PathSurrogate::read`]).
+pub fn read_surrogate(path: &Path) -> Result<PathSurrogate, String> {
     let named = |e: String| format!("{}: {e}", path.display());
-    if path.exists() {
-        let bytes = std::fs::read(path).map_err(|e| named(e.to_string()))?;
-        return bincode::deserialize(&bytes).map_err(|e| named(e.to_string()));
-    }
+    let file = std::fs::File::open(path).map_err(|e| named(e.to_string()))?;
+    PathSurrogate::read(std::io::BufReader::new(file)).map_err(named)
+}
+
+/// The surrogate fitted to `body` and written to `path` to be packed (where there is none yet:
+/// when the packager describes the library for its staged resources).
+pub fn fit_surrogate(path: &Path, body: &Musculoskeletal) -> Result<PathSurrogate, String> {
+    let named = |e: String| format!("{}: {e}", path.display());
     let surrogate = PathSurrogate::fit(body, &SURROGATE).map_err(named)?;
-    let bytes = bincode::serialize(&surrogate).map_err(|e| named(e.to_string()))?;
-    std::fs::write(path, bytes).map_err(|e| named(e.to_string()))?;
+    let file = std::fs::File::create(path).map_err(|e| named(e.to_string()))?;
+    surrogate
+        .write(std::io::BufWriter::new(file))
+        .map_err(|e| named(e.to_string()))?;
     Ok(surrogate)
 }
 

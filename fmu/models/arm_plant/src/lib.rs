@@ -7,12 +7,12 @@ mod variables;
 use std::path::Path;
 use std::sync::Arc;
 
-use export_settings::{ExportKind, ExportSettings, PATH_SURROGATE_FILE};
+use export_settings::arm::load_plant;
+use export_settings::ExportKind;
 use fmu::{Context, Declaration, DefaultExperiment, Model, ModelError, ModelInfo, Values};
 use plant::integration::arm_simulation::{ArmSimulation, ArmSnapshot};
 use plant::models::arm_plant::ArmPlant;
 use plant::models::musculoskeletal::Musculoskeletal;
-use plant::models::path_surrogate::{PathSurrogate, SurrogateSettings};
 
 use variables::Variables;
 
@@ -45,7 +45,9 @@ folded in through their couplers; locked coordinates held). tau_limit: a stiff o
 and damper beyond each end of a coordinate's range, zero inside it.
 
 The muscles start in equilibrium with their tendons at a0_<m> (as OpenSim's
-equilibrateMuscles), from q0_<c>, qd0_<c>. a0_<m> starts at the same value as u_<m>.
+equilibrateMuscles), from q0_<c>, qd0_<c>. a0_<m> starts at the same value as u_<m>; with
+a0_from_u = true every activation starts at its excitation u_<m> as set at initialization (a
+controller's excitations that hold the start posture, as MuscleController gives them).
 Outputs r_<c>_<m>, f_<m>, v_m_<m>, l_mt_<m>, qdd_<c> and tau_muscle_<c> are computed when read,
 at the end of the step with the step's inputs. Inputs outside their ranges (u in [0, 1]) or
 NaN are refused by name. A failed step returns fmi2Discard and leaves the state at the start of
@@ -54,76 +56,6 @@ the step; fmi2SetFMUstate continues bit-identically (ESDIRK34 restarts every doS
 Exported with --path-surrogate, the path lengths and moment arms come from a surrogate fitted
 once at export to the exact geometry (plant/src/models/path_surrogate.rs: tensor-product cubic
 stencils per muscle over the coordinates it spans), kept in resources/path_surrogate.bin.";
-
-/// The plant of the model in `resources/` (as `cosim export plant` writes it), or of the
-/// shipped forearm, with its identifier.
-fn load_plant(resources: Option<&Path>) -> Result<(String, ArmPlant), String> {
-    let Some((settings, settings_path)) = ExportSettings::find(resources, ExportKind::Plant)?
-    else {
-        let plant = ArmPlant::new(Musculoskeletal::forearm()).map_err(|e| e.to_string())?;
-        return Ok(("ArmPlant".into(), plant));
-    };
-    let named = |e: String| format!("{}: {e}", settings_path.display());
-    let model_path = settings_path.with_file_name(&settings.model_file);
-    let surrogate_path = settings
-        .path_surrogate
-        .then(|| settings_path.with_file_name(PATH_SURROGATE_FILE));
-    std::thread::scope(|scope| {
-        // An exported surrogate is read on a second thread while the model file is parsed.
-        let reading = surrogate_path.as_deref().filter(|p| p.exists()).map(|p| {
-            std::thread::Builder::new()
-                .spawn_scoped(scope, move || read_surrogate(p))
-                .map_err(|_| p)
-        });
-        let body = Musculoskeletal::load(&model_path, &settings.locked).map_err(named)?;
-        let surrogate = match (&surrogate_path, reading) {
-            (_, Some(Ok(thread))) => Some(
-                thread
-                    .join()
-                    .map_err(|_| named("reading the path surrogate panicked".into()))??,
-            ),
-            (_, Some(Err(path))) => Some(read_surrogate(path)?),
-            (Some(path), None) => Some(fit_surrogate(path, &body)?),
-            (None, None) => None,
-        };
-        let mut plant = ArmPlant::new(body).map_err(|e| named(e.to_string()))?;
-        if let Some(surrogate) = surrogate {
-            plant = plant
-                .with_path_surrogate(surrogate)
-                .map_err(|e| named(e.to_string()))?;
-        }
-        Ok((settings.model_identifier, plant))
-    })
-}
-
-/// How an exported plant's path surrogate is fitted: half the default spacing, so that on arm26
-/// the interpolation error (O(h⁴)) stays below the integrator's (4x the postures: about 110 000,
-/// 5 s on 2 cores).
-const SURROGATE: SurrogateSettings = SurrogateSettings {
-    spacing: 0.01,
-    max_samples: 160_000,
-    probe_points: 5,
-    threads: 0,
-};
-
-/// The surrogate in `path` (its own binary format, [`PathSurrogate::read`]).
-fn read_surrogate(path: &Path) -> Result<PathSurrogate, String> {
-    let named = |e: String| format!("{}: {e}", path.display());
-    let file = std::fs::File::open(path).map_err(|e| named(e.to_string()))?;
-    PathSurrogate::read(std::io::BufReader::new(file)).map_err(named)
-}
-
-/// The surrogate fitted to `body` and written to `path` to be packed (where there is none yet:
-/// when the packager describes the library for its staged resources).
-fn fit_surrogate(path: &Path, body: &Musculoskeletal) -> Result<PathSurrogate, String> {
-    let named = |e: String| format!("{}: {e}", path.display());
-    let surrogate = PathSurrogate::fit(body, &SURROGATE).map_err(named)?;
-    let file = std::fs::File::create(path).map_err(|e| named(e.to_string()))?;
-    surrogate
-        .write(std::io::BufWriter::new(file))
-        .map_err(|e| named(e.to_string()))?;
-    Ok(surrogate)
-}
 
 impl ArmPlantFmu {
     fn declare_for(d: &mut Declaration, plant: ArmPlant) -> Self {
@@ -187,7 +119,7 @@ impl Model for ArmPlantFmu {
     }
 
     fn configure(resources: Option<&Path>) -> Result<(ModelInfo, Declaration, Self), String> {
-        let (identifier, plant) = load_plant(resources)?;
+        let (identifier, plant) = load_plant(resources, ExportKind::Plant, "ArmPlant")?;
         let mut info = Self::info();
         if identifier != info.model_identifier {
             info.description = format!("{} for {}", info.description, identifier).into();

@@ -45,13 +45,37 @@ impl Element {
     }
 }
 
-fn line_of(text: &str, byte: u64) -> usize {
-    let end = (byte as usize).min(text.len());
-    text.as_bytes()[..end]
-        .iter()
-        .filter(|&&b| b == b'\n')
-        .count()
-        + 1
+/// The line of a byte offset, counted on from the last offset asked for: the parser asks in
+/// increasing order, so a file is scanned once (counting from the start each time was
+/// quadratic: 13 ms of arm26's 14 ms load).
+struct Lines<'a> {
+    text: &'a [u8],
+    byte: usize,
+    line: usize,
+}
+
+impl<'a> Lines<'a> {
+    fn new(text: &'a str) -> Self {
+        Self {
+            text: text.as_bytes(),
+            byte: 0,
+            line: 1,
+        }
+    }
+
+    fn of(&mut self, byte: u64) -> usize {
+        let end = (byte as usize).min(self.text.len());
+        if end < self.byte {
+            self.byte = 0;
+            self.line = 1;
+        }
+        self.line += self.text[self.byte..end]
+            .iter()
+            .filter(|&&b| b == b'\n')
+            .count();
+        self.byte = end;
+        self.line
+    }
 }
 
 fn open(start: &BytesStart, line: usize, file: &str) -> Result<Element, OsimError> {
@@ -79,6 +103,7 @@ fn open(start: &BytesStart, line: usize, file: &str) -> Result<Element, OsimErro
 /// Parses `text` (from `file`, named in errors) into its root element.
 pub fn parse(text: &str, file: &str) -> Result<Element, OsimError> {
     let mut reader = Reader::from_str(text);
+    let mut lines = Lines::new(text);
     let mut stack: Vec<Element> = Vec::new();
     let mut root: Option<Element> = None;
     let xml_error = |line: usize, message: String| OsimError::Xml {
@@ -90,11 +115,11 @@ pub fn parse(text: &str, file: &str) -> Result<Element, OsimError> {
         let position = reader.buffer_position();
         let event = reader
             .read_event()
-            .map_err(|e| xml_error(line_of(text, reader.error_position()), e.to_string()))?;
+            .map_err(|e| xml_error(lines.of(reader.error_position()), e.to_string()))?;
         match event {
-            Event::Start(start) => stack.push(open(&start, line_of(text, position), file)?),
+            Event::Start(start) => stack.push(open(&start, lines.of(position), file)?),
             Event::Empty(start) => {
-                let element = open(&start, line_of(text, position), file)?;
+                let element = open(&start, lines.of(position), file)?;
                 match stack.last_mut() {
                     Some(parent) => parent.children.push(element),
                     None => root = Some(element),
@@ -102,7 +127,7 @@ pub fn parse(text: &str, file: &str) -> Result<Element, OsimError> {
             }
             Event::End(_) => {
                 let element = stack.pop().ok_or_else(|| {
-                    xml_error(line_of(text, position), "unexpected closing tag".into())
+                    xml_error(lines.of(position), "unexpected closing tag".into())
                 })?;
                 match stack.last_mut() {
                     Some(parent) => parent.children.push(element),
@@ -113,7 +138,7 @@ pub fn parse(text: &str, file: &str) -> Result<Element, OsimError> {
                 if let Some(top) = stack.last_mut() {
                     let decoded = t
                         .decode()
-                        .map_err(|e| xml_error(line_of(text, position), e.to_string()))?;
+                        .map_err(|e| xml_error(lines.of(position), e.to_string()))?;
                     top.text.push_str(&decoded);
                 }
             }
