@@ -79,8 +79,12 @@ fn opensim_points(model: &Path, posture: &str, muscles: &[&str], undamped: bool)
         return None;
     }
     let stem = model.file_stem().unwrap().to_string_lossy().to_string();
-    let out =
-        std::env::temp_dir().join(format!("millard_points_{stem}_{}.json", std::process::id()));
+    // Tests of one model run in parallel (damped, undamped): the file names the variant too.
+    let variant = if undamped { "undamped" } else { "damped" };
+    let out = std::env::temp_dir().join(format!(
+        "millard_points_{stem}_{variant}_{}.json",
+        std::process::id()
+    ));
     let status = Command::new(&python)
         .arg(root.join("tests/opensim/millard_points.py"))
         .arg(model)
