@@ -1,13 +1,20 @@
 //! The forward-dynamic arm plant: its Jacobian against differences of its right-hand side, the
 //! equilibrium it starts from, the muscle torques against the moment arms, and a restored
 //! snapshot continuing bit for bit. On the shipped forearm (always) and arm26 (with ../shared).
+//! With ../shared, the MoBL forearm: its Jacobian with rigid-tendon Millard muscles (its PECM1
+//! and, in a copy of the file, elbow and wrist muscles made rigid), the lengthening speed against
+//! the path's, and 1 s under smooth excitations on a path surrogate (a coarse fit, a few seconds;
+//! `cosim export plant --path-surrogate`'s default fit takes about 70 s, measured in
+//! tests/bench/arm_plant_vs_opensim.py instead).
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
+use std::time::Instant;
 
 use plant::integration::arm_simulation::ArmSimulation;
-use plant::models::arm_plant::ArmPlant;
+use plant::models::arm_plant::{ArmMuscle, ArmPlant};
 use plant::models::musculoskeletal::Musculoskeletal;
+use plant::models::path_surrogate::{PathSurrogate, SurrogateSettings};
 
 fn forearm() -> Arc<ArmPlant> {
     Arc::new(ArmPlant::new(Musculoskeletal::forearm()).unwrap())
@@ -203,4 +210,201 @@ fn excitations_jumping_every_step_never_fail_the_plant() {
             .unwrap_or_else(|e| panic!("step {k}: {e}"));
     }
     assert!(sim.state().iter().all(|v| v.is_finite()));
+}
+
+fn mobl_file() -> Option<PathBuf> {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../shared/models/opensim/reference/MOBL_ARMS_41_forearm.osim");
+    if path.exists() {
+        Some(path)
+    } else {
+        eprintln!(
+            "skipped: {} is absent (../shared is not in this checkout)",
+            path.display()
+        );
+        None
+    }
+}
+
+/// Elbow and wrist muscles of the MoBL forearm made rigid in the copy of the file.
+const MADE_RIGID: [&str; 6] = ["BIClong", "BRA", "TRIlong", "ECRL", "FCU", "PT"];
+
+/// The MoBL forearm with `MADE_RIGID`'s tendons rigid as well as PECM1's (the file's only
+/// rigid tendon, spanning the locked shoulder only), from a copy of the file.
+fn mobl_with_rigid_tendons() -> Option<Arc<ArmPlant>> {
+    let path = mobl_file()?;
+    let text = std::fs::read_to_string(&path).unwrap();
+    let mut edited = String::with_capacity(text.len());
+    let mut rest = text.as_str();
+    let mut made = 0;
+    while let Some(start) = rest.find("<Millard2012EquilibriumMuscle name=\"") {
+        let (head, tail) = rest.split_at(start);
+        edited.push_str(head);
+        let end = tail.find("</Millard2012EquilibriumMuscle>").unwrap();
+        let (block, after) = tail.split_at(end);
+        let name = block.split('"').nth(1).unwrap();
+        if MADE_RIGID.contains(&name) {
+            let flag = "<ignore_tendon_compliance>false</ignore_tendon_compliance>";
+            assert!(block.contains(flag), "{name}");
+            edited.push_str(&block.replace(
+                flag,
+                "<ignore_tendon_compliance>true</ignore_tendon_compliance>",
+            ));
+            made += 1;
+        } else {
+            edited.push_str(block);
+        }
+        rest = after;
+    }
+    edited.push_str(rest);
+    assert_eq!(made, MADE_RIGID.len());
+    let dir = std::env::temp_dir().join(format!("arm_plant_rigid_{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let copy = dir.join("MOBL_rigid.osim");
+    std::fs::write(&copy, edited).unwrap();
+    // The file names its geometry folder relatively; the plant needs no meshes.
+    let body = Musculoskeletal::load(&copy, &[]).unwrap();
+    std::fs::remove_dir_all(&dir).ok();
+    let plant = ArmPlant::new(body).unwrap();
+    Some(Arc::new(plant))
+}
+
+#[test]
+fn the_jacobian_with_rigid_tendons_matches_differences_of_the_right_hand_side() {
+    let Some(plant) = mobl_with_rigid_tendons() else {
+        return;
+    };
+    let rigid: Vec<&str> = plant
+        .muscles()
+        .iter()
+        .zip(plant.muscle_names())
+        .filter(|(m, _)| m.is_rigid_tendon())
+        .map(|(_, n)| n.as_str())
+        .collect();
+    assert_eq!(rigid.len(), MADE_RIGID.len() + 1, "{rigid:?}");
+    assert!(rigid.contains(&"PECM1"));
+    // The test state moves every joint: the rigid tendons' forces depend on q̇.
+    let (x, u) = test_state(&plant);
+    let n = plant.n_coordinates();
+    let point = plant.evaluate(&x, &u, &vec![0.0; n]).unwrap();
+    let names = plant.muscle_names();
+    let moving = (0..plant.n_muscles())
+        .filter(|&j| {
+            MADE_RIGID.contains(&names[j].as_str())
+                && point.direct_partials[j].d_force_d_lengthening_speed != 0.0
+                && point.lengthening_speeds[j].abs() > 1e-3
+        })
+        .count();
+    assert!(
+        moving >= 3,
+        "{moving} rigid tendons lengthening with a force"
+    );
+    check_jacobian(&plant);
+}
+
+/// l̇_mt = -Aᵀ q̇ against the path lengths' central differences along q̇.
+#[test]
+fn lengthening_speeds_are_the_paths_rate_of_change() {
+    let Some(path) = mobl_file() else {
+        return;
+    };
+    let plant = ArmPlant::new(Musculoskeletal::load(&path, &[]).unwrap()).unwrap();
+    let (x, u) = test_state(&plant);
+    let n = plant.n_coordinates();
+    let point = plant.evaluate(&x, &u, &vec![0.0; n]).unwrap();
+    let h = 1e-4;
+    let along = |s: f64| -> Vec<f64> {
+        let q: Vec<f64> = (0..n).map(|c| x[c] + s * x[n + c]).collect();
+        plant.geometry(&q).unwrap().lengths.as_slice().to_vec()
+    };
+    let (plus, minus) = (along(h), along(-h));
+    let mut agreeing = 0;
+    for (j, name) in plant.muscle_names().iter().enumerate() {
+        let difference = (plus[j] - minus[j]) / (2.0 * h);
+        let ours = point.lengthening_speeds[j];
+        let error = (ours - difference).abs();
+        if error <= 1e-6 * difference.abs().max(1e-3) {
+            agreeing += 1;
+        }
+        // Where a path wraps, the virtual-work moment arm (OpenSim's, whose lengthening speed
+        // sums the path points' velocities along the path the same way) differs from the
+        // length's derivative: by up to 23 % of it, or 7e-4 m/s, at this state (FPL, FCU).
+        assert!(
+            error <= 0.25 * difference.abs().max(1e-2),
+            "{name}: -Aᵀq̇ = {ours} m/s against dl/dt = {difference} m/s"
+        );
+    }
+    // The 15 shoulder muscles do not move, and 14 forearm paths agree to round-off here.
+    eprintln!("{agreeing} of {} muscles agree to 1e-6", plant.n_muscles());
+    assert!(agreeing >= 25, "{agreeing} muscles agree to 1e-6");
+}
+
+/// The MoBL forearm (PECM1's rigid tendon, 49 elastic ones) for 1 s at 1 ms steps under smooth
+/// excitations, its paths from a coarse surrogate fit: every state stays finite and the
+/// rigid-tendon muscles' fibre slots track the fibre length their paths give.
+#[test]
+fn mobl_forearm_with_its_rigid_tendon_runs_1_s_on_a_path_surrogate() {
+    let Some(path) = mobl_file() else {
+        return;
+    };
+    let body = Musculoskeletal::load(&path, &[]).unwrap();
+    let settings = SurrogateSettings {
+        spacing: 0.1,
+        max_samples: 2000,
+        ..SurrogateSettings::default()
+    };
+    let start = Instant::now();
+    let surrogate = PathSurrogate::fit(&body, &settings).unwrap();
+    let fit = start.elapsed().as_secs_f64();
+    let plant = Arc::new(
+        ArmPlant::new(body)
+            .unwrap()
+            .with_path_surrogate(surrogate)
+            .unwrap(),
+    );
+    let (n, m) = (plant.n_coordinates(), plant.n_muscles());
+    let rigid: Vec<usize> = (0..m)
+        .filter(|&j| plant.muscles()[j].is_rigid_tendon())
+        .collect();
+    assert_eq!(rigid.len(), 1);
+    let q0 = plant.dynamics().default_coordinates();
+    let excitation = |j: usize, t: f64| {
+        0.05 + 0.1 * (1.0 + (std::f64::consts::TAU * (1.0 + 0.1 * j as f64) * t).sin())
+    };
+    let u0: Vec<f64> = (0..m).map(|j| excitation(j, 0.0)).collect();
+    let x0 = plant.equilibrium_state(&q0, &vec![0.0; n], &u0).unwrap();
+    let mut sim = ArmSimulation::new(plant.clone(), &x0, 0.0, 1e-6, 1e-6).unwrap();
+    let tau = vec![0.0; n];
+    let start = Instant::now();
+    for k in 1..=1000 {
+        let t = (k - 1) as f64 * 1e-3;
+        let u: Vec<f64> = (0..m).map(|j| excitation(j, t)).collect();
+        sim.advance_to(k as f64 * 1e-3, &u, &tau)
+            .unwrap_or_else(|e| panic!("step {k}: {e}"));
+    }
+    let run = start.elapsed().as_secs_f64();
+    let x = sim.state();
+    assert!(x.iter().all(|v| v.is_finite()));
+    let geometry = plant.geometry(&x[..n]).unwrap();
+    for &j in &rigid {
+        let ArmMuscle::Millard(muscle) = &plant.muscles()[j] else {
+            panic!("a rigid tendon is a Millard muscle");
+        };
+        let kinematic = muscle.rigid_tendon_fiber_length(geometry.lengths[j]).0;
+        assert!(
+            (x[2 * n + m + j] - kinematic).abs() <= 1e-6,
+            "{}: slot {} against {kinematic}",
+            plant.muscle_names()[j],
+            x[2 * n + m + j]
+        );
+    }
+    let moved: f64 = (0..n).map(|c| (x[c] - q0[c]).abs()).fold(0.0, f64::max);
+    eprintln!(
+        "MoBL forearm ({n} coordinates, {m} muscles, {} rigid), coarse surrogate fitted in \
+         {fit:.1} s: 1 s at 1 ms steps in {run:.3} s ({:.0} us per step, debug builds slower), \
+         largest angle change {moved:.3} rad, {:?}",
+        rigid.len(),
+        run * 1e3,
+        sim.statistics()
+    );
 }

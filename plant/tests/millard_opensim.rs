@@ -10,8 +10,15 @@
 //! within 4.4e-11 l_opt/s (relative above 1 l_opt/s), forces within 4.4e-13 F0, pennation angles
 //! and tendon lengths and activation rates identical, equilibrium fibre lengths within 5e-15 m.
 //! The residue is the Bézier curves' u(x) Newton solve, which OpenSim starts from a spline and
-//! this crate from bisection (both stop at |x(u) - x| ≤ 100 ε). The test prints a message and
-//! returns when ../shared or the venv's `opensim` is absent.
+//! this crate from bisection (both stop at |x(u) - x| ≤ 100 ε).
+//!
+//! The rigid tendon (`ignore_tendon_compliance`): MoBL's PECM1 (the file's one rigid tendon) and
+//! six elbow and wrist muscles given rigid tendons (in OpenSim and here), damped and undamped,
+//! at postures, activations 0..1.2 and coordinate speeds that put the normalised fibre velocity
+//! at -1.3..1.3 (OpenSim's l_mt and lengthening speed fed to
+//! `MillardMuscle::rigid_tendon_dynamics`), and in copies whose tendon slack lengths put the
+//! fibre at and around its minimum length. The test prints a message and returns when ../shared
+//! or the venv's `opensim` is absent.
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -60,6 +67,16 @@ impl Worst {
 }
 
 fn opensim_points(model: &Path, posture: &str, muscles: &[&str], undamped: bool) -> Option<Value> {
+    run_points(model, posture, muscles, undamped, false)
+}
+
+fn run_points(
+    model: &Path,
+    posture: &str,
+    muscles: &[&str],
+    undamped: bool,
+    rigid: bool,
+) -> Option<Value> {
     let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..");
     if !model.exists() {
         eprintln!("SKIPPED: {} is absent", model.display());
@@ -80,7 +97,11 @@ fn opensim_points(model: &Path, posture: &str, muscles: &[&str], undamped: bool)
     }
     let stem = model.file_stem().unwrap().to_string_lossy().to_string();
     // Tests of one model run in parallel (damped, undamped): the file names the variant too.
-    let variant = if undamped { "undamped" } else { "damped" };
+    let variant = format!(
+        "{}{}",
+        if undamped { "undamped" } else { "damped" },
+        if rigid { "_rigid" } else { "" }
+    );
     let out = std::env::temp_dir().join(format!(
         "millard_points_{stem}_{variant}_{}.json",
         std::process::id()
@@ -92,6 +113,7 @@ fn opensim_points(model: &Path, posture: &str, muscles: &[&str], undamped: bool)
         .arg(posture)
         .args(muscles)
         .args(undamped.then_some("--undamped"))
+        .args(rigid.then_some("--rigid"))
         .status()
         .expect("run millard_points.py");
     assert!(status.success(), "millard_points.py failed: {status}");
@@ -347,5 +369,170 @@ fn undamped_millard_matches_opensim_on_mobl_forearm_muscles() {
         &["DELT1", "BIClong", "BRA", "FCU", "PT"],
         true,
         || read_muscles(&shared("reference/MOBL_ARMS_41_forearm.osim")),
+    );
+}
+
+/// Rigid-tendon Millard muscles against OpenSim (see the module docs): `muscles` are given rigid
+/// tendons in OpenSim (millard_points.py --rigid) and here.
+fn compare_rigid(model_file: &Path, posture: &str, muscles: &[&str], undamped: bool) {
+    let Some(points) = run_points(model_file, posture, muscles, undamped, true) else {
+        return;
+    };
+    let model = OsimModel::from_file(model_file).unwrap();
+    let built: HashMap<String, MillardMuscle> = model
+        .muscles()
+        .iter()
+        .filter(|m| muscles.contains(&m.name.as_str()))
+        .map(|m| {
+            let mut p = m.millard.clone().unwrap();
+            p.ignore_tendon_compliance = true;
+            if undamped {
+                p.fiber_damping = 0.0;
+                p.minimum_activation = p.minimum_activation.max(0.01);
+            }
+            let muscle = MillardMuscle::new(p).unwrap();
+            assert!(muscle.is_rigid_tendon());
+            (m.name.clone(), muscle)
+        })
+        .collect();
+    assert_eq!(built.len(), muscles.len());
+    assert_eq!(points["failures"].as_u64(), Some(0));
+    let mut worst = Worst::default();
+    let names = points["muscles"].as_array().unwrap();
+    for (i, name) in names.iter().enumerate() {
+        let name = name.as_str().unwrap();
+        worst.see(
+            "minimum fibre length [m]",
+            (built[name].minimum_fiber_length()
+                - points["minimum_fiber_length"][i].as_f64().unwrap())
+            .abs(),
+            1e-15,
+            || name.to_string(),
+        );
+    }
+    let sampled = points["rigid"].as_array().unwrap();
+    let clamp = points["rigid_clamp"].as_array().unwrap();
+    let (mut clamped, mut saturated, mut fast) = (0, 0, 0);
+    for p in sampled.iter().chain(clamp) {
+        let name = p["muscle"].as_str().unwrap();
+        let modified;
+        let m = match p.get("tendon_slack_length") {
+            None => &built[name],
+            Some(slack) => {
+                let mut parameters = built[name].parameters().clone();
+                parameters.tendon_slack_length = slack.as_f64().unwrap();
+                modified = MillardMuscle::new(parameters).unwrap();
+                &modified
+            }
+        };
+        let (f0, lopt, vmax) = (
+            m.parameters().max_isometric_force,
+            m.parameters().optimal_fiber_length,
+            m.parameters().max_contraction_velocity,
+        );
+        let (a, lmt, speed) = (
+            number(p, "activation"),
+            number(p, "muscle_tendon_length"),
+            number(p, "lengthening_speed"),
+        );
+        let r = m.rigid_tendon_dynamics(a, lmt, speed);
+        let d = &r.dynamics;
+        let at = || {
+            format!(
+                "{name} a {a} l_mt {lmt} speed {speed} l_s {}",
+                m.parameters().tendon_slack_length
+            )
+        };
+        let v = number(p, "fiber_velocity");
+        if v == 0.0 && speed != 0.0 {
+            clamped += 1;
+        }
+        if number(p, "tendon_force") == 0.0 && v != 0.0 {
+            saturated += 1;
+        }
+        if (v / (lopt * vmax)).abs() > 1.0 {
+            fast += 1;
+        }
+        worst.see(
+            "fibre length [m]",
+            (r.fiber_length - number(p, "fiber_length")).abs(),
+            1e-15,
+            at,
+        );
+        worst.see(
+            "fibre velocity [l_opt/s] (relative above 1 l_opt/s)",
+            (d.fiber_velocity - v).abs() / lopt / (v.abs() / lopt).max(1.0),
+            1e-13,
+            at,
+        );
+        for (what, ours, key) in [
+            ("tendon force [F0]", d.tendon_force, "tendon_force"),
+            (
+                "active fibre force [F0]",
+                d.active_fiber_force,
+                "active_fiber_force",
+            ),
+            (
+                "passive fibre force [F0]",
+                d.passive_fiber_force,
+                "passive_fiber_force",
+            ),
+        ] {
+            worst.see(what, (ours - number(p, key)).abs() / f0, 1e-13, at);
+        }
+        worst.see(
+            "pennation angle [rad]",
+            (d.pennation_angle - number(p, "pennation_angle")).abs(),
+            1e-14,
+            at,
+        );
+        worst.see(
+            "tendon length [m]",
+            (d.tendon_length - number(p, "tendon_length")).abs(),
+            1e-14,
+            at,
+        );
+    }
+    eprintln!(
+        "{} rigid tendons{}: {} states ({clamped} clamped or buckled while moving, {saturated} \
+         with the damping saturated, {fast} beyond v_max) against OpenSim {}:",
+        model_file.display(),
+        if undamped { " (undamped)" } else { "" },
+        sampled.len() + clamp.len(),
+        points["opensim"]
+    );
+    worst.check();
+    assert!(clamped > 0, "no clamped states sampled");
+    assert!(fast > 0, "no states beyond v_max sampled");
+}
+
+/// PECM1, MoBL's rigid tendon, over the shoulder elevation it spans (unlocked in the state).
+#[test]
+fn rigid_tendon_millard_matches_opensim_on_mobl_pecm1() {
+    compare_rigid(
+        &shared("reference/MOBL_ARMS_41_forearm.osim"),
+        "shoulder_elv=0.2,0.9,1.6",
+        &["PECM1"],
+        false,
+    );
+}
+
+#[test]
+fn rigid_tendon_millard_matches_opensim_on_mobl_muscles_made_rigid() {
+    compare_rigid(
+        &shared("reference/MOBL_ARMS_41_forearm.osim"),
+        "elbow_flexion=0.3,1.0,1.6",
+        &["BIClong", "BRA", "TRIlong", "ECRL", "FCU", "PT"],
+        false,
+    );
+}
+
+#[test]
+fn undamped_rigid_tendon_millard_matches_opensim_on_mobl_muscles() {
+    compare_rigid(
+        &shared("reference/MOBL_ARMS_41_forearm.osim"),
+        "elbow_flexion=0.3,1.6",
+        &["BIClong", "FCU", "PT"],
+        true,
     );
 }

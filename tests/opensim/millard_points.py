@@ -24,6 +24,15 @@ With --undamped every Millard muscle's fiber_damping is set to 0 (the classic, u
 the fibre velocity through the inverse force-velocity curve), its minimum_activation and
 min_control to at least 0.01, as that model requires.
 
+With --rigid the listed muscles (required) are given rigid tendons
+(ignore_tendon_compliance = true, as the file may already have) and the JSON has instead, in
+"rigid", at every posture, activation and coordinate speeds chosen per muscle so that the
+normalised fibre velocity takes the values of NORM_SPEEDS (the speeds set with setSpeedValue),
+OpenSim's fibre length, l_mt, lengthening speed, fibre velocity, forces, pennation angle and
+tendon length after realizing to Dynamics; "rigid_clamp" the same in copies whose tendon slack
+lengths put the fibre at and around its minimum length (given per point). A locked coordinate is
+unlocked in the state first (only l_mt and its speed are used).
+
 Needs `opensim` (pip install opensim==4.6).
 """
 import json
@@ -40,8 +49,19 @@ CLAMP_STRAINS = [-0.01, 0.0, 0.0005, 0.002, 0.01]
 CLAMP_ACTIVATIONS = [0.01, 0.5, 1.0]
 
 
-def load(path, names, undamped):
+NORM_SPEEDS = [-1.3, -0.8, -0.3, -0.05, 0.0, 0.05, 0.3, 0.8, 1.3]
+RIGID_ACTIVATIONS = [0.0, 0.01, 0.3, 1.0, 1.2]
+# l_mt - l_s in units of the minimum fibre length along the tendon.
+RIGID_CLAMP_ALONG = [0.9, 0.9999, 1.0001, 1.05]
+
+
+def load(path, names, undamped, rigid=False):
     model = osim.Model(path)
+    if rigid:
+        for i in range(model.getMuscles().getSize()):
+            m = osim.Millard2012EquilibriumMuscle.safeDownCast(model.getMuscles().get(i))
+            if m is not None and m.getName() in names:
+                m.set_ignore_tendon_compliance(True)
     if undamped:
         for i in range(model.getMuscles().getSize()):
             m = osim.Millard2012EquilibriumMuscle.safeDownCast(model.getMuscles().get(i))
@@ -54,7 +74,7 @@ def load(path, names, undamped):
     muscles = []
     for i in range(all_muscles.getSize()):
         m = osim.Millard2012EquilibriumMuscle.safeDownCast(all_muscles.get(i))
-        if m is None or m.get_ignore_tendon_compliance():
+        if m is None or m.get_ignore_tendon_compliance() != rigid:
             continue
         if names and m.getName() not in names:
             continue
@@ -83,13 +103,109 @@ def observe(state, m, a):
     }
 
 
+def observe_rigid(state, m, a):
+    return {
+        "muscle": m.getName(),
+        "activation": a,
+        "fiber_length": m.getFiberLength(state),
+        "muscle_tendon_length": m.getLength(state),
+        "lengthening_speed": m.getLengtheningSpeed(state),
+        "fiber_velocity": m.getFiberVelocity(state),
+        "tendon_force": m.getTendonForce(state),
+        "active_fiber_force": m.getActiveFiberForce(state),
+        "passive_fiber_force": m.getPassiveFiberForce(state),
+        "pennation_angle": m.getPennationAngle(state),
+        "tendon_length": m.getTendonLength(state),
+    }
+
+
+def free(model, state, coordinate_name):
+    coordinate = model.getCoordinateSet().get(coordinate_name)
+    if coordinate.getLocked(state):
+        coordinate.setLocked(state, False)
+    return coordinate
+
+
+def sample_rigid(model, state, muscles, coordinate, q, slack=None):
+    """Every muscle at posture q, RIGID_ACTIVATIONS and the speeds giving NORM_SPEEDS."""
+    points, failures = [], 0
+    coordinate.setValue(state, q, False)
+    coordinate.setSpeedValue(state, 1.0)
+    model.realizeVelocity(state)
+    per_unit = [m.getLengtheningSpeed(state) for m in muscles]
+    for m, r in zip(muscles, per_unit):
+        scale = m.getOptimalFiberLength() * m.getMaxContractionVelocity()
+        for target in NORM_SPEEDS:
+            speed = target * scale / r if abs(r) > 1e-9 else target
+            for a in RIGID_ACTIVATIONS:
+                for other in muscles:
+                    other.setStateVariableValue(state, "activation", a)
+                coordinate.setSpeedValue(state, speed)
+                invalidate(state)
+                try:
+                    model.realizeDynamics(state)
+                except Exception:
+                    failures += 1
+                    continue
+                point = observe_rigid(state, m, a)
+                point["q"] = q
+                if slack is not None:
+                    point["tendon_slack_length"] = slack[m.getName()]
+                points.append(point)
+    return points, failures
+
+
+def main_rigid(path, out_path, coordinate_name, values, names, undamped):
+    model, state, muscles = load(path, names, undamped, rigid=True)
+    assert sorted(m.getName() for m in muscles) == sorted(names), "not Millard muscles"
+    coordinate = free(model, state, coordinate_name)
+    rigid, failures = [], 0
+    for q in values:
+        points, failed = sample_rigid(model, state, muscles, coordinate, q)
+        rigid += points
+        failures += failed
+    minimum = [m.getMinimumFiberLength() for m in muscles]
+
+    clamp = []
+    coordinate.setValue(state, values[0], False)
+    model.realizeVelocity(state)
+    lengths = [m.getLength(state) for m in muscles]
+    for factor in RIGID_CLAMP_ALONG:
+        model, state, muscles = load(path, names, undamped, rigid=True)
+        slack = {}
+        for m, lmt, lmin in zip(muscles, lengths, minimum):
+            phi = m.getPennationModel().calcPennationAngle(lmin)
+            m.setTendonSlackLength(lmt - factor * lmin * math.cos(phi))
+            slack[m.getName()] = m.getTendonSlackLength()
+        state = model.initSystem()
+        coordinate = free(model, state, coordinate_name)
+        points, failed = sample_rigid(model, state, muscles, coordinate, values[0], slack)
+        clamp += points
+        failures += failed
+
+    out = {
+        "opensim": osim.GetVersion(),
+        "muscles": [m.getName() for m in muscles],
+        "minimum_fiber_length": minimum,
+        "fiber_damping": [m.getFiberDamping() for m in muscles],
+        "rigid": rigid,
+        "rigid_clamp": clamp,
+        "failures": failures,
+    }
+    with open(out_path, "w") as f:
+        json.dump(out, f)
+
+
 def main():
     osim.Logger.setLevelString("error")
     path, out_path, posture = sys.argv[1], sys.argv[2], sys.argv[3]
-    names = [a for a in sys.argv[4:] if a != "--undamped"]
+    names = [a for a in sys.argv[4:] if a not in ("--undamped", "--rigid")]
     undamped = "--undamped" in sys.argv[4:]
     coordinate_name, values = posture.split("=")
     values = [float(v) for v in values.split(",")]
+    if "--rigid" in sys.argv[4:]:
+        main_rigid(path, out_path, coordinate_name, values, names, undamped)
+        return
     model, state, muscles = load(path, names, undamped)
     coordinate = model.getCoordinateSet().get(coordinate_name)
     minimum = [m.getMinimumFiberLength() for m in muscles]

@@ -3,13 +3,16 @@
 //! With x = [q, q̇, a, l_m] (n coordinates, m muscles) the plant's Jacobian
 //! ([`crate::models::arm_plant::ArmPlant::jacobian`]) couples the muscles only through the
 //! mechanical states: a muscle's activation row has its diagonal alone, its fibre row the
-//! activation and fibre diagonals and the q columns (∂l̇_m/∂q, through the path length), and
-//! the q̇ rows take the fibre columns (∂q̈/∂l_m). Eliminating each muscle's two unknowns leaves
-//! the 2n x 2n Schur complement of the mechanical states,
+//! activation and fibre diagonals and the mechanical columns (∂l̇_m/∂q through the path length,
+//! and for a rigid tendon ∂l̇_m/∂q̇ through the lengthening speed), and the q̇ rows take the
+//! fibre columns (∂q̈/∂l_m) and, for a rigid tendon, the activation columns (∂q̈/∂a).
+//! Eliminating each muscle's two unknowns leaves the 2n x 2n Schur complement of the mechanical
+//! states (the activation columns enter only the right-hand side: the activation rows have no
+//! mechanical entries),
 //!
 //! ```text
-//! S = A_mech - Σ_j B_j C_j / d_ll,j     (B_j: the q̇ rows of fibre column j, C_j: the q
-//!                                        columns of fibre row j, d_ll,j its diagonal)
+//! S = A_mech - Σ_j B_j C_j / d_ll,j     (B_j: the q̇ rows of fibre column j, C_j: the
+//!                                        mechanical columns of fibre row j, d_ll,j its diagonal)
 //! ```
 //!
 //! factorised by dense LU with partial pivoting: O(m n² + n³) instead of O((n + m)³), and
@@ -147,8 +150,8 @@ struct Factors {
     /// Structured, per muscle: the activation diagonal, the fibre row's activation entry and
     /// its diagonal.
     muscle_diagonals: Vec<[f64; 3]>,
-    /// Structured, per muscle: B_j (the q̇ rows of its fibre column, n) and C_j (the q columns
-    /// of its fibre row, n), muscle after muscle.
+    /// Structured, per muscle: the q̇ rows of its activation column (n) and of its fibre column
+    /// (B_j, n), and the mechanical columns of its fibre row (C_j, 2n), muscle after muscle.
     coupling: Vec<f64>,
     /// The factorisation met a zero pivot.
     singular: bool,
@@ -200,11 +203,11 @@ fn arm_pattern(a: &[f64], size: usize) -> Option<(usize, usize)> {
             // A q column: its own q row, the q̇ rows and the fibre rows.
             zero(column, 0..n, c) && zero(column, p..p + m, none)
         } else if c < p {
-            // A q̇ column: dq/dt = q̇ and the q̇ rows.
-            zero(column, 0..n, c - n) && zero(column, p..size, none)
+            // A q̇ column: dq/dt = q̇, the q̇ rows and the fibre rows.
+            zero(column, 0..n, c - n) && zero(column, p..p + m, none)
         } else if c < p + m {
-            // An activation column: its own activation and fibre rows.
-            zero(column, 0..p, none)
+            // An activation column: the q̇ rows, its own activation and fibre rows.
+            zero(column, 0..n, none)
                 && zero(column, p..p + m, c)
                 && zero(column, p + m..size, c + m)
         } else {
@@ -251,10 +254,11 @@ impl Factors {
                     let diagonals = [at(ra, ra), at(rl, ra), at(rl, rl)];
                     self.muscle_diagonals.push(diagonals);
                     let start = self.coupling.len();
+                    self.coupling.extend((0..n).map(|r| at(n + r, ra)));
                     self.coupling.extend((0..n).map(|r| at(n + r, rl)));
-                    self.coupling.extend((0..n).map(|c| at(rl, c)));
-                    let (b, cc) = self.coupling[start..].split_at(n);
-                    // S[q̇ rows, q columns] -= B_j C_j / d_ll,j.
+                    self.coupling.extend((0..p).map(|c| at(rl, c)));
+                    let (b, cc) = self.coupling[start + n..].split_at(n);
+                    // S[q̇ rows, mechanical columns] -= B_j C_j / d_ll,j.
                     for (c, &cj) in cc.iter().enumerate() {
                         let scale = cj / diagonals[2];
                         if scale != 0.0 {
@@ -284,17 +288,18 @@ impl Factors {
         let (activations, fibres) = muscles.split_at_mut(m);
         for (j, [d_aa, d_la, d_ll]) in self.muscle_diagonals.iter().enumerate() {
             activations[j] /= d_aa;
-            // r_j = (b_l - d_la x_a) / d_ll, then b_mech -= B_j r_j.
+            // r_j = (b_l - d_la x_a) / d_ll, then b_mech -= (q̇ rows of a_j) x_a + B_j r_j.
             fibres[j] = (fibres[j] - d_la * activations[j]) / d_ll;
-            let b_j = &self.coupling[2 * n * j..2 * n * j + n];
-            for (x, &bj) in mechanical[n..].iter_mut().zip(b_j) {
-                *x -= bj * fibres[j];
+            let block = &self.coupling[4 * n * j..4 * n * j + 2 * n];
+            let (b_a, b_l) = block.split_at(n);
+            for ((x, &ba), &bl) in mechanical[n..].iter_mut().zip(b_a).zip(b_l) {
+                *x -= ba * activations[j] + bl * fibres[j];
             }
         }
         self.lu.solve(mechanical);
         for (j, [_, _, d_ll]) in self.muscle_diagonals.iter().enumerate() {
-            let c_j = &self.coupling[2 * n * j + n..2 * n * (j + 1)];
-            let cx: f64 = c_j.iter().zip(&mechanical[..n]).map(|(c, x)| c * x).sum();
+            let c_j = &self.coupling[4 * n * j + 2 * n..4 * n * (j + 1)];
+            let cx: f64 = c_j.iter().zip(&mechanical[..]).map(|(c, x)| c * x).sum();
             fibres[j] -= cx / d_ll;
         }
         Ok(())
@@ -390,7 +395,8 @@ mod tests {
     use crate::integration::test_numbers;
     use nalgebra::{DMatrix, DVector};
 
-    /// A Newton matrix I - c J of the arm's pattern with random entries.
+    /// A Newton matrix I - c J of the arm's pattern with random entries, every other muscle
+    /// with a rigid tendon's entries (∂q̈/∂a, ∂l̇_m/∂q̇, a zero fibre diagonal).
     fn arm_matrix(n: usize, m: usize, seed: u64) -> DMatrix<f64> {
         let size = 2 * (n + m);
         let mut random = test_numbers(seed);
@@ -412,6 +418,15 @@ mod tests {
             j[(rl, rl)] = -1e3 * (1.0 + random());
             for col in 0..n {
                 j[(rl, col)] = 0.05 * random();
+            }
+            if k % 2 == 1 {
+                j[(rl, rl)] = 0.0;
+                j[(rl, ra)] = 0.0;
+                for r in 0..n {
+                    j[(rl, n + r)] = 0.05 * random();
+                    j[(n + r, ra)] = 1e4 * random();
+                    j[(n + r, rl)] = 0.0;
+                }
             }
         }
         DMatrix::identity(size, size) - j * c

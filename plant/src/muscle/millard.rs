@@ -1,5 +1,6 @@
 //! OpenSim 4.6's `Millard2012EquilibriumMuscle` with an elastic tendon and the fibre length as
-//! a state, reproduced formula for formula. The formulas are taken from opensim-core at the 4.6
+//! a state, or with a rigid tendon (`ignore_tendon_compliance`, below), reproduced formula for
+//! formula. The formulas are taken from opensim-core at the 4.6
 //! build (commit 85aaf64; these files are unchanged on later `main`):
 //! `OpenSim/Actuators/Millard2012EquilibriumMuscle.cpp` (named `Millard::…` below), the curve
 //! classes `ActiveForceLengthCurve.cpp`, `ForceVelocityCurve.cpp`, `ForceVelocityInverseCurve.cpp`,
@@ -83,6 +84,17 @@
 //! F0 (â f_L + f_PE) cos α - F0 f_T = 0 over l_m from l_t = 1.01 l_s, at most 200 steps, force
 //! tolerance max(1e-8 F0, 10 SignificantReal) — the same iteration as Thelen's, repeated step for
 //! step. It ends converged, at l_min (OpenSim warns), or fails.
+//!
+//! # Rigid tendon (`ignore_tendon_compliance = true`)
+//!
+//! No fibre-length state: the fibre length follows from the path length, its velocity from the
+//! path's lengthening speed, and the tendon force is the fibre's along the tendon
+//! ([`RigidTendonDynamics`], [`MillardMuscle::rigid_tendon_dynamics`]); `computeFiberEquilibrium`
+//! has nothing to solve. The same file, `calcMuscleLengthInfo`, `calcFiberVelocityInfo` and
+//! `calcMuscleDynamicsInfo` under `get_ignore_tendon_compliance()`, and in
+//! `extendFinalizeFromProperties` the classic model's adjustments guarded by
+//! `!get_ignore_tendon_compliance() && !use_fiber_damping` (a rigid tendon takes the damped
+//! model's: f_L's minimum 0, f_V's end slopes at most 0, a_min may be 0).
 //!
 //! # Partial derivatives
 //!
@@ -250,8 +262,8 @@ pub struct MillardParameters {
     pub maximum_pennation_angle: f64,
     /// β (`fiber_damping`; default 0.1; below 0.001 the undamped model).
     pub fiber_damping: f64,
-    /// `ignore_tendon_compliance` (default false). [`MillardMuscle::new`] refuses `true`: this
-    /// module is the elastic-tendon muscle.
+    /// `ignore_tendon_compliance` (default false): with `true` the rigid tendon
+    /// ([`MillardMuscle::rigid_tendon_dynamics`]), without a fibre-length state.
     pub ignore_tendon_compliance: bool,
     /// `ActiveForceLengthCurve`.
     pub active_force_length: ActiveForceLengthCurveParameters,
@@ -684,12 +696,46 @@ impl Curve {
     }
 }
 
-/// An OpenSim `Millard2012EquilibriumMuscle` (elastic tendon) with its curves built once.
+/// A rigid-tendon Millard muscle at one (a, l_mt, dl_mt/dt)
+/// ([`MillardMuscle::rigid_tendon_dynamics`]).
+///
+/// OpenSim 4.6's formulation with `ignore_tendon_compliance` (`Millard::calcMuscleLengthInfo`,
+/// `calcFiberVelocityInfo`, `calcMuscleDynamicsInfo`; `MuscleFixedWidthPennationModel::
+/// calcFiberLength` and `calcFiberVelocity`): no fibre-length state; the fibre spans the path
+/// less the slack tendon, l_m = max(√(h² + (l_mt - l_s)²), l_min) (the pennation model's
+/// minimum where l_mt - l_s is shorter than its projection); its velocity is the path's
+/// lengthening speed along it, v_m = l̇_mt cos α, or 0 while the tendon buckles
+/// (l_t = l_mt - l_m cos α < l_s - SignificantReal); f_V = f_V(ṽ) (1 while buckling) with the
+/// damped model's curve (OpenSim adjusts the curves for the classic model only with an elastic
+/// tendon), F_m = F0 (â f_L f_V + f_PE + β ṽ), set to 0 where negative (the damping force
+/// saturates so that the fibre only pulls), and F_tendon = F_m cos α. At the fibre clamp
+/// (l_m ≤ l_min shortening, or below) the velocity and every force are 0.
+///
+/// The tendon force depends on the activation directly and on the lengthening speed, so this
+/// carries those partials beside [`FiberDynamics`]' (whose fibre-length partials are 0 and whose
+/// ∂/∂l_mt are the total derivatives at fixed speed).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RigidTendonDynamics {
+    /// l_m [m] (`getFiberLength`).
+    pub fiber_length: f64,
+    pub dynamics: FiberDynamics,
+    /// ∂F_tendon/∂a [N].
+    pub d_force_d_activation: f64,
+    /// ∂F_tendon/∂l̇_mt [N s/m].
+    pub d_force_d_lengthening_speed: f64,
+    /// ∂v_m/∂l̇_mt.
+    pub d_velocity_d_lengthening_speed: f64,
+}
+
+/// An OpenSim `Millard2012EquilibriumMuscle` (elastic or rigid tendon) with its curves built
+/// once.
 #[derive(Debug, Clone, PartialEq)]
 pub struct MillardMuscle {
     parameters: MillardParameters,
     /// β ≥ 0.001: the damped model (else β = 0 and the inverse force-velocity curve).
     damped: bool,
+    /// `ignore_tendon_compliance`: the rigid tendon, no fibre-length state.
+    rigid: bool,
     /// β in use (0 for the undamped model).
     damping: f64,
     /// a_min in use.
@@ -715,19 +761,12 @@ pub struct MillardMuscle {
 impl MillardMuscle {
     /// Checks the parameters as OpenSim's `extendFinalizeFromProperties` (of the muscle, its
     /// curves, pennation and activation models) does, applies the same adjustments for the
-    /// damped or undamped model, and builds the curves. A rigid tendon
-    /// (`ignore_tendon_compliance`) is refused.
+    /// damped or undamped model (a rigid tendon always takes the damped model's adjustments,
+    /// as OpenSim does), and builds the curves.
     pub fn new(parameters: MillardParameters) -> Result<Self, String> {
         let p = &parameters;
         let significant = significant_real();
         let half_pi = std::f64::consts::FRAC_PI_2;
-        if p.ignore_tendon_compliance {
-            return Err(
-                "Millard muscle with ignore_tendon_compliance = true: only the elastic tendon \
-                 is implemented"
-                    .into(),
-            );
-        }
         let specific: [Check; 2] = [
             (
                 "maximum_pennation_angle",
@@ -764,7 +803,10 @@ impl MillardMuscle {
         if !(fv.eccentric_slope_near_vmax >= SQRT_EPS) {
             return Err("ForceVelocityCurve: eccentric_slope_near_vmax must be ≥ 1.49e-8".into());
         }
-        let (minimum_activation, fal_min) = if !damped {
+        let rigid = p.ignore_tendon_compliance;
+        // OpenSim applies the classic model's adjustments only with an elastic tendon; a rigid
+        // tendon takes the damped model's (whatever its damping).
+        let (minimum_activation, fal_min) = if !damped && !rigid {
             if !(p.minimum_activation >= 0.01) {
                 return Err(format!(
                     "Millard muscle parameter minimum_activation = {} is invalid: the undamped \
@@ -887,6 +929,7 @@ impl MillardMuscle {
         let min_fiber_length = significant.max(min_active.max(pennation_min_fiber_length));
         Ok(Self {
             damped,
+            rigid,
             damping,
             minimum_activation,
             pennated: p.pennation_angle_at_optimal > EPS,
@@ -907,6 +950,11 @@ impl MillardMuscle {
     /// The parameters the muscle was built from (as given, before OpenSim's adjustments).
     pub fn parameters(&self) -> &MillardParameters {
         &self.parameters
+    }
+
+    /// Whether the tendon is rigid (`ignore_tendon_compliance`).
+    pub fn is_rigid_tendon(&self) -> bool {
+        self.rigid
     }
 
     /// Whether the damped model is used (`fiber_damping` ≥ 0.001).
@@ -1000,12 +1048,20 @@ impl MillardMuscle {
     /// and `calcMuscleDynamicsInfo` compute it, with exact partial derivatives. When the damped
     /// velocity's Newton iteration fails (OpenSim throws), the velocity, the fibre forces and the
     /// velocity partials are NaN.
+    ///
+    /// With a rigid tendon the fibre length is ignored: this is
+    /// [`MillardMuscle::rigid_tendon_dynamics`] with the path at rest (lengthening speed 0).
     pub fn fiber_dynamics(
         &self,
         activation: f64,
         fiber_length: f64,
         muscle_tendon_length: f64,
     ) -> FiberDynamics {
+        if self.rigid {
+            return self
+                .rigid_tendon_dynamics(activation, muscle_tendon_length, 0.0)
+                .dynamics;
+        }
         let p = &self.parameters;
         let (lopt, ls, f0, vmax) = (
             p.optimal_fiber_length,
@@ -1121,6 +1177,143 @@ impl MillardMuscle {
         }
     }
 
+    /// The rigid tendon's fibre length at path length l_mt with dl_m/dl_mt
+    /// (`calcMuscleLengthInfo`: `clampFiberLength(calcFiberLength(l_mt, l_s))`): the fibre
+    /// spans l_mt - l_s along the tendon, at constant height h, but no less than the pennation
+    /// model's minimum nor l_min.
+    pub fn rigid_tendon_fiber_length(&self, muscle_tendon_length: f64) -> (f64, f64) {
+        let along = muscle_tendon_length - self.parameters.tendon_slack_length;
+        let (length, slope) = if along >= self.pennation_min_along_tendon {
+            let l = (self.height * self.height + along * along).sqrt();
+            (l, along / l)
+        } else {
+            (self.pennation_min_fiber_length, 0.0)
+        };
+        if length > self.min_fiber_length {
+            (length, slope)
+        } else {
+            (self.min_fiber_length, 0.0)
+        }
+    }
+
+    /// Everything at (a, l_mt, dl_mt/dt) with a rigid tendon, as OpenSim's
+    /// `calcMuscleLengthInfo`, `calcFiberVelocityInfo` and `calcMuscleDynamicsInfo` compute it
+    /// with `ignore_tendon_compliance` (see [`RigidTendonDynamics`] for the formulation), with
+    /// exact partial derivatives (those of the branch taken at the clamps). Meant for a muscle
+    /// built with `ignore_tendon_compliance`; for an elastic one it evaluates the same formulas
+    /// with that muscle's curves.
+    pub fn rigid_tendon_dynamics(
+        &self,
+        activation: f64,
+        muscle_tendon_length: f64,
+        lengthening_speed: f64,
+    ) -> RigidTendonDynamics {
+        let p = &self.parameters;
+        let (lopt, ls, f0, vmax) = (
+            p.optimal_fiber_length,
+            p.tendon_slack_length,
+            p.max_isometric_force,
+            p.max_contraction_velocity,
+        );
+        let amin = self.minimum_activation;
+        let a = clamp(amin, activation, 1.0);
+        let da = if activation < amin || activation > 1.0 {
+            0.0
+        } else {
+            1.0
+        };
+        // calcMuscleLengthInfo
+        let (lce, dlce_dlmt) = self.rigid_tendon_fiber_length(muscle_tendon_length);
+        let lce_n = lce / lopt;
+        let (phi, dphi) = self.pennation(lce);
+        let (cos_phi, sin_phi) = (phi.cos(), phi.sin());
+        let dcos_dlmt = -sin_phi * dphi * dlce_dlmt;
+        let tl = muscle_tendon_length - lce * cos_phi;
+        let (fpe, dfpe) = self.fiber_force_length.eval(lce_n);
+        let (fal, dfal) = self.active_force_length.eval(lce_n);
+        // calcFiberVelocityInfo: zero velocity while the tendon buckles, else the path's
+        // lengthening speed projected on the fibre (calcFiberVelocity with a still tendon).
+        let buckling = tl < ls - significant_real();
+        let (velocity, dv_dlmt, dv_dspeed) = if buckling {
+            (0.0, 0.0, 0.0)
+        } else {
+            (
+                lengthening_speed * cos_phi,
+                lengthening_speed * dcos_dlmt,
+                cos_phi,
+            )
+        };
+        let scale = lopt * vmax;
+        let v_n = velocity / scale;
+        let (fv, dfv) = if buckling {
+            (1.0, 0.0)
+        } else {
+            self.force_velocity.eval(v_n)
+        };
+        let clamped =
+            (lce <= self.min_fiber_length && velocity <= 0.0) || lce < self.min_fiber_length;
+        let still = |tendon_force: f64| FiberDynamics {
+            fiber_velocity: 0.0,
+            tendon_force,
+            active_fiber_force: 0.0,
+            passive_fiber_force: 0.0,
+            pennation_angle: phi,
+            tendon_length: tl,
+            d_velocity_d_activation: 0.0,
+            d_velocity_d_fiber_length: 0.0,
+            d_velocity_d_mt_length: 0.0,
+            d_force_d_fiber_length: 0.0,
+            d_force_d_mt_length: 0.0,
+        };
+        if clamped {
+            return RigidTendonDynamics {
+                fiber_length: lce,
+                dynamics: still(0.0),
+                d_force_d_activation: 0.0,
+                d_force_d_lengthening_speed: 0.0,
+                d_velocity_d_lengthening_speed: 0.0,
+            };
+        }
+        // calcMuscleDynamicsInfo
+        let beta = self.damping;
+        let a_fm = f0 * (a * fal * fv);
+        let p1_fm = f0 * fpe;
+        let mut p2_fm = f0 * beta * v_n;
+        let fm = a_fm + p1_fm + p2_fm;
+        let mut dynamics = FiberDynamics {
+            fiber_velocity: velocity,
+            active_fiber_force: a_fm,
+            d_velocity_d_mt_length: dv_dlmt,
+            ..still(0.0)
+        };
+        if fm < 0.0 {
+            // The fibre only pulls: F_m = 0, the damping force saturates.
+            p2_fm = -a_fm - p1_fm;
+            dynamics.passive_fiber_force = p1_fm + p2_fm;
+            return RigidTendonDynamics {
+                fiber_length: lce,
+                dynamics,
+                d_force_d_activation: 0.0,
+                d_force_d_lengthening_speed: 0.0,
+                d_velocity_d_lengthening_speed: dv_dspeed,
+            };
+        }
+        dynamics.passive_fiber_force = p1_fm + p2_fm;
+        dynamics.tendon_force = fm * cos_phi;
+        // ∂F_m/∂ṽ and ∂ṽ/∂(l_mt, l̇_mt).
+        let dfm_dvn = f0 * (a * fal * dfv + beta);
+        let dfm_dlce = f0 * (a * dfal * fv + dfpe) / lopt;
+        let dfm_dlmt = dfm_dlce * dlce_dlmt + dfm_dvn * dv_dlmt / scale;
+        dynamics.d_force_d_mt_length = dfm_dlmt * cos_phi + fm * dcos_dlmt;
+        RigidTendonDynamics {
+            fiber_length: lce,
+            dynamics,
+            d_force_d_activation: f0 * fal * fv * cos_phi * da,
+            d_force_d_lengthening_speed: dfm_dvn * dv_dspeed / scale * cos_phi,
+            d_velocity_d_lengthening_speed: dv_dspeed,
+        }
+    }
+
     /// `calcDampedNormFiberVelocity`: (ṽ, f_V(ṽ)), or `None` when it does not converge.
     #[allow(clippy::too_many_arguments)]
     fn damped_velocity(
@@ -1169,6 +1362,9 @@ impl MillardMuscle {
     /// fibre length `equilibrateMuscles` leaves, by the same damped Newton iteration step for
     /// step. At the minimum fibre length without convergence that length is returned (OpenSim
     /// warns); other failures are errors, as OpenSim's exception.
+    ///
+    /// With a rigid tendon there is nothing to solve (OpenSim's `computeFiberEquilibrium`
+    /// returns at once): the fibre length is [`MillardMuscle::rigid_tendon_fiber_length`].
     pub fn equilibrium_fiber_length(
         &self,
         activation: f64,
@@ -1180,6 +1376,9 @@ impl MillardMuscle {
                 "cannot equilibrate at activation {activation}, muscle-tendon length \
                  {muscle_tendon_length} m"
             ));
+        }
+        if self.rigid {
+            return Ok(self.rigid_tendon_fiber_length(muscle_tendon_length).0);
         }
         let ma = clamp(self.minimum_activation, activation, 1.0);
         let ml = muscle_tendon_length;
@@ -1431,7 +1630,13 @@ mod tests {
             .contains("minimum_activation"));
         let mut rigid = MillardParameters::with_defaults(1000.0, 0.1, 0.2, 0.0);
         rigid.ignore_tendon_compliance = true;
-        assert!(MillardMuscle::new(rigid).is_err());
+        rigid.fiber_damping = 0.0;
+        rigid.minimum_activation = 0.0;
+        // A rigid tendon takes the damped model's adjustments even without damping.
+        let m = MillardMuscle::new(rigid).unwrap();
+        assert!(m.is_rigid_tendon() && !m.is_damped());
+        assert_eq!(m.active_force_length(0.2).0, 0.0);
+        assert_eq!(m.minimum_activation(), 0.0);
     }
 
     fn sample_points(m: &MillardMuscle) -> Vec<(f64, f64, f64)> {
@@ -1500,6 +1705,64 @@ mod tests {
                     &format!("dF/dl_mt at {a} {lm} {lmt}"),
                 );
             }
+        }
+    }
+
+    #[test]
+    fn rigid_tendon_partials_match_central_differences() {
+        for damping in [0.1, 0.0] {
+            let mut p = delt1(damping).parameters().clone();
+            p.ignore_tendon_compliance = true;
+            let m = MillardMuscle::new(p).unwrap();
+            let (ls, lopt, vmax) = (
+                m.parameters().tendon_slack_length,
+                m.parameters().optimal_fiber_length,
+                m.parameters().max_contraction_velocity,
+            );
+            let mut checked = 0;
+            for &a in &[0.05, 0.4, 0.9] {
+                for &lm_n in &[0.6, 0.9, 1.1, 1.4] {
+                    for &v_n in &[-1.2, -0.4, -0.02, 0.3, 1.1] {
+                        let lmt = ls + lm_n * lopt * 0.98;
+                        let speed = v_n * lopt * vmax;
+                        let r = m.rigid_tendon_dynamics(a, lmt, speed);
+                        if r.dynamics.tendon_force == 0.0 {
+                            continue;
+                        }
+                        let f = |a: f64, l: f64, s: f64| m.rigid_tendon_dynamics(a, l, s).dynamics;
+                        let (ha, hl, hs) = (1e-6, 1e-7, 1e-6);
+                        let d_a = (f(a + ha, lmt, speed).tendon_force
+                            - f(a - ha, lmt, speed).tendon_force)
+                            / (2.0 * ha);
+                        let d_l = (f(a, lmt + hl, speed).tendon_force
+                            - f(a, lmt - hl, speed).tendon_force)
+                            / (2.0 * hl);
+                        let d_s = (f(a, lmt, speed + hs).tendon_force
+                            - f(a, lmt, speed - hs).tendon_force)
+                            / (2.0 * hs);
+                        let dv_l = (f(a, lmt + hl, speed).fiber_velocity
+                            - f(a, lmt - hl, speed).fiber_velocity)
+                            / (2.0 * hl);
+                        let dv_s = (f(a, lmt, speed + hs).fiber_velocity
+                            - f(a, lmt, speed - hs).fiber_velocity)
+                            / (2.0 * hs);
+                        let f0 = m.parameters().max_isometric_force;
+                        close(r.d_force_d_activation, d_a, f0, "dF/da");
+                        close(r.dynamics.d_force_d_mt_length, d_l, f0 / lopt, "dF/dl_mt");
+                        close(
+                            r.d_force_d_lengthening_speed,
+                            d_s,
+                            f0 / (lopt * vmax),
+                            "dF/dspeed",
+                        );
+                        close(r.dynamics.d_velocity_d_mt_length, dv_l, vmax, "dv/dl_mt");
+                        close(r.d_velocity_d_lengthening_speed, dv_s, 1.0, "dv/dspeed");
+                        assert_eq!(r.dynamics.d_force_d_fiber_length, 0.0);
+                        checked += 1;
+                    }
+                }
+            }
+            assert!(checked > 30, "{checked}");
         }
     }
 

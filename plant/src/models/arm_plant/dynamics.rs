@@ -3,6 +3,7 @@
 
 use nalgebra::{DMatrix, DVector};
 
+use super::muscle::DirectPartials;
 use super::ArmPlant;
 use crate::error::PlantError;
 use crate::muscle::thelen::FiberDynamics;
@@ -22,6 +23,11 @@ pub struct ArmOutputs {
     pub activation_rates: Vec<(f64, f64)>,
     /// Fibre velocity, tendon force and their partials of every muscle.
     pub fibers: Vec<FiberDynamics>,
+    /// l̇_mt = -A(q)ᵀ q̇ [m/s] of every muscle (the moment arms are -∂l_mt/∂q).
+    pub lengthening_speeds: Vec<f64>,
+    /// What a rigid tendon's force depends on directly (a, l̇_mt), every muscle (zero for
+    /// compliant tendons).
+    pub direct_partials: Vec<DirectPartials>,
     /// A f_T [N m], per coordinate.
     pub muscle_torques: Vec<f64>,
     /// τ_limit [N m], per coordinate.
@@ -89,6 +95,8 @@ impl ArmPlant {
             },
             activation_rates: Vec::with_capacity(m),
             fibers: Vec::with_capacity(m),
+            lengthening_speeds: Vec::with_capacity(m),
+            direct_partials: Vec::with_capacity(m),
             muscle_torques: vec![0.0; n],
             limit_torques: vec![0.0; n],
             accelerations: vec![0.0; n],
@@ -112,10 +120,24 @@ impl ArmPlant {
         out.activation_rates.clear();
         out.activation_rates
             .extend((0..m).map(|j| self.muscles[j].activation_rate(u[j], a[j])));
+        out.lengthening_speeds.clear();
+        out.lengthening_speeds.extend((0..m).map(|j| {
+            -(0..n)
+                .map(|c| out.geometry.moment_arms[(c, j)] * qd[c])
+                .sum::<f64>()
+        }));
         out.fibers.clear();
-        out.fibers.extend(
-            (0..m).map(|j| self.muscles[j].fiber_dynamics(a[j], l_m[j], out.geometry.lengths[j])),
-        );
+        out.direct_partials.clear();
+        for (j, muscle) in self.muscles.iter().enumerate() {
+            let d = muscle.muscle_dynamics(
+                a[j],
+                l_m[j],
+                out.geometry.lengths[j],
+                out.lengthening_speeds[j],
+            );
+            out.fibers.push(d.fiber);
+            out.direct_partials.push(d.direct);
+        }
         out.muscle_torques.resize(n, 0.0);
         muscle_torques(&out.geometry, &out.fibers, &mut out.muscle_torques);
         out.limit_torques.clear();
@@ -180,10 +202,11 @@ impl ArmPlant {
     }
 
     /// q̈ at q (geometry recomputed into `geometry`) with the muscle states and q̇ of `x`, the
-    /// tendon forces linearised about the evaluation `point` at x in the path lengths
-    /// (f_T + ∂f_T/∂l_mt Δl_mt: for a forward-difference column the difference from the
-    /// forces themselves is of the order of the quotient's own truncation error, and it saves
-    /// every muscle's fibre velocity).
+    /// tendon forces linearised about the evaluation `point` at x in the path lengths and
+    /// lengthening speeds (f_T + ∂f_T/∂l_mt Δl_mt + ∂f_T/∂l̇_mt Δl̇_mt, the last for rigid
+    /// tendons only: for a forward-difference column the difference from the forces themselves
+    /// is of the order of the quotient's own truncation error, and it saves every muscle's fibre
+    /// velocity).
     fn accelerations_at(
         &self,
         x: &[f64],
@@ -206,7 +229,11 @@ impl ArmPlant {
         };
         for (j, fiber) in point.fibers.iter().enumerate() {
             let stretch = geometry.lengths[j] - point.geometry.lengths[j];
-            let force = fiber.tendon_force + fiber.d_force_d_mt_length * stretch;
+            let mut force = fiber.tendon_force + fiber.d_force_d_mt_length * stretch;
+            let k = point.direct_partials[j].d_force_d_lengthening_speed;
+            if k != 0.0 {
+                force += k * speed_change(geometry, point, qd, j);
+            }
             for (c, t) in torques.iter_mut().enumerate() {
                 *t += geometry.moment_arms[(c, j)] * force;
             }
@@ -230,7 +257,8 @@ impl ArmPlant {
         }
         // ∂q̈/∂q and ∂q̈/∂q̇ by forward differences of the rigid part, and with them
         // ∂l̇_m,j/∂q_c = ∂v_j/∂l_mt ∂l_mt,j/∂q_c from the same path lengths (the length's
-        // derivative, which OpenSim's virtual-work moment arm need not equal across a wrap).
+        // derivative, which OpenSim's virtual-work moment arm need not equal across a wrap),
+        // plus ∂v_j/∂l̇_mt ∂l̇_mt,j/∂q_c for a rigid tendon (through the shifted moment arms).
         let mut shifted = vec![0.0; n];
         let mut qdd = vec![0.0; n];
         let mut geometry = point.geometry.clone();
@@ -245,19 +273,15 @@ impl ArmPlant {
             }
             for (j, fiber) in point.fibers.iter().enumerate() {
                 let slope = (lengths[j] - point.geometry.lengths[j]) / h;
-                set(2 * n + m + j, c, fiber.d_velocity_d_mt_length * slope);
+                let mut value = fiber.d_velocity_d_mt_length * slope;
+                let k = point.direct_partials[j].d_velocity_d_lengthening_speed;
+                if k != 0.0 {
+                    value += k * speed_change(&geometry, point, qd, j) / h;
+                }
+                set(2 * n + m + j, c, value);
             }
         }
-        for c in 0..n {
-            let h = VELOCITY_STEP * qd[c].abs().max(1.0);
-            shifted.copy_from_slice(qd);
-            shifted[c] += h;
-            self.rigid_accelerations(q, &shifted, &point.muscle_torques, tau_ext, &mut qdd)?;
-            for (r, (a, a0)) in qdd.iter().zip(&point.accelerations).enumerate() {
-                set(n + r, n + c, (a - a0) / h);
-            }
-        }
-        // ∂q̈/∂l_m,j = M⁻¹ A_j ∂f_T,j/∂l_m,j.
+        // M⁻¹ A, for ∂q̈/∂l_m,j = M⁻¹ A_j ∂f_T,j/∂l_m,j and a rigid tendon's direct terms.
         let mass = self.dynamics.mass_matrix(q);
         let arms = &point.geometry.moment_arms;
         let inverse_times_arms =
@@ -268,8 +292,40 @@ impl ArmPlant {
                     value: f64::NAN,
                     expected: "a posture where the mass matrix is positive definite".into(),
                 })?;
+        // ∂q̈/∂q̇: the rigid part differenced, plus, exactly, the rigid tendons' forces through
+        // l̇_mt = -Aᵀ q̇: Σ_j M⁻¹ A_j (∂f_T,j/∂l̇_mt) (-A_cj).
+        let speed_gains: Vec<(usize, f64)> = point
+            .direct_partials
+            .iter()
+            .enumerate()
+            .filter(|(_, d)| d.d_force_d_lengthening_speed != 0.0)
+            .map(|(j, d)| (j, d.d_force_d_lengthening_speed))
+            .collect();
+        for c in 0..n {
+            let h = VELOCITY_STEP * qd[c].abs().max(1.0);
+            shifted.copy_from_slice(qd);
+            shifted[c] += h;
+            self.rigid_accelerations(q, &shifted, &point.muscle_torques, tau_ext, &mut qdd)?;
+            for (r, (a, a0)) in qdd.iter().zip(&point.accelerations).enumerate() {
+                let direct: f64 = speed_gains
+                    .iter()
+                    .map(|&(j, k)| -inverse_times_arms[(r, j)] * k * arms[(c, j)])
+                    .sum();
+                set(n + r, n + c, (a - a0) / h + direct);
+            }
+            for (j, d) in point.direct_partials.iter().enumerate() {
+                if d.d_velocity_d_lengthening_speed != 0.0 {
+                    set(
+                        2 * n + m + j,
+                        n + c,
+                        -d.d_velocity_d_lengthening_speed * arms[(c, j)],
+                    );
+                }
+            }
+        }
         for j in 0..m {
             let fiber = &point.fibers[j];
+            let direct = &point.direct_partials[j];
             let column = 2 * n + m + j;
             for r in 0..n {
                 set(
@@ -277,6 +333,13 @@ impl ArmPlant {
                     column,
                     inverse_times_arms[(r, j)] * fiber.d_force_d_fiber_length,
                 );
+                if direct.d_force_d_activation != 0.0 {
+                    set(
+                        n + r,
+                        2 * n + j,
+                        inverse_times_arms[(r, j)] * direct.d_force_d_activation,
+                    );
+                }
             }
             set(2 * n + j, 2 * n + j, point.activation_rates[j].1);
             set(column, 2 * n + j, fiber.d_velocity_d_activation);
@@ -284,4 +347,12 @@ impl ArmPlant {
         }
         Ok(())
     }
+}
+
+/// Δl̇_mt,j = -(A(q') - A(q))_jᵀ q̇: muscle j's lengthening speed at the shifted posture of
+/// `geometry` less that at `point`'s, at the same q̇.
+fn speed_change(geometry: &MuscleGeometry, point: &ArmOutputs, qd: &[f64], j: usize) -> f64 {
+    -(0..qd.len())
+        .map(|c| (geometry.moment_arms[(c, j)] - point.geometry.moment_arms[(c, j)]) * qd[c])
+        .sum::<f64>()
 }

@@ -11,13 +11,14 @@
 //!
 //! with states x = [q, q̇, a, l_m] (n coordinates, m muscles). Every muscle is OpenSim 4.6's
 //! `Thelen2003Muscle` ([`crate::muscle::thelen`]) or `Millard2012EquilibriumMuscle`
-//! ([`crate::muscle::millard`], [`muscle`]): for `.osim` files the class and properties the file
-//! gives, Thelen
+//! ([`crate::muscle::millard`], [`muscle`]), with an elastic or (Millard's
+//! `ignore_tendon_compliance`) a rigid tendon: for `.osim` files the class and properties the
+//! file gives, Thelen
 //! for the project's TOML models as [`toml_muscles`] derives them (F0 = ε PCSA, a constant
 //! added to each wire's length so that the fibre is optimal at the middle of the ranges). τ_limit are the coordinates' range stops ([`CoordinateLimits`]).
 //!
 //! **Jacobian** (`dynamics`): the muscles couple only through q and q̇, so the blocks of the
-//! muscle states are exact and cheap: ∂ȧ/∂a and ∂l̇_m/∂(a, l_m) are diagonal, ∂q̈/∂a = 0 (the
+//! muscle states are exact and cheap: ∂ȧ/∂a and ∂l̇_m/∂(a, l_m) are diagonal, ∂q̈/∂a = 0 for a compliant tendon (its
 //! tendon force depends on a only through l_m), ∂q̈/∂l_m,j = M⁻¹ A_j ∂f_T,j/∂l_m,j. What goes
 //! through the paths' dependence on q (M, C, G, A(q) and l_mt(q), whose derivatives cross
 //! wrapping) is differenced: ∂q̈/∂q and ∂q̈/∂q̇ are forward differences of q̈ at fixed muscle
@@ -25,7 +26,17 @@
 //! shifted postures: 2n evaluations of the rigid part per Jacobian. In the q columns the tendon
 //! forces are linearised in the path lengths (f_T + ∂f_T/∂l_mt Δl_mt), which differs from the
 //! shifted forces by the order of the quotient's own truncation error and saves the fibre
-//! velocities. [`ArmPlant::evaluate_into`] and [`ArmPlant::geometry_into`] evaluate into
+//! velocities.
+//!
+//! A **rigid tendon** (Millard's `ignore_tendon_compliance`) has no fibre-length state in
+//! OpenSim; here it keeps its l_m slot, whose derivative is OpenSim's fibre velocity, so that it
+//! tracks the fibre length the path gives without being read ([`muscle`]). Its force
+//! f_T,j(a_j, l_mt,j(q), l̇_mt,j) with l̇_mt = -A(q)ᵀ q̇ depends on a and q̇ directly, which adds
+//! exact blocks: ∂q̈/∂a_j = M⁻¹ A_j ∂f_T,j/∂a_j, ∂q̈/∂q̇ += Σ_j M⁻¹ A_j (∂f_T,j/∂l̇_mt) (-A_jᵀ)
+//! and ∂l̇_m,j/∂q̇ = (∂v_j/∂l̇_mt)(-A_jᵀ); in the q columns the forces and fibre velocities are
+//! linearised in the lengthening speeds too (Δl̇_mt from the shifted moment arms). Its l_m
+//! column and diagonal are zero. `arm_lu` eliminates these muscles as the others.
+//! [`ArmPlant::evaluate_into`] and [`ArmPlant::geometry_into`] evaluate into
 //! existing storage (no allocation with the path surrogate), as the integrator calls them.
 mod dynamics;
 pub mod muscle;
@@ -42,7 +53,7 @@ use super::path_surrogate::PathSurrogate;
 use crate::error::PlantError;
 use crate::muscle::millard::MillardMuscle;
 use crate::muscle::thelen::{ThelenMuscle, ThelenParameters};
-pub use muscle::ArmMuscle;
+pub use muscle::{ArmMuscle, DirectPartials, MuscleDynamics};
 
 pub use dynamics::{ArmOutputs, MuscleGeometry};
 
@@ -127,7 +138,8 @@ pub fn toml_muscles(
 
 impl ArmPlant {
     /// The plant of `body` with every free coordinate's range stops; errors name the muscle
-    /// whose model is not supported (only `Thelen2003Muscle` in `.osim` files).
+    /// whose model is not supported (`.osim` files: `Thelen2003Muscle` and
+    /// `Millard2012EquilibriumMuscle`, elastic or rigid tendon).
     pub fn new(body: Musculoskeletal) -> Result<Self, PlantError> {
         let dynamics = match body.source() {
             BodySource::Arm(m) => Multibody::from_arm(m),

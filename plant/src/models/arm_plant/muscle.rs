@@ -1,9 +1,38 @@
 //! The muscle classes the arm plant simulates, behind one set of calls: OpenSim 4.6's
 //! `Thelen2003Muscle` ([`crate::muscle::thelen`]) and `Millard2012EquilibriumMuscle`
-//! ([`crate::muscle::millard`]), each with a fibre-length state and a compliant tendon.
+//! ([`crate::muscle::millard`]), each with a fibre-length state and a compliant tendon, and
+//! Millard's rigid tendon (`ignore_tendon_compliance`), whose fibre length follows the path.
+//!
+//! **Rigid tendon in the plant's state.** OpenSim gives a rigid-tendon muscle no fibre-length
+//! state. The plant keeps the slot (x = [q, q̇, a, l_m] for every muscle, one layout for the
+//! integrator, the FMU's variables and the controllers) with l̇_m = v_m, OpenSim's fibre velocity
+//! (l̇_mt cos α, 0 while the tendon buckles or the fibre is clamped), which is the time derivative
+//! of the kinematic fibre length l_m(l_mt): started there ([`ArmMuscle::equilibrium_fiber_length`])
+//! the slot tracks it to the integrator's tolerance. Nothing reads the slot back: the force is
+//! computed from l_mt, l̇_mt and a ([`ArmMuscle::muscle_dynamics`]).
 
 use crate::muscle::millard::MillardMuscle;
 use crate::muscle::thelen::{FiberDynamics, ThelenMuscle};
+
+/// The partials a rigid tendon adds to [`FiberDynamics`]': its tendon force depends on the
+/// activation and on the path's lengthening speed directly (all zero for a compliant tendon,
+/// whose force depends on them only through the fibre-length state).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct DirectPartials {
+    /// ∂F_tendon/∂a [N].
+    pub d_force_d_activation: f64,
+    /// ∂F_tendon/∂l̇_mt [N s/m].
+    pub d_force_d_lengthening_speed: f64,
+    /// ∂v_m/∂l̇_mt.
+    pub d_velocity_d_lengthening_speed: f64,
+}
+
+/// A muscle's fibre dynamics with the partials a rigid tendon adds.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MuscleDynamics {
+    pub fiber: FiberDynamics,
+    pub direct: DirectPartials,
+}
 
 /// One muscle of the plant.
 #[derive(Debug, Clone)]
@@ -21,7 +50,43 @@ impl ArmMuscle {
         }
     }
 
-    /// Fibre velocity, tendon force and their partials at (a, l_m, l_mt).
+    /// Whether the tendon is rigid (a Millard muscle with `ignore_tendon_compliance`).
+    pub fn is_rigid_tendon(&self) -> bool {
+        matches!(self, ArmMuscle::Millard(m) if m.is_rigid_tendon())
+    }
+
+    /// Fibre velocity, tendon force and their partials at (a, l_m, l_mt, l̇_mt): for a compliant
+    /// tendon [`ArmMuscle::fiber_dynamics`] (the speed unused), for a rigid one
+    /// [`MillardMuscle::rigid_tendon_dynamics`] (l_m unused).
+    pub fn muscle_dynamics(
+        &self,
+        activation: f64,
+        fiber_length: f64,
+        muscle_tendon_length: f64,
+        lengthening_speed: f64,
+    ) -> MuscleDynamics {
+        match self {
+            ArmMuscle::Millard(m) if m.is_rigid_tendon() => {
+                let r =
+                    m.rigid_tendon_dynamics(activation, muscle_tendon_length, lengthening_speed);
+                MuscleDynamics {
+                    fiber: r.dynamics,
+                    direct: DirectPartials {
+                        d_force_d_activation: r.d_force_d_activation,
+                        d_force_d_lengthening_speed: r.d_force_d_lengthening_speed,
+                        d_velocity_d_lengthening_speed: r.d_velocity_d_lengthening_speed,
+                    },
+                }
+            }
+            _ => MuscleDynamics {
+                fiber: self.fiber_dynamics(activation, fiber_length, muscle_tendon_length),
+                direct: DirectPartials::default(),
+            },
+        }
+    }
+
+    /// Fibre velocity, tendon force and their partials at (a, l_m, l_mt). For a rigid tendon
+    /// this is the path at rest (l̇_mt = 0; [`ArmMuscle::muscle_dynamics`] takes the speed).
     pub fn fiber_dynamics(
         &self,
         activation: f64,
@@ -38,7 +103,8 @@ impl ArmMuscle {
         }
     }
 
-    /// The fibre length in equilibrium with the tendon at (a, l_mt), the path at rest.
+    /// The fibre length in equilibrium with the tendon at (a, l_mt), the path at rest (for a
+    /// rigid tendon, the fibre length l_mt gives).
     pub fn equilibrium_fiber_length(
         &self,
         activation: f64,
