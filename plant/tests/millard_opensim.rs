@@ -10,7 +10,7 @@
 //! within 4.4e-11 l_opt/s (relative above 1 l_opt/s), forces within 4.4e-13 F0, pennation angles
 //! and tendon lengths and activation rates identical, equilibrium fibre lengths within 5e-15 m.
 //! The residue is the Bézier curves' u(x) Newton solve, which OpenSim starts from a spline and
-//! this crate from bisection (both stop at |x(u) - x| ≤ 100 ε).
+//! this crate from a table of x(u) (both stop at |x(u) - x| ≤ 100 ε).
 //!
 //! The rigid tendon (`ignore_tendon_compliance`): MoBL's PECM1 (the file's one rigid tendon) and
 //! six elbow and wrist muscles given rigid tendons (in OpenSim and here), damped and undamped,

@@ -36,7 +36,8 @@
 //! towards the tangents' intersection) and continues linearly outside [x0, x1] with the end
 //! slopes. y(x) is evaluated by solving x(u) = x for u by Newton's method to
 //! |x(u) - x| ≤ 100 ε (`SegmentedQuinticBezierToolkit::calcU`; OpenSim starts it from a spline of
-//! u(x), this module from bisection, so the two u differ by at most that tolerance over dx/du),
+//! u(x), this module from the linear interpolant of a 65-point table of x(u) per segment, so the
+//! two u differ by at most that tolerance over dx/du),
 //! then y = y(u), dy/dx = (dy/du)/(dx/du), exact derivatives of the curve as evaluated.
 //!
 //! - f_L, active force-length (`createFiberActiveForceLengthCurve`): five corners through
@@ -123,6 +124,8 @@ const MIN_NONZERO_DAMPING: f64 = 0.001;
 /// `UTOL` and `MAXITER` of SmoothSegmentedFunction.cpp.
 const UTOL: f64 = f64::EPSILON * 1e2;
 const UMAXITER: usize = 20;
+/// Intervals of a curve segment's table of x(u), the start of the u(x) solve.
+const U_TABLE: usize = 64;
 
 /// `ActiveForceLengthCurve`'s properties (normalised fibre lengths).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -399,6 +402,8 @@ fn bezier(u: f64, p: &[f64; 6], order: usize) -> f64 {
 struct Curve {
     x: Vec<[f64; 6]>,
     y: Vec<[f64; 6]>,
+    /// Per segment, x(u) at u = k / U_TABLE: where Newton's method on u starts.
+    u_tables: Vec<[f64; U_TABLE + 1]>,
     x0: f64,
     x1: f64,
     y0: f64,
@@ -427,25 +432,32 @@ impl Curve {
             .position(|p| x >= p[0] && x < p[5])
             .unwrap_or(n - 1);
         let (px, py) = (&self.x[idx], &self.y[idx]);
-        let u = Self::solve_u(x, px);
+        let u = Self::solve_u(x, px, &self.u_tables[idx]);
         let dxdu = bezier(u, px, 1);
         let dydu = bezier(u, py, 1);
         (bezier(u, py, 0), dydu / dxdu)
     }
 
     /// `SegmentedQuinticBezierToolkit::calcU`: x(u) = x by Newton's method to |x(u) - x| ≤ UTOL,
-    /// u clamped to [0, 1]; started from bisection (OpenSim starts from a spline of u(x)).
-    fn solve_u(x: f64, px: &[f64; 6]) -> f64 {
-        let (mut lo, mut hi) = (0.0, 1.0);
-        for _ in 0..12 {
-            let mid = 0.5 * (lo + hi);
-            if bezier(mid, px, 0) < x {
+    /// u clamped to [0, 1]; started from the linear interpolant of u(x) in the segment's table of
+    /// x(k / U_TABLE) (OpenSim starts from a spline of u(x)).
+    fn solve_u(x: f64, px: &[f64; 6], table: &[f64; U_TABLE + 1]) -> f64 {
+        let (mut lo, mut hi) = (0, U_TABLE);
+        while hi - lo > 1 {
+            let mid = (lo + hi) / 2;
+            if table[mid] < x {
                 lo = mid;
             } else {
                 hi = mid;
             }
         }
-        let mut u: f64 = 0.5 * (lo + hi);
+        let (x_lo, x_hi) = (table[lo], table[hi]);
+        let t = if x_hi > x_lo {
+            ((x - x_lo) / (x_hi - x_lo)).clamp(0.0, 1.0)
+        } else {
+            0.5
+        };
+        let mut u: f64 = (lo as f64 + t) / U_TABLE as f64;
         let mut f = bezier(u, px, 0) - x;
         let mut iter = 0;
         while f.abs() > UTOL && iter < UMAXITER {
@@ -467,9 +479,14 @@ impl Curve {
             std::mem::swap(&mut x, &mut y);
         }
         let [x0, x1, y0, y1, dydx0, dydx1] = ends;
+        let u_tables = x
+            .iter()
+            .map(|px| std::array::from_fn(|k| bezier(k as f64 / U_TABLE as f64, px, 0)))
+            .collect();
         Self {
             x,
             y,
+            u_tables,
             x0,
             x1,
             y0,
