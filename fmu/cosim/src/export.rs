@@ -24,7 +24,8 @@ pub struct ExportOptions<'a> {
     pub locked: &'a [String],
     /// The model library [default: the one `make fmus` builds, next to cosim].
     pub library: Option<&'a Path>,
-    /// Plant and controller only: fit the path surrogate at export and use it.
+    /// Fit the path surrogate at export and use it (the allocator: OpenSim models only, its
+    /// moment arms checked there against the exact paths).
     pub path_surrogate: bool,
 }
 
@@ -36,12 +37,6 @@ pub fn export(
     options: &ExportOptions,
 ) -> Result<PathBuf> {
     let (locked, library) = (options.locked, options.library);
-    if options.path_surrogate && kind == ExportKind::Allocator {
-        return Err(crate::err!(
-            "--path-surrogate is for plant and controller FMUs, not {}",
-            kind.command()
-        ));
-    }
     let model_file = match model.extension().and_then(|e| e.to_str()) {
         Some(e) if e.eq_ignore_ascii_case("osim") => "model.osim",
         Some(e) if e.eq_ignore_ascii_case("toml") => "model.toml",
@@ -52,6 +47,14 @@ pub fn export(
             ))
         }
     };
+    if options.path_surrogate && kind == ExportKind::Allocator && model_file == "model.toml" {
+        return Err(crate::err!(
+            "{}: --path-surrogate for the allocator is for OpenSim models; this project's TOML \
+             models have analytic paths, whose exact moment arms A(q) and E(q) cost about what \
+             the surrogate does",
+            model.display()
+        ));
+    }
     let model_bytes = std::fs::read(model).map_err(|e| crate::err!("{}: {e}", model.display()))?;
     if !output
         .extension()

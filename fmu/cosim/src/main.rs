@@ -182,9 +182,10 @@ struct ExportArgs {
     /// libmuscle_controller.so next to cosim].
     #[arg(long, value_name = "LIB.so")]
     library: Option<PathBuf>,
-    /// Plant and controller: muscle paths from a surrogate fitted once at export to the exact
-    /// geometry (interpolated lengths and moment arms: much faster for OpenSim models with
-    /// wrapping).
+    /// Muscle paths from a surrogate fitted once at export to the exact geometry (interpolated
+    /// lengths and moment arms: much faster for OpenSim models with wrapping). The allocator
+    /// (OpenSim models only) checks its moment arms at export against the exact paths and
+    /// refuses a surrogate off by more than 0.05 mm where the geometry is smooth.
     #[arg(long)]
     path_surrogate: bool,
 }

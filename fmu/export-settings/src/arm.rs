@@ -5,7 +5,7 @@ use std::path::Path;
 
 use plant::models::arm_plant::ArmPlant;
 use plant::models::musculoskeletal::Musculoskeletal;
-use plant::models::path_surrogate::{PathSurrogate, SurrogateSettings};
+use plant::models::path_surrogate::{PathSurrogate, SplitMix, SurrogateSettings};
 
 use crate::{ExportKind, ExportSettings, PATH_SURROGATE_FILE};
 
@@ -73,13 +73,239 @@ pub fn read_surrogate(path: &Path) -> Result<PathSurrogate, String> {
 /// The surrogate fitted to `body` and written to `path` to be packed (where there is none yet:
 /// when the packager describes the library for its staged resources).
 pub fn fit_surrogate(path: &Path, body: &Musculoskeletal) -> Result<PathSurrogate, String> {
+    fit_surrogate_with(path, body, &SURROGATE)
+}
+
+/// [`fit_surrogate`] with other fitting settings.
+pub fn fit_surrogate_with(
+    path: &Path,
+    body: &Musculoskeletal,
+    settings: &SurrogateSettings,
+) -> Result<PathSurrogate, String> {
     let named = |e: String| format!("{}: {e}", path.display());
-    let surrogate = PathSurrogate::fit(body, &SURROGATE).map_err(named)?;
+    let surrogate = PathSurrogate::fit(body, settings).map_err(named)?;
+    write_surrogate(path, &surrogate)?;
+    Ok(surrogate)
+}
+
+/// Writes `surrogate` to `path` in its own binary format.
+fn write_surrogate(path: &Path, surrogate: &PathSurrogate) -> Result<(), String> {
+    let named = |e: String| format!("{}: {e}", path.display());
     let file = std::fs::File::create(path).map_err(|e| named(e.to_string()))?;
     surrogate
         .write(std::io::BufWriter::new(file))
-        .map_err(|e| named(e.to_string()))?;
-    Ok(surrogate)
+        .map_err(|e| named(e.to_string()))
+}
+
+/// How MuscleAllocator's path surrogate is fitted: the default spacing (0.02 rad, at most
+/// 40 000 postures per grid). The allocator needs only the moment arms at the requested
+/// posture, and [`check_surrogate`] holds them to [`MOMENT_ARM_TOLERANCE`] where the geometry
+/// is smooth; on the MoBL forearm the fit samples about 92 600 postures (70-80 s on 2 cores).
+pub const ALLOCATOR_SURROGATE: SurrogateSettings = SurrogateSettings {
+    spacing: 0.02,
+    max_samples: 40_000,
+    probe_points: 5,
+    threads: 0,
+};
+
+/// The largest moment-arm error (m) [`check_surrogate`] accepts where the geometry is smooth:
+/// 0.05 mm.
+pub const MOMENT_ARM_TOLERANCE: f64 = 5e-5;
+
+/// A muscle's geometry counts as smooth at a posture where the third differences of its fitted
+/// samples along the stencil's grid lines ([`PathSurrogate::stencil_third_differences`]) stay
+/// below these (length, moment arm) (m): about h³ f‴ there, while a wrap that engages, flips
+/// sides or fails makes them the slope jump times h or the jump itself. The same bounds as the
+/// surrogate's own tests (plant/tests/path_surrogate.rs).
+pub const SMOOTH_THIRD_DIFFERENCES: (f64, f64) = (2e-6, 2e-5);
+
+/// Postures [`check_surrogate`] draws at export.
+pub const CHECK_POSTURES: usize = 1000;
+
+/// The largest moment-arm error of a surrogate at one (muscle, posture).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct WorstMomentArm {
+    /// The error (m), the muscle's index, the coordinate's index and the posture.
+    pub error: f64,
+    pub muscle: usize,
+    pub coordinate: usize,
+    pub q: Vec<f64>,
+}
+
+/// What [`check_surrogate`] found.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct SurrogateCheck {
+    /// Postures drawn, and (muscle, posture) pairs where the geometry is smooth and near a
+    /// transition.
+    pub postures: usize,
+    pub smooth_pairs: usize,
+    pub transition_pairs: usize,
+    /// The largest moment-arm errors where smooth and near transitions.
+    pub smooth: WorstMomentArm,
+    pub transition: WorstMomentArm,
+    /// The 99th percentile of the largest moment-arm error per smooth pair (m).
+    pub smooth_p99: f64,
+    /// The report's text (what `cosim export` prints and `resources/` keeps).
+    pub report: String,
+}
+
+impl SurrogateCheck {
+    /// Whether the moment arms are within [`MOMENT_ARM_TOLERANCE`] wherever smooth.
+    pub fn passes(&self) -> bool {
+        self.smooth.error <= MOMENT_ARM_TOLERANCE
+    }
+}
+
+/// The check of a surrogate's file, kept beside it in `resources/`.
+pub const SURROGATE_CHECK_FILE: &str = "path_surrogate_check.txt";
+
+/// The surrogate's moment arms against `body`'s exact ones at `postures` postures drawn
+/// uniformly (a fixed pseudo-random sequence) over the free coordinates' ranges (where a range
+/// is not finite or empty: the default +- 1 rad, as the fit samples), told apart by
+/// [`SMOOTH_THIRD_DIFFERENCES`] into pairs where the geometry is smooth and pairs near a wrap
+/// transition, where no interpolant of the samples can follow the exact path. Postures where
+/// the exact geometry fails are skipped.
+pub fn check_surrogate(
+    surrogate: &PathSurrogate,
+    body: &Musculoskeletal,
+    postures: usize,
+) -> SurrogateCheck {
+    let coordinates = body.free_coordinates();
+    let muscles = body.muscle_names();
+    let ranges: Vec<[f64; 2]> = coordinates
+        .iter()
+        .map(|c| {
+            let [lo, hi] = c.range;
+            if lo.is_finite() && hi.is_finite() && hi > lo {
+                [lo, hi]
+            } else {
+                [c.default - 1.0, c.default + 1.0]
+            }
+        })
+        .collect();
+    let mut rng = SplitMix(0x00a1_10c8_70c8_ec60);
+    let mut check = SurrogateCheck::default();
+    let mut smooth_errors = Vec::new();
+    for _ in 0..postures {
+        let q: Vec<f64> = ranges
+            .iter()
+            .map(|r| r[0] + (r[1] - r[0]) * rng.uniform())
+            .collect();
+        let Ok((_, exact)) = body.muscle_geometry(&q) else {
+            continue;
+        };
+        check.postures += 1;
+        let (_, fitted) = surrogate.geometry(&q);
+        for m in 0..muscles.len() {
+            let (coordinate, error) = (0..q.len())
+                .map(|k| (k, (exact[(k, m)] - fitted[(k, m)]).abs()))
+                .fold((0, 0.0), |a, b| if b.1 > a.1 { b } else { a });
+            let (third_l, third_a) = surrogate.stencil_third_differences(m, &q);
+            let smooth =
+                third_l < SMOOTH_THIRD_DIFFERENCES.0 && third_a < SMOOTH_THIRD_DIFFERENCES.1;
+            let worst = if smooth {
+                check.smooth_pairs += 1;
+                smooth_errors.push(error);
+                &mut check.smooth
+            } else {
+                check.transition_pairs += 1;
+                &mut check.transition
+            };
+            if error > worst.error || worst.q.is_empty() {
+                *worst = WorstMomentArm {
+                    error,
+                    muscle: m,
+                    coordinate,
+                    q: q.clone(),
+                };
+            }
+        }
+    }
+    smooth_errors.sort_by(f64::total_cmp);
+    check.smooth_p99 = smooth_errors
+        .get(((smooth_errors.len().max(1) - 1) as f64 * 0.99).round() as usize)
+        .copied()
+        .unwrap_or(0.0);
+    let describe = |w: &WorstMomentArm| {
+        if w.q.is_empty() {
+            "none".to_string()
+        } else {
+            format!(
+                "{:.3} mm ({} about {} at {})",
+                w.error * 1e3,
+                muscles[w.muscle],
+                coordinates[w.coordinate].name,
+                posture(&coordinates, &w.q)
+            )
+        }
+    };
+    check.report = format!(
+        "path surrogate ({} postures sampled at fit) against the exact moment arms at {} \
+         postures over the coordinates' ranges: where the geometry is smooth ({} muscle \
+         postures) the largest error {}, 99th percentile {:.4} mm (limit {:.3} mm); near wrap \
+         transitions ({} muscle postures, third differences of the samples at least {:.0e} m \
+         (length) or {:.0e} m (moment arm)) the largest {}",
+        surrogate.samples(),
+        check.postures,
+        check.smooth_pairs,
+        describe(&check.smooth),
+        check.smooth_p99 * 1e3,
+        MOMENT_ARM_TOLERANCE * 1e3,
+        check.transition_pairs,
+        SMOOTH_THIRD_DIFFERENCES.0,
+        SMOOTH_THIRD_DIFFERENCES.1,
+        describe(&check.transition),
+    );
+    check
+}
+
+/// `name = value` per coordinate.
+fn posture(coordinates: &[plant::models::musculoskeletal::FreeCoordinate], q: &[f64]) -> String {
+    coordinates
+        .iter()
+        .zip(q)
+        .map(|(c, v)| format!("{} = {v:.4}", c.name))
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// The path surrogate of an exported model whose settings ask for one (`None` otherwise): read
+/// from `resources/` when it is there (an instance), or else fitted with `fit` (the packager
+/// describing the library for its staged resources), checked by [`check_surrogate`] and, if
+/// it passes, written there with its check ([`SURROGATE_CHECK_FILE`]) to be packed and the
+/// check printed on stderr (`cosim export` shows it). A check
+/// that fails is an error naming the muscle, coordinate and posture: the FMU is not written.
+pub fn checked_surrogate(
+    settings_path: &Path,
+    settings: &ExportSettings,
+    body: &Musculoskeletal,
+    fit: &SurrogateSettings,
+) -> Result<Option<PathSurrogate>, String> {
+    if !settings.path_surrogate {
+        return Ok(None);
+    }
+    let path = settings_path.with_file_name(PATH_SURROGATE_FILE);
+    if path.exists() {
+        return read_surrogate(&path).map(Some);
+    }
+    let named = |e: String| format!("{}: {e}", path.display());
+    let surrogate = PathSurrogate::fit(body, fit).map_err(named)?;
+    let check = check_surrogate(&surrogate, body, CHECK_POSTURES);
+    if !check.passes() {
+        return Err(format!(
+            "the path surrogate does not meet the {:.3} mm moment-arm tolerance where the \
+             geometry is smooth (export without --path-surrogate for the exact paths): {}",
+            MOMENT_ARM_TOLERANCE * 1e3,
+            check.report
+        ));
+    }
+    // The packager describes the library inside `cosim export`: the user sees the check there.
+    eprintln!("{}", check.report);
+    write_surrogate(&path, &surrogate)?;
+    let report_path = settings_path.with_file_name(SURROGATE_CHECK_FILE);
+    std::fs::write(&report_path, format!("{}\n", check.report))
+        .map_err(|e| format!("{}: {e}", report_path.display()))?;
+    Ok(Some(surrogate))
 }
 
 /// The units of a coordinate, its speed, acceleration and generalized force.

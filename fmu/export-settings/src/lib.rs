@@ -58,8 +58,10 @@ pub struct ExportSettings {
     /// Coordinates held at their default values (no variables for them).
     #[serde(default)]
     pub locked: Vec<String>,
-    /// ArmPlant and MuscleController: the muscle paths from a surrogate fitted once to the exact geometry
-    /// (`plant::models::path_surrogate`), kept in `resources/` as [`PATH_SURROGATE_FILE`].
+    /// ArmPlant, MuscleController and MuscleAllocator (OpenSim models): the muscle paths from a
+    /// surrogate fitted once to the exact geometry (`plant::models::path_surrogate`), kept in
+    /// `resources/` as [`PATH_SURROGATE_FILE`]; the allocator's is checked at export
+    /// (`arm::checked_surrogate`).
     #[serde(default)]
     pub path_surrogate: bool,
 }

@@ -563,6 +563,57 @@ impl PathSurrogate {
             .collect()
     }
 
+    /// The largest third differences (length, moment arm) of muscle `m`'s fitted samples along
+    /// the grid lines of the stencil [`Self::geometry`] combines at q (m), from the stored
+    /// samples (no exact evaluation): about h³ f‴ where the path is smooth over the stencil,
+    /// about the slope jump times h across a kink and the jump itself across a jump, so a
+    /// bound on them tells postures where the geometry is smooth from wrap transitions. Zeros
+    /// for a muscle that spans no coordinate.
+    pub fn stencil_third_differences(&self, m: usize, q: &[f64]) -> (f64, f64) {
+        let Some(g) = self.grid_of(m) else {
+            return (0.0, 0.0);
+        };
+        let d = g.coordinates.len();
+        let nf = g.targets.len();
+        let Some((f, rows)) = g
+            .lengths
+            .iter()
+            .find(|(f, _)| g.targets[*f] == Target::Length { muscle: m })
+        else {
+            return (0.0, 0.0);
+        };
+        let firsts: Vec<usize> = (0..d)
+            .map(|k| {
+                let hi = g.point(k, g.points[k] - 1);
+                let u = (q[g.coordinates[k]].clamp(g.lo[k], hi) - g.lo[k]) / g.step[k];
+                (u.floor().max(0.0) as usize)
+                    .saturating_sub(1)
+                    .min(g.points[k] - 4)
+            })
+            .collect();
+        let sample = |node: usize, t: usize| f64::from(g.values[node * nf + t]);
+        let (mut worst_l, mut worst_a) = (0.0f64, 0.0f64);
+        for k in 0..d {
+            for corner in 0..1usize << (2 * d) {
+                if (corner >> (2 * k)) & 3 != 0 {
+                    continue;
+                }
+                let node0: usize = (0..d)
+                    .map(|j| (firsts[j] + ((corner >> (2 * j)) & 3)) * g.strides[j])
+                    .sum();
+                let third = |t: usize| {
+                    let at = |i: usize| sample(node0 + i * g.strides[k], t);
+                    (at(3) - 3.0 * at(2) + 3.0 * at(1) - at(0)).abs()
+                };
+                worst_l = worst_l.max(third(*f));
+                for &r in rows {
+                    worst_a = worst_a.max(third(r));
+                }
+            }
+        }
+        (worst_l, worst_a)
+    }
+
     fn grid_of(&self, m: usize) -> Option<&Grid> {
         self.grids
             .iter()

@@ -5,12 +5,14 @@
 //! written by `cosim export allocator`. With no actuators it is static optimization (Step 1).
 
 use controllers::allocation::{AllocationError, BodyAllocator};
+use export_settings::arm::{checked_surrogate, ALLOCATOR_SURROGATE};
 use fmu::{
     Boolean, Context, Declaration, DefaultExperiment, Handle, Model, ModelError, ModelInfo, Real,
     Values, VariableId,
 };
-use nalgebra::DVector;
+use nalgebra::{DMatrix, DVector};
 use plant::models::musculoskeletal::{FreeCoordinate, Musculoskeletal};
+use plant::models::path_surrogate::PathSurrogate;
 use std::path::Path;
 
 /// `resources/allocator.toml`, written by `cosim export allocator`.
@@ -18,16 +20,40 @@ pub use export_settings::{ExportKind, ExportSettings};
 
 pub const SETTINGS_FILE: &str = ExportKind::Allocator.settings_file();
 
-/// The model in `resources/` (as `cosim export allocator` writes it), or the shipped forearm.
-fn load_model(resources: Option<&Path>) -> Result<(String, Musculoskeletal), String> {
+/// The model in `resources/` (as `cosim export allocator` writes it) with its path surrogate
+/// where the settings ask for one, or the shipped forearm.
+fn load_model(
+    resources: Option<&Path>,
+) -> Result<(String, Musculoskeletal, Option<PathSurrogate>), String> {
     let Some((settings, settings_path)) = ExportSettings::find(resources, ExportKind::Allocator)?
     else {
-        return Ok(("MuscleAllocator".into(), Musculoskeletal::forearm()));
+        return Ok(("MuscleAllocator".into(), Musculoskeletal::forearm(), None));
     };
+    let named = |e: String| format!("{}: {e}", settings_path.display());
     let model_path = settings_path.with_file_name(&settings.model_file);
-    let model = Musculoskeletal::load(&model_path, &settings.locked)
-        .map_err(|e| format!("{}: {e}", settings_path.display()))?;
-    Ok((settings.model_identifier, model))
+    let model = Musculoskeletal::load(&model_path, &settings.locked).map_err(named)?;
+    if settings.path_surrogate && model.osim().is_none() {
+        return Err(named(format!(
+            "path_surrogate is for OpenSim models; {} is in this project's format, whose \
+             paths are analytic (their exact moment arms A(q) and E(q) cost about what the \
+             surrogate does)",
+            settings.model_file
+        )));
+    }
+    let surrogate = checked_surrogate(&settings_path, &settings, &model, &ALLOCATOR_SURROGATE)
+        .map_err(named)?;
+    Ok((settings.model_identifier, model, surrogate))
+}
+
+/// The moment arms the allocator uses: the exact paths, or a surrogate fitted at export.
+enum Paths {
+    Exact,
+    /// The surrogate and the storage its evaluation overwrites (lengths, moment arms).
+    Surrogate {
+        surrogate: Box<PathSurrogate>,
+        lengths: DVector<f64>,
+        arms: DMatrix<f64>,
+    },
 }
 
 struct CoordinateVars {
@@ -119,6 +145,9 @@ struct MuscleVars {
 
 pub struct MuscleAllocator {
     model: Musculoskeletal,
+    paths: Paths,
+    /// The actuators' moment arms E (free coordinates x 0) of an OpenSim model, which has none.
+    no_actuators: DMatrix<f64>,
     coordinates: Vec<CoordinateVars>,
     muscles: Vec<MuscleVars>,
     actuators: Vec<Real>,
@@ -157,6 +186,12 @@ of the nearest admissible forces: within the bounds, least squares in the torque
 them). The warm starts are part of the FMU state, so a restored or deserialized state
 continues bit for bit.
 Moment arms r_<coordinate>_<muscle> are outputs too, OpenSim's sign (-dl/dq).
+Exported with --path-surrogate (OpenSim models), the moment arms come from a surrogate fitted once
+at export to the exact paths (plant/src/models/path_surrogate.rs: tensor-product cubic stencils
+per muscle over the coordinates it spans), kept in resources/path_surrogate.bin with its check
+against the exact moment arms in resources/path_surrogate_check.txt: within 0.05 mm where the
+geometry is smooth, or the export is refused; near wrap transitions (a wrap that engages, flips
+sides or fails) the surrogate smooths what the exact path does.
 fmi2SetReal refuses a posture q_ outside its coordinate's range (for OpenSim models, the
 ranges of clamped coordinates) and alpha_ outside [0, 100].";
 
@@ -198,8 +233,22 @@ impl MuscleAllocator {
             self.solver = Some(self.build_solver(v)?);
         }
         let q = self.q(v);
-        let (a, e) = self.model.moment_arms(&q).map_err(ModelError::Error)?;
         let tau = self.torque(v, &q);
+        let exact;
+        let (a, e) = match &mut self.paths {
+            Paths::Exact => {
+                exact = self.model.moment_arms(&q).map_err(ModelError::Error)?;
+                (&exact.0, &exact.1)
+            }
+            Paths::Surrogate {
+                surrogate,
+                lengths,
+                arms,
+            } => {
+                surrogate.geometry_into(&q, lengths, arms);
+                (&*arms, &self.no_actuators)
+            }
+        };
         if let Some(i) = (0..tau.len()).find(|&i| !tau[i].is_finite()) {
             return Err(ModelError::Error(format!(
                 "the joint torque about {} is {} at this posture",
@@ -218,7 +267,7 @@ impl MuscleAllocator {
             .solver
             .as_mut()
             .expect("built above")
-            .solve(&a, &e, &tau, &ratios)
+            .solve(a, e, &tau, &ratios)
             .map_err(|e| ModelError::Error(e.to_string()))?;
         for (j, m) in self.muscles.iter().enumerate() {
             v[m.nominal] = s.nominal[j];
@@ -236,7 +285,11 @@ impl MuscleAllocator {
         Ok(())
     }
 
-    fn declare_for(d: &mut Declaration, model: Musculoskeletal) -> Self {
+    fn declare_for(
+        d: &mut Declaration,
+        model: Musculoskeletal,
+        surrogate: Option<PathSurrogate>,
+    ) -> Self {
         let has_dynamics = model.arm().is_some();
         let inverse_dynamics: Option<Boolean> = has_dynamics.then(|| {
             d.boolean(
@@ -348,8 +401,19 @@ impl MuscleAllocator {
             .variability(fmu::variable::Variability::Discrete)
             .feedthrough(&inputs)
             .into();
+        let (n, n_muscles) = (model.n_coordinates(), model.muscle_names().len());
+        let paths = match surrogate {
+            None => Paths::Exact,
+            Some(surrogate) => Paths::Surrogate {
+                surrogate: Box::new(surrogate),
+                lengths: DVector::zeros(n_muscles),
+                arms: DMatrix::zeros(n, n_muscles),
+            },
+        };
         Self {
             model,
+            paths,
+            no_actuators: DMatrix::zeros(n, 0),
             coordinates,
             muscles,
             actuators,
@@ -380,18 +444,18 @@ impl Model for MuscleAllocator {
     }
 
     fn declare(d: &mut Declaration) -> Self {
-        Self::declare_for(d, Musculoskeletal::forearm())
+        Self::declare_for(d, Musculoskeletal::forearm(), None)
     }
 
     fn configure(resources: Option<&Path>) -> Result<(ModelInfo, Declaration, Self), String> {
-        let (identifier, model) = load_model(resources)?;
+        let (identifier, model, surrogate) = load_model(resources)?;
         let mut info = Self::info();
         if identifier != info.model_identifier {
             info.description = format!("{} for {}", info.description, identifier).into();
             info.model_identifier = identifier.into();
         }
         let mut d = Declaration::new();
-        let allocator = Self::declare_for(&mut d, model);
+        let allocator = Self::declare_for(&mut d, model, surrogate);
         Ok((info, d, allocator))
     }
 

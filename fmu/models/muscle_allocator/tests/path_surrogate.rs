@@ -1,0 +1,85 @@
+//! MuscleAllocator with `path_surrogate` in its settings: refused for a model in this project's
+//! TOML format (its paths are analytic) with a message that names the settings file and the
+//! flag; for an OpenSim model (arm26, skipped with a message when ../shared is absent) fitted
+//! and checked when the packager describes the library (the surrogate and its check written
+//! into the staged resources), read back at instantiation without a second fit, and a second
+//! check of the surrogate read back within the tolerance where the geometry is smooth.
+
+use std::path::{Path, PathBuf};
+
+use export_settings::arm::{
+    check_surrogate, read_surrogate, MOMENT_ARM_TOLERANCE, SURROGATE_CHECK_FILE,
+};
+use export_settings::PATH_SURROGATE_FILE;
+use fmu::Model;
+use muscle_allocator::{ExportSettings, MuscleAllocator, SETTINGS_FILE};
+use plant::models::musculoskeletal::Musculoskeletal;
+
+fn staged(name: &str, model: &Path, model_file: &str, surrogate: bool) -> PathBuf {
+    let dir =
+        std::env::temp_dir().join(format!("allocator_surrogate_{name}_{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::copy(model, dir.join(model_file)).unwrap();
+    let settings = ExportSettings {
+        model_identifier: format!("{name}_Allocator"),
+        model_file: model_file.into(),
+        locked: Vec::new(),
+        path_surrogate: surrogate,
+    };
+    std::fs::write(dir.join(SETTINGS_FILE), settings.to_toml()).unwrap();
+    dir
+}
+
+#[test]
+fn a_toml_model_refuses_the_surrogate_by_name() {
+    let forearm = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../plant/models/forearm.toml");
+    let dir = staged("toml", &forearm, "model.toml", true);
+    let Err(e) = MuscleAllocator::configure(Some(&dir)) else {
+        panic!("a TOML model with path_surrogate was accepted");
+    };
+    assert!(
+        e.contains(SETTINGS_FILE) && e.contains("path_surrogate is for OpenSim models"),
+        "{e}"
+    );
+    assert!(!dir.join(PATH_SURROGATE_FILE).exists());
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn arm26_fits_checks_and_reads_back_its_surrogate() {
+    let arm26 =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../../shared/models/opensim/arm26.osim");
+    if !arm26.exists() {
+        println!(
+            "skipped: {} is absent (../shared is not in this checkout)",
+            arm26.display()
+        );
+        return;
+    }
+    let dir = staged("arm26", &arm26, "model.osim", true);
+    // The packager's describe: fits, checks, writes the surrogate and its check.
+    MuscleAllocator::configure(Some(&dir)).unwrap();
+    let report = std::fs::read_to_string(dir.join(SURROGATE_CHECK_FILE)).unwrap();
+    println!("{report}");
+    assert!(report.contains("where the geometry is smooth"));
+    let surrogate = read_surrogate(&dir.join(PATH_SURROGATE_FILE)).unwrap();
+    let body = Musculoskeletal::load(&dir.join("model.osim"), &[]).unwrap();
+    let check = check_surrogate(&surrogate, &body, 200);
+    assert!(check.smooth_pairs > 0 && check.passes(), "{}", check.report);
+    assert!(check.smooth.error <= MOMENT_ARM_TOLERANCE);
+    // An instance reads the file (no second fit): the same surrogate.
+    let modified = std::fs::metadata(dir.join(PATH_SURROGATE_FILE))
+        .unwrap()
+        .modified()
+        .unwrap();
+    MuscleAllocator::configure(Some(&dir)).unwrap();
+    assert_eq!(
+        std::fs::metadata(dir.join(PATH_SURROGATE_FILE))
+            .unwrap()
+            .modified()
+            .unwrap(),
+        modified
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
