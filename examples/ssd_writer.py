@@ -67,3 +67,19 @@ def system_document(name, elements, connections, stop_time):
               f'  <ssd:DefaultExperiment startTime="0.0" stopTime="{stop_time!r}"/>',
               '</ssd:SystemStructureDescription>']
     return "\n".join(lines) + "\n"
+
+
+def exoskeleton_components(pneumatics, coordinates, actuators):
+    """The lines of the exoskeleton's two components: PneumaticActuators.fmu named `pneumatics`
+    (inputs pd_, l_; outputs F_; start_settled, the pressures starting at their commands) and
+    Exoskeleton.fmu named "exoskeleton" (inputs q_, F_; outputs tau_assist_, l_)."""
+    lines = component(pneumatics, "PneumaticActuators",
+                      [(f"pd_{a}", "input") for a in actuators]
+                      + [(f"l_{a}", "input") for a in actuators]
+                      + [(f"F_{a}", "output") for a in actuators], {"start_settled": True})
+    lines += component("exoskeleton", "Exoskeleton",
+                       [(f"q_{c}", "input") for c in coordinates]
+                       + [(f"F_{a}", "input") for a in actuators]
+                       + [(f"tau_assist_{c}", "output") for c in coordinates]
+                       + [(f"l_{a}", "output") for a in actuators], {})
+    return lines

@@ -31,31 +31,37 @@ fn reference(t: f64, n: usize) -> [Vec<f64>; 3] {
     [q, qd, qdd]
 }
 
-fn measure(x: &[f64], n: usize, m: usize) -> Measurement<'_> {
-    Measurement {
-        q: &x[..n],
-        qd: &x[n..2 * n],
-        activation: &x[2 * n..2 * n + m],
-        fiber_length: &x[2 * n + m..],
-        assist: None,
-    }
-}
-
 fn main() {
     let plant = ArmPlant::new(Musculoskeletal::forearm()).expect("the shipped forearm");
     let (n, m) = (plant.n_coordinates(), plant.n_muscles());
     let ratios: Vec<f64> = plant
         .muscle_names()
         .iter()
-        .map(|name| if name == "BRA" || name == "BRD" { 0.5 } else { 1.0 })
+        .map(|name| {
+            if name == "BRA" || name == "BRD" {
+                0.5
+            } else {
+                1.0
+            }
+        })
         .collect();
     let mut controller = MuscleController::new(plant.clone()).expect("a controller");
     let body = plant.body().clone();
     let [q, qd, qdd] = reference(0.0, n);
-    let guess = plant.equilibrium_state(&q, &vec![0.0; n], &vec![0.05; m]).unwrap();
-    let r = Reference { q: &q, qd: &qd, qdd: &qdd };
-    let rest = controller.hold(r, measure(&guess, n, m), &ratios, GAINS).unwrap();
-    let x0 = plant.equilibrium_state(&q, &vec![0.0; n], rest.excitations.as_slice()).unwrap();
+    let guess = plant
+        .equilibrium_state(&q, &vec![0.0; n], &vec![0.05; m])
+        .unwrap();
+    let r = Reference {
+        q: &q,
+        qd: &qd,
+        qdd: &qdd,
+    };
+    let rest = controller
+        .hold(r, Measurement::of_state(&guess, n), &ratios, GAINS)
+        .unwrap();
+    let x0 = plant
+        .equilibrium_state(&q, &vec![0.0; n], rest.excitations.as_slice())
+        .unwrap();
     let mut sim = ArmSimulation::new(Arc::new(plant), &x0, 0.0, 1e-6, 1e-6).unwrap();
     // The closed loop's states, then the controller alone on them.
     let mut states = Vec::new();
@@ -63,19 +69,34 @@ fn main() {
         let t = k as f64 * STEP;
         let [q, qd, qdd] = reference(t, n);
         let x = sim.state().to_vec();
-        let r = Reference { q: &q, qd: &qd, qdd: &qdd };
-        let out = controller.control(r, measure(&x, n, m), &ratios, GAINS, HORIZON).unwrap();
+        let r = Reference {
+            q: &q,
+            qd: &qd,
+            qdd: &qdd,
+        };
+        let out = controller
+            .control(r, Measurement::of_state(&x, n), &ratios, GAINS, HORIZON)
+            .unwrap();
         let arm = body.arm().expect("the forearm has an exoskeleton");
-        let tau = (arm.actuator_moment_arms(&x[..n]) * &out.actuation).as_slice().to_vec();
-        sim.advance_to(t + STEP, out.excitations.as_slice(), &tau).unwrap();
+        let tau = (arm.actuator_moment_arms(&x[..n]) * &out.actuation)
+            .as_slice()
+            .to_vec();
+        sim.advance_to(t + STEP, out.excitations.as_slice(), &tau)
+            .unwrap();
         states.push((t, x));
     }
     let mut times = Vec::with_capacity(states.len());
     for (t, x) in &states {
         let [q, qd, qdd] = reference(*t, n);
-        let r = Reference { q: &q, qd: &qd, qdd: &qdd };
+        let r = Reference {
+            q: &q,
+            qd: &qd,
+            qdd: &qdd,
+        };
         let begin = Instant::now();
-        let out = controller.control(r, measure(x, n, m), &ratios, GAINS, HORIZON).unwrap();
+        let out = controller
+            .control(r, Measurement::of_state(x, n), &ratios, GAINS, HORIZON)
+            .unwrap();
         times.push(begin.elapsed().as_secs_f64());
         std::hint::black_box(out);
     }

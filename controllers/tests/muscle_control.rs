@@ -48,16 +48,6 @@ struct Run {
     forces: Vec<Vec<f64>>,
 }
 
-fn measure<'a>(x: &'a [f64], n: usize, m: usize) -> Measurement<'a> {
-    Measurement {
-        q: &x[..n],
-        qd: &x[n..2 * n],
-        activation: &x[2 * n..2 * n + m],
-        fiber_length: &x[2 * n + m..],
-        assist: None,
-    }
-}
-
 fn closed_loop(plant: ArmPlant, motion: &RaisedCosine, duration: f64, ratios: &[f64]) -> Run {
     let (n, m) = (plant.n_coordinates(), plant.n_muscles());
     let mut controller = MuscleController::new(plant.clone()).unwrap();
@@ -74,7 +64,7 @@ fn closed_loop(plant: ArmPlant, motion: &RaisedCosine, duration: f64, ratios: &[
         qdd: &qdd_r,
     };
     let rest = controller
-        .hold(r, measure(&x_guess, n, m), ratios, GAINS)
+        .hold(r, Measurement::of_state(&x_guess, n), ratios, GAINS)
         .unwrap();
     let x0 = plant
         .equilibrium_state(&q_r, &vec![0.0; n], rest.excitations.as_slice())
@@ -96,7 +86,7 @@ fn closed_loop(plant: ArmPlant, motion: &RaisedCosine, duration: f64, ratios: &[
             qdd: &qdd_r,
         };
         let out = controller
-            .control(r, measure(&x, n, m), ratios, GAINS, HORIZON)
+            .control(r, Measurement::of_state(&x, n), ratios, GAINS, HORIZON)
             .unwrap();
         let tau_ext = match body.arm().filter(|_| controller.has_actuators()) {
             Some(arm) => (arm.actuator_moment_arms(&x[..n]) * &out.actuation)

@@ -34,7 +34,7 @@ import pathlib
 import sys
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1]))
-from ssd_writer import component, system_document  # noqa: E402
+from ssd_writer import component, exoskeleton_components, system_document  # noqa: E402
 
 HERE = pathlib.Path(__file__).resolve().parent
 COORDINATES = ["elbow_flexion", "pronation", "wrist_flexion", "wrist_deviation"]
@@ -67,15 +67,7 @@ def system(name, ratio, period):
     lines += component("allocator", "MuscleAllocator",
                        [(v, "input") for v in kinematics] + [(f"p_{a}", "output") for a in ACTUATORS],
                        {"inverse_dynamics": True, **alphas})
-    lines += component("pneumatics", "PneumaticActuators",
-                       [(f"pd_{a}", "input") for a in ACTUATORS]
-                       + [(f"l_{a}", "input") for a in ACTUATORS]
-                       + [(f"F_{a}", "output") for a in ACTUATORS], {"start_settled": True})
-    lines += component("exoskeleton", "Exoskeleton",
-                       [(f"q_{c}", "input") for c in COORDINATES]
-                       + [(f"F_{a}", "input") for a in ACTUATORS]
-                       + [(f"tau_assist_{c}", "output") for c in COORDINATES]
-                       + [(f"l_{a}", "output") for a in ACTUATORS], {})
+    lines += exoskeleton_components("pneumatics", COORDINATES, ACTUATORS)
     lines += component("delivered", "MuscleAllocator",
                        [(v, "input") for v in kinematics] + [(f"tau_{c}", "input") for c in COORDINATES],
                        {"inverse_dynamics": True})

@@ -29,7 +29,7 @@ import pathlib
 import sys
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1]))
-from ssd_writer import component, system_document  # noqa: E402
+from ssd_writer import component, exoskeleton_components, system_document  # noqa: E402
 
 HERE = pathlib.Path(__file__).resolve().parent
 COORDINATES = ["elbow_flexion", "pronation", "wrist_flexion", "wrist_deviation"]
@@ -73,15 +73,7 @@ def system(name, ratio, period):
                        + [(f"u_{m}", "output") for m in MUSCLES]
                        + [(f"pd_{a}", "output") for a in ACTUATORS],
                        {"assist_measured": True, **alphas})
-    lines += component("actuators", "PneumaticActuators",
-                       [(f"pd_{a}", "input") for a in ACTUATORS]
-                       + [(f"l_{a}", "input") for a in ACTUATORS]
-                       + [(f"F_{a}", "output") for a in ACTUATORS], {"start_settled": True})
-    lines += component("exoskeleton", "Exoskeleton",
-                       [(f"q_{c}", "input") for c in COORDINATES]
-                       + [(f"F_{a}", "input") for a in ACTUATORS]
-                       + [(f"tau_assist_{c}", "output") for c in COORDINATES]
-                       + [(f"l_{a}", "output") for a in ACTUATORS], {})
+    lines += exoskeleton_components("actuators", COORDINATES, ACTUATORS)
     lines += component("plant", "ArmPlant",
                        [(f"u_{m}", "input") for m in MUSCLES]
                        + [(f"tau_ext_{c}", "input") for c in COORDINATES]

@@ -87,6 +87,9 @@ import xml.etree.ElementTree as ET
 
 import numpy as np
 
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
+from forward_reference import _opensim, have_opensim  # noqa: E402,F401  (shared with it)
+
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 SHARED = ROOT.parent / "shared"
 SETUP = pathlib.Path("models/opensim/reference/arm26_cmc_setup.xml")  # under the shared folder
@@ -98,23 +101,6 @@ ERROR_FROM = 0.2  # s: max_tracking_error is taken over t >= this (after CMC's s
 _FILE_PROPERTIES = ("model_file", "desired_kinematics_file", "task_set_file",
                     "constraints_file", "external_loads_file", "desired_points_file",
                     "rra_controls_file", "force_set_files")
-
-
-def have_opensim():
-    """True where the real OpenSim package imports (not the tests' namespace folder `opensim`)."""
-    try:
-        import opensim
-    except ImportError:
-        return False
-    return hasattr(opensim, "Model")
-
-
-def _opensim():
-    import opensim
-
-    if not hasattr(opensim, "Model"):
-        raise ImportError("OpenSim is not installed (pip install opensim==4.6)")
-    return opensim
 
 
 # ---------------------------------------------------------------------------------------------

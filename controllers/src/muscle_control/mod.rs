@@ -73,6 +73,21 @@ pub struct Measurement<'a> {
     pub assist: Option<&'a [f64]>,
 }
 
+impl<'a> Measurement<'a> {
+    /// The whole state x = [q, q̇, a, l_m] of an arm plant with n coordinates, the assist not
+    /// measured.
+    pub fn of_state(x: &'a [f64], n: usize) -> Self {
+        let m = (x.len() - 2 * n) / 2;
+        Self {
+            q: &x[..n],
+            qd: &x[n..2 * n],
+            activation: &x[2 * n..2 * n + m],
+            fiber_length: &x[2 * n + m..],
+            assist: None,
+        }
+    }
+}
+
 /// One control instant's result.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ControlOutput {
