@@ -8,7 +8,7 @@
 //! constants > 0, dampings >= 0, c < 0), so that fmi2SetReal refuses a bad value by name.
 use fmu::variable::Sign;
 use fmu::{Declaration, Handle, Real, Values, VariableId};
-use plant::elbow::ElbowParameters;
+use plant::elbow::{ElbowParameters, ElbowPlant};
 use plant::geometry::JointSide;
 use plant::muscle_tendon::MuscleTendonParameters;
 
@@ -273,6 +273,19 @@ impl ElbowParameterHandles {
         }
         p
     }
+}
+
+/// The angle the elbow controllers' reference and measured-state inputs start at [rad].
+pub const START_ANGLE: f64 = 0.5;
+
+/// The default elbow's state at rest at [`START_ANGLE`] (the excitations that hold it, tendons
+/// in equilibrium): where the measured-state inputs start, so that a controller runs with its
+/// start values.
+pub fn start_state() -> [f64; 8] {
+    let plant = ElbowPlant::new(ElbowParameters::default()).expect("Table 2 is valid");
+    controllers::operating_point::holding_point(&plant, START_ANGLE)
+        .expect("the default elbow holds 0.5 rad")
+        .state
 }
 
 /// The measured plant state x = [q_f, q_e, alpha, omega, l_T_f, l_T_e, v_T_f, v_T_e] as a

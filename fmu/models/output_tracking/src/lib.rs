@@ -8,14 +8,11 @@ use fmu::{
     Boolean, Context, Declaration, DefaultExperiment, Handle, Model, ModelError, ModelInfo, Real,
     Values, VariableId,
 };
-use plant::elbow::{ElbowParameters, ElbowPlant};
+use plant::elbow::ElbowPlant;
 
 use elbow_declaration::{
-    controller_output, excitation_outputs, ElbowParameterHandles, MeasuredState, Owner,
+    controller_output, excitation_outputs, ElbowParameterHandles, MeasuredState, Owner, START_ANGLE,
 };
-
-/// The posture the inputs start at (the holding state at this angle) [rad].
-const START_ANGLE: f64 = 0.5;
 
 pub struct OutputTracking {
     /// y_R, y_R', y_R'', y_R'''.
@@ -142,10 +139,7 @@ impl Model for OutputTracking {
     }
 
     fn declare(d: &mut Declaration) -> Self {
-        let start_plant = ElbowPlant::new(ElbowParameters::default()).expect("Table 2 is valid");
-        let start_state = controllers::operating_point::holding_point(&start_plant, START_ANGLE)
-            .expect("the default elbow holds 0.5 rad")
-            .state;
+        let start_state = elbow_declaration::start_state();
         let spec = [
             ("alpha_ref", "rad", "Reference joint angle y_R", START_ANGLE),
             (

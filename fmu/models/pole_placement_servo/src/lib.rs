@@ -7,15 +7,11 @@ use fmu::{
     Context, Declaration, DefaultExperiment, Handle, Model, ModelError, ModelInfo, Real, Values,
     VariableId,
 };
-use plant::elbow::{ElbowParameters, ElbowPlant};
+use plant::elbow::ElbowPlant;
 
 use elbow_declaration::{
-    controller_output, excitation_outputs, ElbowParameterHandles, MeasuredState, Owner,
+    controller_output, excitation_outputs, ElbowParameterHandles, MeasuredState, Owner, START_ANGLE,
 };
-
-/// The posture the inputs start at (the holding state at this angle, so that the FMU runs with
-/// its start values alone) [rad].
-const START_ANGLE: f64 = 0.5;
 
 pub struct PolePlacementServoFmu {
     reference: Real,
@@ -107,10 +103,7 @@ impl Model for PolePlacementServoFmu {
     }
 
     fn declare(d: &mut Declaration) -> Self {
-        let start_plant = ElbowPlant::new(ElbowParameters::default()).expect("Table 2 is valid");
-        let start_state = controllers::operating_point::holding_point(&start_plant, START_ANGLE)
-            .expect("the default elbow holds 0.5 rad")
-            .state;
+        let start_state = elbow_declaration::start_state();
         // The servo linearises at the reference: an angle strictly inside (0, pi).
         let reference: Real = d
             .real("alpha_ref", "Reference joint angle y_R")
