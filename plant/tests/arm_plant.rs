@@ -376,6 +376,7 @@ fn mobl_forearm_with_its_rigid_tendon_runs_1_s_on_a_path_surrogate() {
     let mut sim = ArmSimulation::new(plant.clone(), &x0, 0.0, 1e-6, 1e-6).unwrap();
     let tau = vec![0.0; n];
     let start = Instant::now();
+    let cpu_start = thread_cpu_seconds();
     for k in 1..=1000 {
         let t = (k - 1) as f64 * 1e-3;
         let u: Vec<f64> = (0..m).map(|j| excitation(j, t)).collect();
@@ -383,6 +384,7 @@ fn mobl_forearm_with_its_rigid_tendon_runs_1_s_on_a_path_surrogate() {
             .unwrap_or_else(|e| panic!("step {k}: {e}"));
     }
     let run = start.elapsed().as_secs_f64();
+    let cpu = thread_cpu_seconds().map(|end| end - cpu_start.unwrap_or(end));
     let x = sim.state();
     assert!(x.iter().all(|v| v.is_finite()));
     let geometry = plant.geometry(&x[..n]).unwrap();
@@ -401,10 +403,20 @@ fn mobl_forearm_with_its_rigid_tendon_runs_1_s_on_a_path_surrogate() {
     let moved: f64 = (0..n).map(|c| (x[c] - q0[c]).abs()).fold(0.0, f64::max);
     eprintln!(
         "MoBL forearm ({n} coordinates, {m} muscles, {} rigid), coarse surrogate fitted in \
-         {fit:.1} s: 1 s at 1 ms steps in {run:.3} s ({:.0} us per step, debug builds slower), \
-         largest angle change {moved:.3} rad, {:?}",
+         {fit:.1} s: 1 s at 1 ms steps in {run:.3} s ({:.0} us per step, debug builds slower; \
+         this thread's CPU time {:.3} s), largest angle change {moved:.3} rad, {:?}",
         rigid.len(),
         run * 1e3,
+        cpu.unwrap_or(f64::NAN),
         sim.statistics()
     );
+}
+
+/// This thread's CPU time (user and system) [s] from /proc (Linux; 10 ms resolution), which a
+/// loaded machine inflates less than the wall time.
+fn thread_cpu_seconds() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/thread-self/stat").ok()?;
+    let fields: Vec<&str> = stat.rsplit_once(')')?.1.split_whitespace().collect();
+    let ticks: f64 = fields.get(11)?.parse::<f64>().ok()? + fields.get(12)?.parse::<f64>().ok()?;
+    Some(ticks / 100.0)
 }

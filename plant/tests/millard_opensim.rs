@@ -7,7 +7,7 @@
 //! files' damping (0.1) and with fiber_damping set to 0 (the undamped model). The MoBL muscles are
 //! built from `OsimModel::from_file`'s parameters, Tug_of_War's from the file's values (the reader
 //! does not import its SliderJoint), and evaluated at OpenSim's l_mt. Measured: fibre velocities
-//! within 4.4e-11 l_opt/s (relative above 1 l_opt/s), forces within 4.4e-13 F0, pennation angles
+//! within 3.5e-11 l_opt/s (relative above 1 l_opt/s), forces within 5.3e-13 F0, pennation angles
 //! and tendon lengths and activation rates identical, equilibrium fibre lengths within 5e-15 m.
 //! The residue is the Bézier curves' u(x) Newton solve, which OpenSim starts from a spline and
 //! this crate from a table of x(u) (both stop at |x(u) - x| ≤ 100 ε).

@@ -8,11 +8,16 @@ at 1 ms communication steps (the FMU's doSteps timed from outside by cosim's tim
 run), each with its largest angle error against OpenSim at accuracy 1e-10. The plant runs with
 the exact paths and with the path surrogate (`--path-surrogate`), at rtol = atol = 1e-5 and at its
 defaults (1e-6). Then the shipped forearm (ArmPlant.fmu, 18
-muscles, 4 coordinates) per 1 ms doStep under the demo's excitation pattern.
+muscles, 4 coordinates) per 1 ms doStep under the demo's excitation pattern, and the MoBL forearm
+(../shared's MOBL_ARMS_41_forearm.osim: 50 Millard2012EquilibriumMuscles, PECM1's tendon rigid,
+4 free coordinates) exported with `cosim export plant --path-surrogate` (the export's fit timed),
+1 s at 1 ms steps under smooth excitations (each muscle 0.05 + 0.1 (1 + sin 2π f_j t),
+f_j = 1 + 0.1 j Hz), per doStep from outside the FMU, its states checked finite. OpenSim 4.6
+cannot integrate that model here (its Manager reports "Matrix is singular", ../shared/NOTES.md),
+so there is no OpenSim time beside it.
 
 Issue 13's goals: arm26 at least 20x faster than OpenSim at 1e-5 at no worse accuracy (moonshot
-100x); the MoBL forearm (50 Millard muscles, not simulated: one is rigid-tendon) at least real
-time.
+100x); the MoBL forearm at least real time (at most 1 ms per 1 ms doStep; moonshot 10x).
 
 Usage: python tests/bench/arm_plant_vs_opensim.py
 """
@@ -20,6 +25,7 @@ import pathlib
 import subprocess
 import sys
 import tempfile
+import time
 
 import numpy as np
 
@@ -31,6 +37,7 @@ sys.path.insert(0, str(ROOT / "examples" / "arm_plant"))
 import forward_reference as fr  # noqa: E402
 
 COSIM = ROOT / "target" / "release" / "cosim"
+MOBL = fr.MODELS / "reference" / "MOBL_ARMS_41_forearm.osim"
 STEP = 1e-3
 ARM26_MUSCLES = ["TRIlong", "TRIlat", "TRImed", "BIClong", "BICshort", "BRA"]
 
@@ -106,6 +113,38 @@ def forearm(work):
           f"real time), whole run {wall * 1e3:.1f} ms")
 
 
+def mobl(work):
+    from fmpy import read_model_description
+    fmu = work / "MoBL_Plant.fmu"
+    start = time.perf_counter()
+    subprocess.run([str(COSIM), "export", "plant", "--model", str(MOBL), "--output", str(fmu),
+                    "--path-surrogate"], check=True, capture_output=True)
+    exported = time.perf_counter() - start
+    md = read_model_description(str(fmu))
+    muscles = [v.name[2:] for v in md.modelVariables if v.name.startswith("u_")]
+    coordinates = [v.name[2:] for v in md.modelVariables if v.name.startswith("q_")]
+    t = np.arange(0.0, 1.0 + STEP / 2, STEP)
+    columns = {"time": t}
+    for j, m in enumerate(muscles):
+        columns[f"u_{m}"] = 0.05 + 0.1 * (1.0 + np.sin(2 * np.pi * (1.0 + 0.1 * j) * t))
+    inputs = work / "mobl_excitations.csv"
+    write_inputs(inputs, columns)
+    steps, wall, before, r = plant_run(fmu, inputs, {}, 1.0)
+    states = [f"q_{c}" for c in coordinates] + [f"qd_{c}" for c in coordinates] + \
+        [f"{k}_{m}" for m in muscles for k in ("a", "l_m")]
+    finite = all(np.all(np.isfinite(r[name])) for name in states)
+    moved = max(np.max(np.abs(r[f"q_{c}"] - r[f"q_{c}"][0])) for c in coordinates)
+    n = int(round(1.0 / STEP))
+    print(f"MoBL forearm (MoBL_Plant.fmu with --path-surrogate, {len(muscles)} Millard muscles, "
+          f"{len(coordinates)} coordinates), 1 s of smooth excitations: whole doStep "
+          f"{steps * 1e6 / n:.0f} us per 1 ms step ({1e-3 * n / steps:.2f}x real time), whole run "
+          f"{wall * 1e3:.0f} ms (before the step loop {before * 1e3:.0f} ms); export with the "
+          f"surrogate's fit {exported:.0f} s; states finite: {finite}; largest angle change "
+          f"{moved:.3f} rad")
+    print("  goal: at most 1 ms per 1 ms step (moonshot 10x real time); OpenSim 4.6 cannot "
+          "integrate this model (it reports a singular matrix)")
+
+
 def main():
     with tempfile.TemporaryDirectory() as tmp:
         work = pathlib.Path(tmp)
@@ -114,8 +153,10 @@ def main():
         else:
             print("OpenSim or ../shared is absent: the arm26 comparison is skipped")
         forearm(work)
-    print("MoBL forearm: not simulated (its shoulder muscle PECM1 is a rigid-tendon "
-          "Millard2012EquilibriumMuscle; the plant simulates elastic tendons)")
+        if MOBL.exists():
+            mobl(work)
+        else:
+            print(f"MoBL forearm: skipped, {MOBL} is absent")
 
 
 if __name__ == "__main__":

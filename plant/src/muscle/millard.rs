@@ -354,6 +354,38 @@ fn scale_curviness(curviness: f64) -> f64 {
 
 /// `SegmentedQuinticBezierToolkit::calcQuinticBezierCurveDerivU`, orders 0 and 1, in OpenSim's
 /// operations.
+/// The coefficients c_k of Σ p_i B_i,5(u) = Σ c_k u^k:
+/// c_k = C(5, k) Σ_{i ≤ k} (-1)^(k-i) C(k, i) p_i.
+fn power_coefficients(p: &[f64; 6]) -> [f64; 6] {
+    const BINOMIAL: [[f64; 6]; 6] = [
+        [1.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        [1.0, 1.0, 0.0, 0.0, 0.0, 0.0],
+        [1.0, 2.0, 1.0, 0.0, 0.0, 0.0],
+        [1.0, 3.0, 3.0, 1.0, 0.0, 0.0],
+        [1.0, 4.0, 6.0, 4.0, 1.0, 0.0],
+        [1.0, 5.0, 10.0, 10.0, 5.0, 1.0],
+    ];
+    std::array::from_fn(|k| {
+        let sum: f64 = (0..=k)
+            .map(|i| {
+                let sign = if (k - i) % 2 == 0 { 1.0 } else { -1.0 };
+                sign * BINOMIAL[k][i] * p[i]
+            })
+            .sum();
+        BINOMIAL[5][k] * sum
+    })
+}
+
+/// (x(u), dx/du) from power-basis coefficients by Horner's rule.
+fn horner(u: f64, c: &[f64; 6]) -> (f64, f64) {
+    let (mut value, mut slope) = (c[5], 0.0);
+    for &ck in c[..5].iter().rev() {
+        slope = slope * u + value;
+        value = value * u + ck;
+    }
+    (value, slope)
+}
+
 fn bezier(u: f64, p: &[f64; 6], order: usize) -> f64 {
     let [p0, p1, p2, p3, p4, p5] = *p;
     if order == 0 {
@@ -404,6 +436,8 @@ struct Curve {
     y: Vec<[f64; 6]>,
     /// Per segment, x(u) at u = k / U_TABLE: where Newton's method on u starts.
     u_tables: Vec<[f64; U_TABLE + 1]>,
+    /// Per segment, x(u)'s coefficients in powers of u, for Newton's iterations.
+    x_powers: Vec<[f64; 6]>,
     x0: f64,
     x1: f64,
     y0: f64,
@@ -432,7 +466,7 @@ impl Curve {
             .position(|p| x >= p[0] && x < p[5])
             .unwrap_or(n - 1);
         let (px, py) = (&self.x[idx], &self.y[idx]);
-        let u = Self::solve_u(x, px, &self.u_tables[idx]);
+        let u = Self::solve_u(x, &self.x_powers[idx], &self.u_tables[idx]);
         let dxdu = bezier(u, px, 1);
         let dydu = bezier(u, py, 1);
         (bezier(u, py, 0), dydu / dxdu)
@@ -441,7 +475,9 @@ impl Curve {
     /// `SegmentedQuinticBezierToolkit::calcU`: x(u) = x by Newton's method to |x(u) - x| ≤ UTOL,
     /// u clamped to [0, 1]; started from the linear interpolant of u(x) in the segment's table of
     /// x(k / U_TABLE) (OpenSim starts from a spline of u(x)).
-    fn solve_u(x: f64, px: &[f64; 6], table: &[f64; U_TABLE + 1]) -> f64 {
+    /// Its iterations evaluate x(u) and dx/du together from the power-basis coefficients
+    /// (Horner), which agree with the Bernstein form to round-off.
+    fn solve_u(x: f64, powers: &[f64; 6], table: &[f64; U_TABLE + 1]) -> f64 {
         let (mut lo, mut hi) = (0, U_TABLE);
         while hi - lo > 1 {
             let mid = (lo + hi) / 2;
@@ -458,13 +494,14 @@ impl Curve {
             0.5
         };
         let mut u: f64 = (lo as f64 + t) / U_TABLE as f64;
-        let mut f = bezier(u, px, 0) - x;
+        let (value, mut df) = horner(u, powers);
+        let mut f = value - x;
         let mut iter = 0;
         while f.abs() > UTOL && iter < UMAXITER {
-            let df = bezier(u, px, 1);
             if df.abs() > 0.0 {
                 u = clamp(0.0, u - f / df, 1.0);
-                f = bezier(u, px, 0) - x;
+                let (value, slope) = horner(u, powers);
+                (f, df) = (value - x, slope);
             } else {
                 break;
             }
@@ -483,10 +520,12 @@ impl Curve {
             .iter()
             .map(|px| std::array::from_fn(|k| bezier(k as f64 / U_TABLE as f64, px, 0)))
             .collect();
+        let x_powers = x.iter().map(power_coefficients).collect();
         Self {
             x,
             y,
             u_tables,
+            x_powers,
             x0,
             x1,
             y0,
@@ -1120,8 +1159,7 @@ impl MillardMuscle {
         // ṽ, f_V and ∂ṽ/∂(â, l_m, l_mt).
         let (dlce_n, fv, dv) = if self.damped {
             match self.damped_velocity(f0, a, fal, fpe, fse, beta, cos_phi) {
-                Some((v, fv)) => {
-                    let dfv = self.force_velocity.eval(v).1;
+                Some((v, fv, dfv)) => {
                     // g = F0 (a f_L f_V + f_PE + β ṽ) cos α - F0 f_T
                     let dg_dv = f0 * (a * fal * dfv + beta) * cos_phi;
                     let fm_n = a * fal * fv + fpe + beta * v;
@@ -1331,7 +1369,7 @@ impl MillardMuscle {
         }
     }
 
-    /// `calcDampedNormFiberVelocity`: (ṽ, f_V(ṽ)), or `None` when it does not converge.
+    /// `calcDampedNormFiberVelocity`: (ṽ, f_V(ṽ), f_V'(ṽ)), or `None` when it does not converge.
     #[allow(clippy::too_many_arguments)]
     fn damped_velocity(
         &self,
@@ -1342,7 +1380,7 @@ impl MillardMuscle {
         fse: f64,
         beta: f64,
         cos_phi: f64,
-    ) -> Option<(f64, f64)> {
+    ) -> Option<(f64, f64, f64)> {
         let significant = significant_real();
         let max_iter = 20;
         let mut tol = 1.0e-10 * fiso;
@@ -1354,10 +1392,10 @@ impl MillardMuscle {
         let fv0 = (fse / cos_phi.max(0.01) - fpe) / (a.max(0.01) * fal.max(0.01));
         let mut v = self.force_velocity_inverse.eval(fv0).0;
         v = v.clamp(-1.0, 1.0);
-        let mut fv = fv0;
+        let (mut fv, mut dfv) = (fv0, f64::NAN);
         while err.abs() > tol && iter < max_iter {
             let (f, df) = self.force_velocity.eval(v);
-            fv = f;
+            (fv, dfv) = (f, df);
             // calcFiberForce: active + (elastic + damping)
             let fiber_force = fiso * (a * fal * fv) + (fiso * fpe + fiso * beta * v);
             err = fiber_force * cos_phi - fse * fiso;
@@ -1367,8 +1405,9 @@ impl MillardMuscle {
             }
             iter += 1;
         }
+        // Converged, the last evaluation is at the returned ṽ (no step followed it).
         if err.abs() <= tol {
-            Some((v, fv))
+            Some((v, fv, dfv))
         } else {
             None
         }
