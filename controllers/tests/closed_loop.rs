@@ -431,3 +431,50 @@ fn bad_measurements_are_refused() {
     assert!(servo.step(&x, f64::INFINITY, 1e-3).is_err());
     assert!(PolePlacementServo::new(plant(), PoleRule::paper(1.0)).is_err());
 }
+
+/// The largest lag behind a 4 rad/s ramp from rest at 0.5 rad over its first radian, under
+/// excitations `u(k)` held over 1 ms steps from the holding state.
+fn ramp_lag(excitations: impl Fn(usize) -> [f64; 2]) -> f64 {
+    let x0 = holding_point(&plant(), 0.5).unwrap().state;
+    let mut sim = ElbowSimulation::new(ElbowParameters::default(), x0, 0.0, 1e-8, 1e-10).unwrap();
+    let mut worst = 0.0f64;
+    for k in 0..250 {
+        let t = (k + 1) as f64 * STEP;
+        sim.advance_to(t, excitations(k)).unwrap();
+        worst = worst.max(0.5 + 4.0 * t - sim.state()[ANGLE]);
+    }
+    worst
+}
+
+/// What a 4 rad/s ramp over 1 rad allows: from rest, no admissible excitation keeps the angle
+/// within 0.05 rad of the ramp. With the flexor fully excited and the extensor off from the
+/// ramp's start (the largest flexing torque the muscles can build at every instant: their
+/// forces rise monotonically with activation, activation as fast as the activation dynamics
+/// allow) the angle still falls behind by the bound printed here while the arm accelerates to
+/// 4 rad/s; random admissible excitation sequences lag at least as much.
+#[test]
+fn no_admissible_excitation_tracks_a_4_rad_per_s_ramp_within_0_05_rad() {
+    let fastest = ramp_lag(|_| [1.0, 0.0]);
+    let r = PiecewiseReference::linear(0.5, &[0.0, 0.2, 0.7], &[0.0, 4.0, 0.0]).unwrap();
+    let tracking = tracking_run(0.5, 0.45, &r);
+    let lag = (200..450)
+        .map(|k| tracking.reference[k] - tracking.angle[k])
+        .fold(0.0, f64::max);
+    println!(
+        "4 rad/s ramp from rest, its first radian: the fastest excitation lags by {fastest:.4} \
+         rad, output tracking by {lag:.4} rad"
+    );
+    let mut seed = 12345u64;
+    let mut random = || {
+        seed = seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (seed >> 11) as f64 / (1u64 << 53) as f64
+    };
+    for _ in 0..40 {
+        let levels: Vec<[f64; 2]> = (0..250).map(|_| [random(), 0.2 * random()]).collect();
+        let lag = ramp_lag(|k| levels[k]);
+        assert!(lag >= fastest - 1e-9, "{lag} < {fastest}");
+    }
+    assert!(fastest > 0.05, "{fastest}");
+}
