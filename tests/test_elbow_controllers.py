@@ -152,6 +152,19 @@ def test_four_radians_per_second_slope(tmp_path):
     assert abs(error_at(run, 1.499)) < 0.005
 
 
+def test_four_radians_per_second_slope_with_fast_gains_lags_by_the_bound(tmp_path):
+    """No admissible excitation keeps the elbow within 0.05 rad of this ramp (the fully excited
+    flexor lags by 0.0504 rad: controllers/tests/closed_loop.rs); with a triple pole of the error
+    dynamics at -150 rad/s OutputTracking.fmu lags by about that much."""
+    ramp = {"shape": 1, "segments": 3, "alpha_start": 0.5, "t_0": 0.0, "t_1": 0.2, "t_2": 0.7,
+            "slope_0": 0.0, "slope_1": 4.0, "slope_2": 0.0}
+    gains = {"c0": 150.0 ** 3, "c1": 3 * 150.0 ** 2, "c2": 3 * 150.0}
+    run = closed_loop(tmp_path, "OutputTracking", ramp, 0.9, controller_parameters=gains)
+    assert inputs_ok(run)
+    during = (run[:, 0] >= 0.2) & (run[:, 0] < 0.9)
+    assert np.max(np.abs(run[during, 2] - run[during, 1])) < 0.055
+
+
 @pytest.mark.parametrize("alpha_start", [0.3, 1.6, 2.8])
 def test_stability_from_initial_angles(tmp_path, alpha_start):
     constant = {"shape": 0, "segments": 1, "t_0": 0.0, "level_0": 1.2}

@@ -477,4 +477,30 @@ fn no_admissible_excitation_tracks_a_4_rad_per_s_ramp_within_0_05_rad() {
         assert!(lag >= fastest - 1e-9, "{lag} < {fastest}");
     }
     assert!(fastest > 0.05, "{fastest}");
+    // With a triple pole of the error dynamics (17) at -150 rad/s instead of the paper's gains
+    // (whose slowest pole is near -5 rad/s), output tracking lags by the bound itself.
+    let p = 150.0;
+    let fast = TrackingGains {
+        c0: p * p * p,
+        c1: 3.0 * p * p,
+        c2: 3.0 * p,
+    };
+    let ctl = OutputTrackingController::new(
+        plant(),
+        fast,
+        TrackingDiscretization::SampleAndHold { interval: STEP },
+    )
+    .unwrap();
+    let run = simulate(0.5, 0.9, &|t| r.evaluate(t), |x, rf| {
+        ctl.command(x, rf).unwrap().excitations
+    });
+    assert!(run.inputs_within_bounds());
+    let worst = (200..900)
+        .map(|k| (run.reference[k] - run.angle[k]).abs())
+        .fold(0.0, f64::max);
+    println!("with a triple pole at -150 rad/s: largest error {worst:.4} rad");
+    assert!(
+        worst <= fastest + 0.002,
+        "{worst} against the bound {fastest}"
+    );
 }
