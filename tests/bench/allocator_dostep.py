@@ -6,9 +6,13 @@ exists): what is left is the moment arms (the paths through their wrapping surfa
 layer's own work.
 
 Cases: the shipped forearm (MuscleAllocator.fmu, 18 muscles, 8 actuators) and, where ../shared
-is present, the MoBL forearm exported from MOBL_ARMS_41_forearm.osim (50 muscles): 2000 steps of
-1 ms, elbow 0.3..1.8 rad and pro_sup 0.15..1.05 rad moving smoothly (off pro_sup's knot), the
-torques those of f = 0.3 F0 per muscle at the same posture (a reachable request).
+is present, the MoBL forearm exported from MOBL_ARMS_41_forearm.osim (50 muscles) twice: on the
+exact paths ("mobl") and with `--path-surrogate` ("mobl-sur", the moment arms interpolated from
+the surrogate fitted at export; the export takes 70-100 s for the fit), run the same way: 2000
+steps of 1 ms, elbow 0.3..1.8 rad and pro_sup 0.15..1.05 rad moving smoothly (off pro_sup's
+knot), the torques those of 30 N per muscle through the FMU's own moment arms at the same
+posture (a reachable request). For the surrogate case, the largest difference of its moment
+arms from the exact case's over the postures where the torques were taken is printed too.
 
 Issue 15's goal: the MoBL allocator's whole doStep at most 50 us.
 
@@ -70,6 +74,23 @@ def motion_csv(path, fmu, steps):
     return coordinates
 
 
+def moment_arms_along(fmu, steps):
+    """The FMU's moment arms at 50 postures along the motion, one row per posture."""
+    from fmpy import read_model_description
+    names = [v.name for v in read_model_description(str(fmu)).modelVariables]
+    coordinates = [n[2:] for n in names if n.startswith("q_") and f"tau_{n[2:]}" in names]
+    arms = [n for n in names if n.startswith("r_")]
+    t = np.arange(steps + 1) * STEP
+    phase = 0.5 - 0.5 * np.cos(2 * np.pi * t / t[-1])
+    rows = []
+    for k in range(0, len(t), max(1, len(t) // 50)):
+        q = {c: 0.0 for c in coordinates}
+        q["elbow_flexion"], q["pro_sup"] = 0.3 + 1.5 * phase[k], 0.15 + 0.9 * phase[k]
+        r = cosim.run(fmu, STEP, step=STEP, params={f"q_{c}": v for c, v in q.items()})
+        rows.append([float(r[a][0]) for a in arms])
+    return np.array(rows)
+
+
 def whole_dostep(fmu, steps, work):
     inputs = work / f"{fmu.stem}_inputs.csv"
     motion_csv(inputs, fmu, steps)
@@ -102,6 +123,10 @@ def main():
             subprocess.run([str(COSIM), "export", "allocator", "--model", str(mobl), "--output",
                             str(out)], check=True, capture_output=True)
             cases.append(("mobl", out))
+            out = work / "MoBLs_Allocator.fmu"
+            subprocess.run([str(COSIM), "export", "allocator", "--model", str(mobl), "--output",
+                            str(out), "--path-surrogate"], check=True, capture_output=True)
+            cases.append(("mobl-sur", out))
         else:
             print(f"{mobl} is absent: the MoBL case is skipped")
         alone = allocation_alone()
@@ -109,11 +134,17 @@ def main():
               f"every step, {args.steps} steps, median of 3 runs (cosim's timer around fmi2DoStep)")
         for key, fmu in cases:
             whole, feasible = whole_dostep(fmu, args.steps, work)
-            part = alone.get(key)
+            part = alone.get(key.split("-")[0])
             parts = (f"; allocation alone {part:.1f} us (cargo bench), the rest (moment arms "
                      f"and the layer) {whole * 1e6 - part:.1f} us" if part else "")
             print(f"  {key:8s} whole doStep {whole * 1e6:8.1f} us ({feasible:.0%} of the frames "
                   f"feasible){parts}")
+        paths = dict(cases)
+        if "mobl-sur" in paths:
+            diff = np.abs(moment_arms_along(paths["mobl-sur"], args.steps)
+                          - moment_arms_along(paths["mobl"], args.steps))
+            print(f"  mobl-sur moment arms against mobl's at 50 postures along the motion: largest "
+                  f"difference {diff.max() * 1e3:.3f} mm, median {np.median(diff) * 1e3:.2g} mm")
         print("goal (issue 15): the MoBL allocator's whole doStep at most 50 us")
 
 
