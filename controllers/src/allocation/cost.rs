@@ -69,24 +69,12 @@ impl Muscles {
         min_force: DVector<f64>,
         max_force: DVector<f64>,
     ) -> Result<Self, AllocationError> {
-        let m = names.len();
-        if m == 0 {
-            return Err(AllocationError::DimensionMismatch {
-                what: "number of muscles".into(),
-                expected: 1,
-                found: 0,
-            });
-        }
-        check_len("PCSA vector (one per muscle)", m, pcsa.len())?;
-        check_len("minimum muscle forces (one per muscle)", m, min_force.len())?;
-        check_len("maximum muscle forces (one per muscle)", m, max_force.len())?;
-        check_bounds(
+        check_set(
             "muscle",
             &names,
-            &pcsa,
+            (&pcsa, "PCSA vector", "PCSA (m^2)"),
             &min_force,
             &max_force,
-            "PCSA (m^2)",
         )?;
         Ok(Self {
             names,
@@ -158,32 +146,17 @@ impl Actuators {
         cross_section: DVector<f64>,
         max_force: DVector<f64>,
     ) -> Result<Self, AllocationError> {
-        let n = names.len();
-        if n == 0 {
-            return Err(AllocationError::DimensionMismatch {
-                what: "number of actuators".into(),
-                expected: 1,
-                found: 0,
-            });
-        }
-        check_len(
-            "actuator cross-sections C (one per actuator)",
-            n,
-            cross_section.len(),
-        )?;
-        check_len(
-            "maximum actuator forces (one per actuator)",
-            n,
-            max_force.len(),
-        )?;
-        let zeros = DVector::zeros(n);
-        check_bounds(
+        let zeros = DVector::zeros(names.len());
+        check_set(
             "actuator",
             &names,
-            &cross_section,
+            (
+                &cross_section,
+                "actuator cross-sections C",
+                "cross-section C (m^2)",
+            ),
             &zeros,
             &max_force,
-            "cross-section C (m^2)",
         )?;
         Ok(Self {
             names,
@@ -221,6 +194,43 @@ impl Actuators {
     pub fn cost_weights(&self) -> DVector<f64> {
         self.cross_section.map(|c| 1.0 / (c * c))
     }
+}
+
+/// Checks a set of force generators (`kind`: muscle or actuator): at least one, one area and
+/// bound of each per name (`area`: the vector, its name in a length error, in a value error),
+/// then [`check_bounds`].
+fn check_set(
+    kind: &str,
+    names: &[String],
+    area: (&DVector<f64>, &str, &str),
+    min: &DVector<f64>,
+    max: &DVector<f64>,
+) -> Result<(), AllocationError> {
+    let count = names.len();
+    if count == 0 {
+        return Err(AllocationError::DimensionMismatch {
+            what: format!("number of {kind}s"),
+            expected: 1,
+            found: 0,
+        });
+    }
+    let (values, length_name, value_name) = area;
+    check_len(
+        &format!("{length_name} (one per {kind})"),
+        count,
+        values.len(),
+    )?;
+    check_len(
+        &format!("minimum {kind} forces (one per {kind})"),
+        count,
+        min.len(),
+    )?;
+    check_len(
+        &format!("maximum {kind} forces (one per {kind})"),
+        count,
+        max.len(),
+    )?;
+    check_bounds(kind, names, values, min, max, value_name)
 }
 
 fn check_bounds(
