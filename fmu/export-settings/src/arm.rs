@@ -149,10 +149,27 @@ pub struct SurrogateCheck {
     pub report: String,
 }
 
+/// The least share of (muscle, posture) pairs [`check_surrogate`] must find smooth: a grid so
+/// coarse that its third differences exceed [`SMOOTH_THIRD_DIFFERENCES`] almost everywhere
+/// would otherwise pass a check that looked at nothing (measured: arm26 94 %, the MoBL forearm
+/// 56 % at [`ALLOCATOR_SURROGATE`]).
+pub const MIN_SMOOTH_SHARE: f64 = 0.25;
+
 impl SurrogateCheck {
-    /// Whether the moment arms are within [`MOMENT_ARM_TOLERANCE`] wherever smooth.
+    /// The share of (muscle, posture) pairs where the geometry is smooth.
+    pub fn smooth_share(&self) -> f64 {
+        let all = self.smooth_pairs + self.transition_pairs;
+        if all == 0 {
+            0.0
+        } else {
+            self.smooth_pairs as f64 / all as f64
+        }
+    }
+
+    /// Whether the moment arms are within [`MOMENT_ARM_TOLERANCE`] wherever smooth, with at
+    /// least [`MIN_SMOOTH_SHARE`] of the pairs smooth.
     pub fn passes(&self) -> bool {
-        self.smooth.error <= MOMENT_ARM_TOLERANCE
+        self.smooth.error <= MOMENT_ARM_TOLERANCE && self.smooth_share() >= MIN_SMOOTH_SHARE
     }
 }
 
@@ -242,12 +259,15 @@ pub fn check_surrogate(
     check.report = format!(
         "path surrogate ({} postures sampled at fit) against the exact moment arms at {} \
          postures over the coordinates' ranges: where the geometry is smooth ({} muscle \
-         postures) the largest error {}, 99th percentile {:.4} mm (limit {:.3} mm); near wrap \
+         postures, {:.0} % of them; at least {:.0} % needed) the largest error {}, 99th \
+         percentile {:.4} mm (limit {:.3} mm); near wrap \
          transitions ({} muscle postures, third differences of the samples at least {:.0e} m \
          (length) or {:.0e} m (moment arm)) the largest {}",
         surrogate.samples(),
         check.postures,
         check.smooth_pairs,
+        check.smooth_share() * 100.0,
+        MIN_SMOOTH_SHARE * 100.0,
         describe(&check.smooth),
         check.smooth_p99 * 1e3,
         MOMENT_ARM_TOLERANCE * 1e3,
@@ -294,8 +314,10 @@ pub fn checked_surrogate(
     if !check.passes() {
         return Err(format!(
             "the path surrogate does not meet the {:.3} mm moment-arm tolerance where the \
-             geometry is smooth (export without --path-surrogate for the exact paths): {}",
+             geometry is smooth, on at least {:.0} % of the muscle postures (export without \
+             --path-surrogate for the exact paths): {}",
             MOMENT_ARM_TOLERANCE * 1e3,
+            MIN_SMOOTH_SHARE * 100.0,
             check.report
         ));
     }

@@ -3,17 +3,20 @@
 //! flag; for an OpenSim model (arm26, skipped with a message when ../shared is absent) fitted
 //! and checked when the packager describes the library (the surrogate and its check written
 //! into the staged resources), read back at instantiation without a second fit, and a second
-//! check of the surrogate read back within the tolerance where the geometry is smooth.
+//! check of the surrogate read back within the tolerance where the geometry is smooth; a
+//! surrogate so coarse that the check finds no smooth postures is refused, its files not
+//! written.
 
 use std::path::{Path, PathBuf};
 
 use export_settings::arm::{
-    check_surrogate, read_surrogate, MOMENT_ARM_TOLERANCE, SURROGATE_CHECK_FILE,
+    check_surrogate, checked_surrogate, read_surrogate, MOMENT_ARM_TOLERANCE, SURROGATE_CHECK_FILE,
 };
 use export_settings::PATH_SURROGATE_FILE;
 use fmu::Model;
 use muscle_allocator::{ExportSettings, MuscleAllocator, SETTINGS_FILE};
 use plant::models::musculoskeletal::Musculoskeletal;
+use plant::models::path_surrogate::SurrogateSettings;
 
 fn staged(name: &str, model: &Path, model_file: &str, surrogate: bool) -> PathBuf {
     let dir =
@@ -81,5 +84,38 @@ fn arm26_fits_checks_and_reads_back_its_surrogate() {
             .unwrap(),
         modified
     );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn a_surrogate_too_coarse_for_the_check_is_refused() {
+    let arm26 =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../../shared/models/opensim/arm26.osim");
+    if !arm26.exists() {
+        println!(
+            "skipped: {} is absent (../shared is not in this checkout)",
+            arm26.display()
+        );
+        return;
+    }
+    let dir = staged("arm26_coarse", &arm26, "model.osim", true);
+    let settings = ExportSettings::read(&dir.join(SETTINGS_FILE)).unwrap();
+    let body = Musculoskeletal::load(&dir.join("model.osim"), &[]).unwrap();
+    let coarse = SurrogateSettings {
+        spacing: 0.6,
+        max_samples: 25,
+        probe_points: 5,
+        threads: 0,
+    };
+    let Err(e) = checked_surrogate(&dir.join(SETTINGS_FILE), &settings, &body, &coarse) else {
+        panic!("a 5 x 5 surrogate of arm26 passed the check");
+    };
+    println!("{e}");
+    assert!(
+        e.contains("does not meet the 0.050 mm moment-arm tolerance"),
+        "{e}"
+    );
+    assert!(!dir.join(PATH_SURROGATE_FILE).exists());
+    assert!(!dir.join(SURROGATE_CHECK_FILE).exists());
     std::fs::remove_dir_all(&dir).unwrap();
 }
