@@ -210,9 +210,10 @@ impl MuscleController {
         );
         let lengths_now = &then.lengths + a.tr_mul(&shift);
         let e = self.actuator_moment_arms(&target.q);
+        let qd = DVector::from_column_slice(measured.qd);
         let starts: Vec<MuscleStart> = (0..m)
             .map(|j| {
-                let speed = -a.column(j).dot(&DVector::from_column_slice(measured.qd));
+                let speed = -a.column(j).dot(&qd);
                 MuscleStart {
                     activation: measured.activation[j],
                     fiber_length: measured.fiber_length[j],
