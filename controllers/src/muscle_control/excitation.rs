@@ -13,8 +13,11 @@
 //! divisions and stays stable on the stiff fibre dynamics). The predicted tendon force
 //! F(u) = f_T(a(T), l_m(T), l_mt(T)) grows with u: F(0) and F(1) are the forces the muscle can
 //! reach at t + T, and the excitation for a force between them is the root of F(u) = f, found
-//! by the Illinois variant of regula falsi inside [0, 1]. A force outside [F(0), F(1)] gets
-//! the nearest end, reported as unreachable.
+//! by Newton's method on the prediction's sensitivity dF/du from the cubic Hermite guess through
+//! F(0), F(1) and their slopes, kept inside [0, 1] by the Illinois variant of regula falsi. A force outside [F(0), F(1)] gets
+//! the nearest end, reported as unreachable. A rigid tendon (Millard's
+//! `ignore_tendon_compliance`) has no fibre state to integrate: its force at t + T follows a(T)
+//! and the path's length and lengthening speed then.
 
 use plant::models::arm_plant::ArmMuscle;
 use plant::muscle::thelen::FiberDynamics;
@@ -96,6 +99,9 @@ impl<'a> ForcePrediction<'a> {
     /// F(u) and an approximation of dF/du (the sensitivities carried through the same steps,
     /// the steps' denominators held), for Newton's method.
     pub fn force_and_slope(&self, excitation: f64) -> (f64, f64) {
+        if self.muscle.is_rigid_tendon() {
+            return self.rigid_force_and_slope(excitation);
+        }
         let s = &self.start;
         let h = self.substep;
         let (mut a, mut l_m) = (s.activation, s.fiber_length);
@@ -139,6 +145,30 @@ impl<'a> ForcePrediction<'a> {
             .muscle
             .fiber_dynamics(a, l_m, length_at(self.substeps as f64 * h));
         (end.tendon_force, end.d_force_d_fiber_length * sl)
+    }
+
+    /// [`Self::force_and_slope`] for a rigid tendon: the force follows the activation and the
+    /// path (its length and lengthening speed at the horizon's end), not a fibre state.
+    fn rigid_force_and_slope(&self, excitation: f64) -> (f64, f64) {
+        let s = &self.start;
+        let h = self.substep;
+        let (mut a, mut sa) = (s.activation, 0.0);
+        for _ in 0..self.substeps {
+            let (rate, d_rate) = self.muscle.activation_rate(excitation, a);
+            let d_rate_du = self.activation_slope(excitation, a, rate);
+            let scale = h / (1.0 - h * d_rate);
+            let dsa = scale * (d_rate_du + d_rate * sa);
+            a += scale * rate;
+            sa += dsa;
+        }
+        let end = self.substeps as f64 * h;
+        let length =
+            s.length + end * (s.lengthening_speed + 0.5 * end * s.lengthening_acceleration);
+        let speed = s.lengthening_speed + end * s.lengthening_acceleration;
+        let d = self
+            .muscle
+            .muscle_dynamics(a, s.fiber_length, length, speed);
+        (d.fiber.tendon_force, d.direct.d_force_d_activation * sa)
     }
 
     /// ∂ȧ/∂u at (u, a) by a one-sided difference on u's side of the branch switch at u = a.
@@ -350,6 +380,33 @@ mod tests {
                 "{u}: {slope} vs {difference}"
             );
         }
+    }
+
+    #[test]
+    fn a_rigid_tendon_s_force_follows_its_activation_and_path() {
+        use plant::muscle::millard::{MillardMuscle, MillardParameters};
+        let mut p = MillardParameters::with_defaults(500.0, 0.1, 0.2, 0.0);
+        p.ignore_tendon_compliance = true;
+        let m = ArmMuscle::Millard(Box::new(MillardMuscle::new(p).unwrap()));
+        let start = MuscleStart {
+            activation: 0.2,
+            fiber_length: 0.1,
+            length: 0.3,
+            lengthening_speed: -0.05,
+            lengthening_acceleration: 0.2,
+        };
+        let prediction = ForcePrediction::new(&m, start, 0.01);
+        let reach = prediction.reachable();
+        assert!(reach.min < reach.max, "{reach:?}");
+        let target = 0.5 * (reach.min + reach.max);
+        let e = prediction.excitation_for(target, reach);
+        assert!(e.reachable && (prediction.force(e.excitation) - target).abs() <= 1e-7 * 500.0);
+        let (_, slope) = prediction.force_and_slope(0.5);
+        let difference = (prediction.force(0.5 + 1e-6) - prediction.force(0.5 - 1e-6)) / 2e-6;
+        assert!(
+            (slope - difference).abs() <= 0.15 * difference.abs(),
+            "{slope} {difference}"
+        );
     }
 
     #[test]
