@@ -1,8 +1,8 @@
 """ArmPlant.fmu (the shipped forearm) and `cosim export plant`: the variables by coordinate and
 muscle, the arm moving the way its muscles and an external torque pull it, the outputs computed
 when read agreeing with each other, refusals of bad inputs by name, and exports of other models
-(the project's TOML format; an OpenSim file with a muscle the plant does not simulate, a rigid
-tendon, or a lock of an unknown coordinate: refused in one line naming it)."""
+(the project's TOML format; an OpenSim file with a muscle the plant does not simulate or a lock
+of an unknown coordinate: refused in one line naming it)."""
 import math
 import pathlib
 import subprocess
@@ -134,13 +134,18 @@ def test_export_plant_refusals_name_what_is_wrong(tmp_path):
     assert r.returncode != 0 and "modelIdentifier" in r.stderr
     r = export(FOREARM_TOML, tmp_path / "Locked.fmu", "--lock", "elbow_flexion")
     assert r.returncode != 0 and "OpenSim models only" in r.stderr
-    mobl = SHARED / "models" / "opensim" / "MOBL_ARMS_41.osim"
-    if not mobl.exists():
-        pytest.skip(f"{mobl} is absent (../shared is not in this checkout)")
-    r = export(mobl, tmp_path / "Mobl_Plant.fmu")
-    assert r.returncode != 0
-    assert "muscle PECM1" in r.stderr and "ignore_tendon_compliance" in r.stderr, r.stderr
     arm26 = SHARED / "models" / "opensim" / "arm26.osim"
+    if not arm26.exists():
+        pytest.skip(f"{arm26} is absent (../shared is not in this checkout)")
+    # A muscle class the reader knows but the plant does not simulate is refused by name.
+    text = arm26.read_text()
+    start = text.index('<Thelen2003Muscle name="BRA">')
+    end = text.index("</Thelen2003Muscle>", start) + len("</Thelen2003Muscle>")
+    schutte = text[start:end].replace("Thelen2003Muscle", "Schutte1993Muscle_Deprecated")
+    (tmp_path / "schutte.osim").write_text(text[:start] + schutte + text[end:])
+    r = export(tmp_path / "schutte.osim", tmp_path / "Schutte_Plant.fmu")
+    assert r.returncode != 0
+    assert "muscle BRA" in r.stderr and "Schutte1993" in r.stderr, r.stderr
     r = export(arm26, tmp_path / "Arm26_Plant.fmu", "--lock", "no_such_coordinate")
     assert r.returncode != 0 and "no_such_coordinate" in r.stderr, r.stderr
     r = export(arm26, tmp_path / "Arm26_Plant.fmu", "--lock", "r_shoulder_elev")
