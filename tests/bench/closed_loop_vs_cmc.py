@@ -3,9 +3,10 @@ computed muscle control (CMC) on the same motion, both measured in this run (iss
 
 1. arm26 tracking ../shared/models/opensim/arm26_InverseKinematics.mot for 1 s: plant and
    controller exported from arm26.osim (with the path surrogate), run by cosim (Python package,
-   in this process) at 1 ms, Gauss-Seidel; the whole run as a user sees it (load, instantiate,
-   initialize, 1000 steps, results) with its parts (each FMU's doSteps summed, timed from
-   outside the FMU; the step loop), against CMCTool.run() on the CMC setup of
+   in this process) at 1 ms, Gauss-Seidel; the whole call as a user sees it, timed around
+   cosim.run: the first in the process (the FMUs extracted and loaded) and the median of repeated
+   ones, with their parts (instantiation to the end, the step loop, each FMU's doSteps summed,
+   timed from outside the FMU), against CMCTool.run() on the CMC setup of
    ../shared/models/opensim/reference (kp 100, kv 20, no reserves), each with its largest
    tracking error after 0.2 s. Goal: at least 1000x faster than CMC; moonshot 10 000x.
 2. The shipped forearm with the exoskeleton, examples/exo_closed_loop/elbow_x0.5.ssd (4 s, BRA and
@@ -19,6 +20,7 @@ import importlib.util
 import pathlib
 import sys
 import tempfile
+import time
 
 import numpy as np
 
@@ -39,20 +41,25 @@ def example():
     return module
 
 
-def median_run(system, stop, input_file=None):
-    """The median of REPEATS whole runs (by wall time), with its timings and results."""
+def timed_runs(system, stop, input_file=None):
+    """The first run in this process (the FMUs extracted and loaded, as a user's one call) and
+    the median of REPEATS more (by the call's time): each as (call seconds, timings, results),
+    the call timed from outside cosim.run."""
     runs = []
-    for _ in range(REPEATS):
+    for _ in range(1 + REPEATS):
         timings = {}
+        begin = time.perf_counter()
         result = cosim.run(system, stop, step=1e-3, algorithm="gauss-seidel", input_file=input_file,
                            threads=1, timings=timings)
-        runs.append((timings["wall"], timings, result))
-    runs.sort(key=lambda r: r[0])
-    return runs[len(runs) // 2][1:]
+        runs.append((time.perf_counter() - begin, timings, result))
+    first, rest = runs[0], sorted(runs[1:], key=lambda r: r[0])
+    return first, rest[len(rest) // 2]
 
 
 def parts(timings):
-    return ", ".join(f"{k} {v * 1e3:.1f} ms" for k, v in timings.items() if k != "wall")
+    """The parts of a run: instantiation to the end ("wall"), the step loop, each FMU's doSteps."""
+    named = {"wall": "instantiate to end", "loop": "step loop"}
+    return ", ".join(f"{named.get(k, k)} {v * 1e3:.1f} ms" for k, v in timings.items())
 
 
 def arm26(cmc_cache):
@@ -63,14 +70,15 @@ def arm26(cmc_cache):
     with tempfile.TemporaryDirectory() as tmp:
         folder = pathlib.Path(tmp)
         ours, coordinates, _, _, _ = ex.run_ours(ex.ROOT / "target/release/cosim", folder, SHARED)
-        timings, result = median_run(folder / "arm26_cmc.ssd", 1.0, folder / "arm26_reference.csv")
+        first, repeated = timed_runs(folder / "arm26_cmc.ssd", 1.0, folder / "arm26_reference.csv")
+    result = repeated[2]
     desired = cmc_reference.desired_trajectory(result["time"], shared_dir=SHARED)
     late = result["time"] >= 0.2
     error = max(float(np.max(np.abs(result[f"plant.q_{c}"][late] - desired["q"][c][late])))
                 for c in coordinates)
-    wall = timings["wall"]
     print("arm26 tracking its IK motion for 1 s at 1 ms (plant and controller FMUs, surrogate paths):")
-    print(f"  ours (cosim.run, median of {REPEATS}): whole run {wall * 1e3:.1f} ms ({parts(timings)}); "
+    print(f"  ours, cosim.run timed from outside: first call {first[0] * 1e3:.1f} ms ({parts(first[1])}); "
+          f"repeated (median of {REPEATS}) {repeated[0] * 1e3:.1f} ms ({parts(repeated[1])}); "
           f"max tracking error after 0.2 s {error:.2e} rad")
     if not cmc_reference.have_opensim():
         print("  OpenSim is not installed: no CMC reference")
@@ -79,22 +87,23 @@ def arm26(cmc_cache):
     note = " (from the cache: timed when it was made)" if cmc["cached"] else ""
     print(f"  OpenSim 4.6 CMC: CMCTool.run() {cmc['wall_time']:.2f} s{note}; max tracking error "
           f"after 0.2 s {cmc['max_tracking_error_overall']:.2e} rad")
-    print(f"  CMC / ours (whole run): {cmc['wall_time'] / wall:.0f}x   "
-          f"(goal 1000x, moonshot 10 000x); CMC / ours (step loop): "
-          f"{cmc['wall_time'] / timings['loop']:.0f}x")
+    print(f"  CMC / ours: first call {cmc['wall_time'] / first[0]:.0f}x, repeated "
+          f"{cmc['wall_time'] / repeated[0]:.0f}x, step loop {cmc['wall_time'] / repeated[1]['loop']:.0f}x"
+          "   (goal 1000x, moonshot 10 000x)")
 
 
 def forearm():
     ssd = ROOT / "examples" / "exo_closed_loop" / "elbow_x0.5.ssd"
-    timings, result = median_run(ssd, 4.0)
-    wall = timings["wall"]
+    first, (call, timings, result) = timed_runs(ssd, 4.0)
     late = result["time"] >= 0.2
     error = max(float(np.max(np.abs(result[f"plant.q_{c}"][late] - result[f"motion.q_{c}"][late])))
                 for c in ["elbow_flexion", "pronation", "wrist_flexion", "wrist_deviation"])
     print("forearm (18 muscles) with the exoskeleton, elbow_x0.5, 4 s at 1 ms, five FMUs:")
-    print(f"  whole run {wall * 1e3:.1f} ms ({parts(timings)}); max tracking error after 0.2 s "
-          f"{error:.2e} rad")
-    print(f"  real time / whole run: {4.0 / wall:.1f}x   (goal 10x, moonshot 100x)")
+    print(f"  cosim.run timed from outside: first call {first[0] * 1e3:.1f} ms; repeated (median) "
+          f"{call * 1e3:.1f} ms ({parts(timings)}); max tracking error after 0.2 s {error:.2e} rad")
+    wall = first[0]
+    print(f"  real time / first call: {4.0 / wall:.1f}x, / repeated: {4.0 / call:.1f}x   "
+          "(goal 10x, moonshot 100x)")
 
 
 def main(argv=None):

@@ -34,13 +34,38 @@ impl XmlElement {
     }
 }
 
-fn line_of(text: &str, byte_position: u64) -> usize {
-    let end = (byte_position as usize).min(text.len());
-    text.as_bytes()[..end]
-        .iter()
-        .filter(|&&b| b == b'\n')
-        .count()
-        + 1
+/// Line numbers of byte offsets, counted on from the previous offset (the parser asks in
+/// increasing order; counting from the start each time made a parse quadratic in the file's
+/// length: most of the time `cosim run` spent before the first step of a system of large FMUs).
+struct LineCounter<'a> {
+    bytes: &'a [u8],
+    offset: usize,
+    line: usize,
+}
+
+impl<'a> LineCounter<'a> {
+    fn new(text: &'a str) -> Self {
+        Self {
+            bytes: text.as_bytes(),
+            offset: 0,
+            line: 1,
+        }
+    }
+
+    fn line_at(&mut self, byte_position: u64) -> usize {
+        let end = (byte_position as usize).min(self.bytes.len());
+        if end < self.offset {
+            *self = Self {
+                offset: 0,
+                line: 1,
+                ..*self
+            };
+        }
+        let newlines = self.bytes[self.offset..end].iter().filter(|&&b| b == b'\n');
+        self.line += newlines.count();
+        self.offset = end;
+        self.line
+    }
 }
 
 fn local_name(raw: &[u8]) -> String {
@@ -54,10 +79,10 @@ fn local_name(raw: &[u8]) -> String {
 fn element_from(
     start: &BytesStart,
     reader: &Reader<&[u8]>,
-    text: &str,
+    lines: &mut LineCounter,
     file: &Path,
 ) -> Result<XmlElement> {
-    let line = line_of(text, reader.buffer_position());
+    let line = lines.line_at(reader.buffer_position());
     let mut attributes = Vec::new();
     for attribute in start.attributes() {
         let attribute = attribute.map_err(|e| {
@@ -91,6 +116,7 @@ fn element_from(
 /// Parses `text` (the content of `file`, named in errors) and returns its root element.
 pub fn parse(text: &str, file: &Path) -> Result<XmlElement> {
     let mut reader = Reader::from_str(text);
+    let mut lines = LineCounter::new(text);
     let mut stack: Vec<XmlElement> = Vec::new();
     let mut root: Option<XmlElement> = None;
     loop {
@@ -98,16 +124,16 @@ pub fn parse(text: &str, file: &Path) -> Result<XmlElement> {
             Error(format!(
                 "{}:{}: malformed XML: {e}",
                 file.display(),
-                line_of(text, reader.error_position())
+                lines.line_at(reader.error_position())
             ))
         })?;
         match event {
             Event::Start(start) => {
-                let element = element_from(&start, &reader, text, file)?;
+                let element = element_from(&start, &reader, &mut lines, file)?;
                 stack.push(element);
             }
             Event::Empty(start) => {
-                let element = element_from(&start, &reader, text, file)?;
+                let element = element_from(&start, &reader, &mut lines, file)?;
                 match stack.last_mut() {
                     Some(parent) => parent.children.push(element),
                     None if root.is_none() => root = Some(element),
@@ -119,7 +145,7 @@ pub fn parse(text: &str, file: &Path) -> Result<XmlElement> {
                     Error(format!(
                         "{}:{}: unexpected closing tag",
                         file.display(),
-                        line_of(text, reader.buffer_position())
+                        lines.line_at(reader.buffer_position())
                     ))
                 })?;
                 match stack.last_mut() {

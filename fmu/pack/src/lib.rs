@@ -130,7 +130,9 @@ pub fn package(
         let mut zip = zip::ZipWriter::new(file);
         let deflated = zip::write::SimpleFileOptions::default()
             .compression_method(zip::CompressionMethod::Deflated);
-        let executable = deflated.unix_permissions(0o755);
+        let executable = deflated
+            .compression_method(zip::CompressionMethod::Stored)
+            .unix_permissions(0o755);
         zip.start_file("modelDescription.xml", deflated)?;
         zip.write_all(description.model_description.as_bytes())?;
         let (platform, extension) = (PLATFORM_FOLDER, LIBRARY_EXTENSION);
@@ -139,8 +141,16 @@ pub fn package(
         zip.start_file(format!("binaries/{platform}/{id}.{extension}"), executable)?;
         zip.write_all(&binary)?;
         zip.add_directory("resources/", deflated)?;
+        // Binary resources (a fitted path surrogate's samples) are stored: an importer then
+        // extracts them by copying instead of inflating megabytes at every load.
+        let stored = deflated.compression_method(zip::CompressionMethod::Stored);
         for (name, bytes) in &resources {
-            zip.start_file(format!("resources/{name}"), deflated)?;
+            let options = if name.ends_with(".bin") {
+                stored
+            } else {
+                deflated
+            };
+            zip.start_file(format!("resources/{name}"), options)?;
             zip.write_all(bytes)?;
         }
         zip.add_directory("documentation/", deflated)?;
