@@ -44,6 +44,9 @@ pub struct BodyAllocation {
     pub residual: f64,
 }
 
+/// A [`BodyAllocator`]'s warm starts as plain vectors (serializable): one per program.
+pub type SavedWarmStarts = Vec<Option<Vec<f64>>>;
+
 enum Solver {
     StaticOptimization(Box<BoxQp>),
     ThreeStep(Box<Allocator>),
@@ -172,25 +175,35 @@ impl BodyAllocator {
     }
 
     /// The warm starts of the solver's programs (one for static optimization, three for the
-    /// steps): the only state that carries from frame to frame.
-    pub fn warm_starts(&self) -> Vec<Option<DVector<f64>>> {
+    /// steps) as plain vectors, to save in an FMU state: the only state that carries from frame
+    /// to frame.
+    pub fn warm_starts(&self) -> SavedWarmStarts {
+        let saved = |w: Option<&DVector<f64>>| w.map(|v| v.as_slice().to_vec());
         match &self.solver {
-            Solver::StaticOptimization(qp) => vec![qp.warm_start().cloned()],
-            Solver::ThreeStep(a) => a.warm_starts().to_vec(),
+            Solver::StaticOptimization(qp) => vec![saved(qp.warm_start())],
+            Solver::ThreeStep(a) => a.warm_starts().iter().map(|w| saved(w.as_ref())).collect(),
+        }
+    }
+
+    /// Forgets every warm start (the next frame starts cold, as a new allocator's first).
+    pub fn reset_warm_starts(&mut self) {
+        match &mut self.solver {
+            Solver::StaticOptimization(qp) => qp.reset_warm_start(),
+            Solver::ThreeStep(a) => a.reset_warm_starts(),
         }
     }
 
     /// Sets warm starts saved by [`BodyAllocator::warm_starts`]; a different count is an error.
-    pub fn set_warm_starts(
-        &mut self,
-        saved: Vec<Option<DVector<f64>>>,
-    ) -> Result<(), AllocationError> {
+    pub fn set_warm_starts(&mut self, saved: &SavedWarmStarts) -> Result<(), AllocationError> {
+        let saved = saved
+            .iter()
+            .map(|w| w.as_ref().map(|v| DVector::from_column_slice(v)));
         match (&mut self.solver, saved.len()) {
             (Solver::StaticOptimization(qp), 1) => {
                 qp.set_warm_start(saved.into_iter().next().flatten())
             }
             (Solver::ThreeStep(a), 3) => {
-                let mut it = saved.into_iter();
+                let mut it = saved;
                 let mut next = || it.next().flatten();
                 a.set_warm_starts([next(), next(), next()])
             }

@@ -33,7 +33,7 @@ pub mod qp;
 pub mod schedule;
 pub mod three_step;
 
-pub use body::{body_muscles, BodyAllocation, BodyAllocator};
+pub use body::{body_muscles, BodyAllocation, BodyAllocator, SavedWarmStarts};
 pub use cost::{crowninshield_cost, Actuators, Muscles};
 pub use error::{AllocationError, AllocationStep};
 pub use feasibility::{assist_torque, FeasibleSet, RatioFeasibility};

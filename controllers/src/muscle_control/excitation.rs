@@ -112,11 +112,7 @@ impl<'a> ForcePrediction<'a> {
         };
         for k in 0..self.substeps {
             let end = (k + 1) as f64 * h;
-            let (rate, d_rate) = self.muscle.activation_rate(excitation, a);
-            let d_rate_du = self.activation_slope(excitation, a, rate);
-            let activation_scale = h / (1.0 - h * d_rate);
-            let da = activation_scale * rate;
-            let dsa = activation_scale * (d_rate_du + d_rate * sa);
+            let (da, dsa) = self.activation_step(excitation, a, sa);
             let fiber = if k == 0 {
                 self.start_fiber
             } else {
@@ -154,11 +150,8 @@ impl<'a> ForcePrediction<'a> {
         let h = self.substep;
         let (mut a, mut sa) = (s.activation, 0.0);
         for _ in 0..self.substeps {
-            let (rate, d_rate) = self.muscle.activation_rate(excitation, a);
-            let d_rate_du = self.activation_slope(excitation, a, rate);
-            let scale = h / (1.0 - h * d_rate);
-            let dsa = scale * (d_rate_du + d_rate * sa);
-            a += scale * rate;
+            let (da, dsa) = self.activation_step(excitation, a, sa);
+            a += da;
             sa += dsa;
         }
         let end = self.substeps as f64 * h;
@@ -171,10 +164,16 @@ impl<'a> ForcePrediction<'a> {
         (d.fiber.tendon_force, d.direct.d_force_d_activation * sa)
     }
 
-    /// ∂ȧ/∂u at (u, a) by a one-sided difference on u's side of the branch switch at u = a.
-    fn activation_slope(&self, excitation: f64, activation: f64, rate: f64) -> f64 {
+    /// One linearly implicit Euler step of the activation from a with u held, and the change of
+    /// its sensitivity ∂a/∂u from `sensitivity`. ∂ȧ/∂u is a one-sided difference on u's side of
+    /// the branch switch at u = a.
+    fn activation_step(&self, excitation: f64, activation: f64, sensitivity: f64) -> (f64, f64) {
+        let (rate, d_rate) = self.muscle.activation_rate(excitation, activation);
         let step = if excitation > activation { 1e-6 } else { -1e-6 };
-        (self.muscle.activation_rate(excitation + step, activation).0 - rate) / step
+        let d_rate_du =
+            (self.muscle.activation_rate(excitation + step, activation).0 - rate) / step;
+        let scale = self.substep / (1.0 - self.substep * d_rate);
+        (scale * rate, scale * (d_rate_du + d_rate * sensitivity))
     }
 
     /// F(0) and F(1).

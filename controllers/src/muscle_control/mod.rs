@@ -33,7 +33,7 @@ pub mod excitation;
 use nalgebra::{DMatrix, DVector};
 use plant::models::arm_plant::{ArmMuscle, ArmPlant};
 
-use crate::allocation::{AllocationError, BodyAllocation, BodyAllocator};
+use crate::allocation::{AllocationError, BodyAllocation, BodyAllocator, SavedWarmStarts};
 use crate::error::ControllerError;
 use excitation::{
     resting_activation, resting_force, Excitation, ForcePrediction, MuscleStart, ReachableForces,
@@ -145,6 +145,8 @@ impl Target {
 pub struct MuscleController {
     plant: ArmPlant,
     allocator: BodyAllocator,
+    /// The exoskeleton's actuators (none without one), for the assist's checks.
+    actuator_names: Vec<String>,
 }
 
 impl MuscleController {
@@ -165,7 +167,16 @@ impl MuscleController {
             });
         }
         let allocator = BodyAllocator::new(body, 0.0).map_err(design)?;
-        Ok(Self { plant, allocator })
+        let actuator_names = if allocator.has_actuators() {
+            body.actuator_names()
+        } else {
+            Vec::new()
+        };
+        Ok(Self {
+            plant,
+            allocator,
+            actuator_names,
+        })
     }
 
     pub fn plant(&self) -> &ArmPlant {
@@ -178,12 +189,8 @@ impl MuscleController {
     }
 
     /// The actuators' names (none for a body without an exoskeleton).
-    pub fn actuator_names(&self) -> Vec<String> {
-        if self.has_actuators() {
-            self.plant.body().actuator_names()
-        } else {
-            Vec::new()
-        }
+    pub fn actuator_names(&self) -> &[String] {
+        &self.actuator_names
     }
 
     /// One control instant with force ratios α (one per muscle), gains and horizon T > 0 [s].
@@ -391,7 +398,7 @@ impl MuscleController {
             }
         }
         if let Some(assist) = measured.assist {
-            let names = self.actuator_names();
+            let names = &self.actuator_names;
             if assist.len() != names.len() {
                 return Err(ControllerError::Design {
                     message: format!("F: {} values for {} actuators", assist.len(), names.len()),
@@ -420,16 +427,18 @@ impl MuscleController {
     }
 
     /// The allocation's warm starts: the only state carried from one instant to the next.
-    pub fn warm_starts(&self) -> Vec<Option<DVector<f64>>> {
+    pub fn warm_starts(&self) -> SavedWarmStarts {
         self.allocator.warm_starts()
     }
 
     /// Restores warm starts saved by [`Self::warm_starts`].
-    pub fn set_warm_starts(
-        &mut self,
-        saved: Vec<Option<DVector<f64>>>,
-    ) -> Result<(), ControllerError> {
+    pub fn set_warm_starts(&mut self, saved: &SavedWarmStarts) -> Result<(), ControllerError> {
         self.allocator.set_warm_starts(saved).map_err(design)
+    }
+
+    /// Forgets the warm starts (a new run starts as a new controller does).
+    pub fn reset_warm_starts(&mut self) {
+        self.allocator.reset_warm_starts();
     }
 }
 

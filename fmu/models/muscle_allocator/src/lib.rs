@@ -4,7 +4,7 @@
 //! model in the FMU's `resources/` (the project's TOML format or an OpenSim `.osim` file), as
 //! written by `cosim export allocator`. With no actuators it is static optimization (Step 1).
 
-use controllers::allocation::{AllocationError, BodyAllocator};
+use controllers::allocation::{AllocationError, BodyAllocator, SavedWarmStarts};
 use export_settings::arm::{checked_surrogate, ALLOCATOR_SURROGATE};
 use fmu::{
     Boolean, Context, Declaration, DefaultExperiment, Handle, Model, ModelError, ModelInfo, Real,
@@ -428,7 +428,7 @@ impl MuscleAllocator {
 
 /// The warm starts of the solver's programs (one for static optimization, three for Steps 1-3),
 /// `None` before the solver is built.
-type WarmStarts = Option<Vec<Option<Vec<f64>>>>;
+type WarmStarts = Option<SavedWarmStarts>;
 
 impl Model for MuscleAllocator {
     /// The warm starts: the only state that carries from one frame to the next.
@@ -473,10 +473,7 @@ impl Model for MuscleAllocator {
     }
 
     fn snapshot(&self) -> WarmStarts {
-        let saved = |w: Option<DVector<f64>>| w.map(|v| v.as_slice().to_vec());
-        self.solver
-            .as_ref()
-            .map(|solver| solver.warm_starts().into_iter().map(saved).collect())
+        self.solver.as_ref().map(BodyAllocator::warm_starts)
     }
 
     fn restore(&mut self, v: &Values, snapshot: &WarmStarts) -> Result<(), ModelError> {
@@ -488,14 +485,7 @@ impl Model for MuscleAllocator {
         };
         let error = |e: AllocationError| ModelError::Error(format!("saved warm start: {e}"));
         let mut solver = self.build_solver(v)?;
-        solver
-            .set_warm_starts(
-                saved
-                    .iter()
-                    .map(|w| w.as_ref().map(|v| DVector::from_vec(v.clone())))
-                    .collect(),
-            )
-            .map_err(error)?;
+        solver.set_warm_starts(saved).map_err(error)?;
         self.solver = Some(solver);
         Ok(())
     }

@@ -7,11 +7,11 @@ mod variables;
 
 use std::path::Path;
 
+use controllers::allocation::SavedWarmStarts;
 use controllers::muscle_control::{Measurement, MuscleController, Reference};
 use export_settings::arm::load_plant;
 use export_settings::ExportKind;
 use fmu::{Context, Declaration, DefaultExperiment, Model, ModelError, ModelInfo, Values};
-use nalgebra::DVector;
 use plant::models::arm_plant::ArmPlant;
 use plant::models::musculoskeletal::Musculoskeletal;
 use serde::{Deserialize, Serialize};
@@ -30,7 +30,7 @@ pub struct MuscleControllerFmu {
 /// What carries from one instant to the next: the allocation's warm starts and the last step.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct ControllerSnapshot {
-    warm_starts: Vec<Option<Vec<f64>>>,
+    warm_starts: SavedWarmStarts,
     last_step: f64,
 }
 
@@ -85,7 +85,7 @@ impl MuscleControllerFmu {
         let vars = Variables::declare(
             d,
             controller.plant(),
-            &controller.actuator_names(),
+            controller.actuator_names(),
             start_lengths,
         );
         Ok(Self {
@@ -158,9 +158,7 @@ impl Model for MuscleControllerFmu {
     }
 
     fn initialize(&mut self, v: &mut Values, _: &Context) -> Result<(), ModelError> {
-        self.controller
-            .set_warm_starts(vec![None; self.controller.warm_starts().len()])
-            .map_err(|e| ModelError::Error(e.to_string()))?;
+        self.controller.reset_warm_starts();
         self.last_step = 0.0;
         self.compute(v, true)
     }
@@ -175,26 +173,15 @@ impl Model for MuscleControllerFmu {
     }
 
     fn snapshot(&self) -> ControllerSnapshot {
-        let saved = |w: Option<DVector<f64>>| w.map(|v| v.as_slice().to_vec());
         ControllerSnapshot {
-            warm_starts: self
-                .controller
-                .warm_starts()
-                .into_iter()
-                .map(saved)
-                .collect(),
+            warm_starts: self.controller.warm_starts(),
             last_step: self.last_step,
         }
     }
 
     fn restore(&mut self, _: &Values, s: &ControllerSnapshot) -> Result<(), ModelError> {
-        let warm = s
-            .warm_starts
-            .iter()
-            .map(|w| w.as_ref().map(|v| DVector::from_vec(v.clone())))
-            .collect();
         self.controller
-            .set_warm_starts(warm)
+            .set_warm_starts(&s.warm_starts)
             .map_err(|e| ModelError::Error(format!("saved warm start: {e}")))?;
         self.last_step = s.last_step;
         Ok(())
