@@ -132,34 +132,55 @@ fn muscles_start_in_equilibrium_and_their_torque_is_the_moment_arms_times_the_fo
     }
 }
 
+/// Restored into the same simulation, a new one, one made with other tolerances, and through
+/// serde, a snapshot continues bit for bit.
 #[test]
 fn a_restored_snapshot_continues_bit_for_bit() {
     let plant = forearm();
     let (x0, u) = test_state(&plant);
     let tau = vec![0.0; plant.n_coordinates()];
-    let mut sim = ArmSimulation::new(plant.clone(), &x0, 0.0, 1e-6, 1e-6).unwrap();
-    for k in 1..=20 {
-        sim.advance_to(k as f64 * 1e-3, &u, &tau).unwrap();
-    }
-    let saved = sim.snapshot();
-    let run = |sim: &mut ArmSimulation| -> Vec<u64> {
-        let mut bits = Vec::new();
-        for k in 21..=40 {
-            let u: Vec<f64> = u
-                .iter()
-                .map(|v| v * (1.0 + 0.01 * (k % 3) as f64))
-                .collect();
-            sim.advance_to(k as f64 * 1e-3, &u, &tau).unwrap();
-            bits.extend(sim.state().iter().map(|v| v.to_bits()));
-        }
-        bits
+    let excitations = |k: usize| -> Vec<f64> {
+        u.iter()
+            .map(|v| v * (1.0 + 0.01 * (k % 3) as f64))
+            .collect()
     };
-    let first = run(&mut sim);
-    sim.restore(&saved).unwrap();
-    assert_eq!(run(&mut sim), first);
-    let mut fresh = ArmSimulation::new(plant.clone(), &x0, 0.0, 1e-6, 1e-6).unwrap();
-    fresh.restore(&saved).unwrap();
-    assert_eq!(run(&mut fresh), first);
+    for saved_at in [20, 22] {
+        let mut sim = ArmSimulation::new(plant.clone(), &x0, 0.0, 1e-6, 1e-6).unwrap();
+        for k in 1..=saved_at {
+            sim.advance_to(k as f64 * 1e-3, &excitations(k), &tau)
+                .unwrap();
+        }
+        let saved = sim.snapshot();
+        let run = |sim: &mut ArmSimulation| -> Vec<u64> {
+            let mut bits = Vec::new();
+            for k in saved_at + 1..=saved_at + 20 {
+                sim.advance_to(k as f64 * 1e-3, &excitations(k), &tau)
+                    .unwrap();
+                bits.extend(sim.state().iter().map(|v| v.to_bits()));
+            }
+            bits
+        };
+        let first = run(&mut sim);
+        sim.restore(&saved).unwrap();
+        assert_eq!(run(&mut sim), first, "restored in place at step {saved_at}");
+        let mut fresh = ArmSimulation::new(plant.clone(), &x0, 0.0, 1e-6, 1e-6).unwrap();
+        fresh.restore(&saved).unwrap();
+        assert_eq!(
+            run(&mut fresh),
+            first,
+            "restored in a new one at {saved_at}"
+        );
+        let text = serde_json::to_string(&saved).unwrap();
+        let mut other = ArmSimulation::new(plant.clone(), &x0, 0.0, 1e-4, 1e-4).unwrap();
+        other
+            .restore(&serde_json::from_str(&text).unwrap())
+            .unwrap();
+        assert_eq!(
+            run(&mut other),
+            first,
+            "through serde, other tolerances, {saved_at}"
+        );
+    }
 }
 
 #[test]

@@ -1,7 +1,9 @@
 //! What the FMUs of an exported arm model share (feature `arm`): the [`ArmPlant`] of the model
 //! in `resources/` with its path surrogate, and the units of its coordinates.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+use std::time::SystemTime;
 
 use plant::models::arm_plant::ArmPlant;
 use plant::models::musculoskeletal::Musculoskeletal;
@@ -12,15 +14,98 @@ use crate::{ExportKind, ExportSettings, PATH_SURROGATE_FILE};
 /// The plant of the model in `resources/` (as `cosim export` writes it for `kind`), or of the
 /// shipped forearm under `default_identifier`, with its modelIdentifier. An exported path
 /// surrogate is read on a second thread while the model file is parsed.
+///
+/// Plants are kept per process ([`KEPT_PLANTS`], the latest): loading the same files again
+/// (an importer that instantiates the FMU again from the same extraction, as a master running
+/// a system repeatedly or a sweep does) returns the kept plant, which is immutable, without
+/// parsing the model or reading the surrogate. The files are told apart by path, size and
+/// modification time.
 pub fn load_plant(
     resources: Option<&Path>,
     kind: ExportKind,
     default_identifier: &str,
 ) -> Result<(String, ArmPlant), String> {
-    let Some((settings, settings_path)) = ExportSettings::find(resources, kind)? else {
-        let plant = ArmPlant::new(Musculoskeletal::forearm()).map_err(|e| e.to_string())?;
-        return Ok((default_identifier.into(), plant));
+    let found = ExportSettings::find(resources, kind)?;
+    let key = LoadKey::of(default_identifier, found.as_ref());
+    if let Some(kept) = kept_plant(&key) {
+        return Ok(kept);
+    }
+    let loaded = match found {
+        None => ArmPlant::new(Musculoskeletal::forearm())
+            .map(|plant| (default_identifier.to_string(), plant))
+            .map_err(|e| e.to_string())?,
+        Some((settings, settings_path)) => read_plant(settings, &settings_path)?,
     };
+    keep_plant(key, &loaded);
+    Ok(loaded)
+}
+
+/// How many loaded plants a process keeps.
+pub const KEPT_PLANTS: usize = 8;
+
+/// What a loaded plant came from: the default identifier, and each file's path, size and
+/// modification time (none for the shipped forearm).
+#[derive(Debug, Clone, PartialEq)]
+struct LoadKey {
+    identifier: String,
+    files: Vec<FileStamp>,
+}
+
+/// A file's path, and its size and modification time where it exists.
+type FileStamp = (PathBuf, Option<(u64, Option<SystemTime>)>);
+
+impl LoadKey {
+    fn of(identifier: &str, found: Option<&(ExportSettings, PathBuf)>) -> Self {
+        let files = found.map_or(Vec::new(), |(settings, path)| {
+            let mut files = vec![path.clone(), path.with_file_name(&settings.model_file)];
+            if settings.path_surrogate {
+                files.push(path.with_file_name(PATH_SURROGATE_FILE));
+            }
+            files
+                .into_iter()
+                .map(|f| {
+                    let stamp = std::fs::metadata(&f)
+                        .ok()
+                        .map(|m| (m.len(), m.modified().ok()));
+                    (f, stamp)
+                })
+                .collect()
+        });
+        Self {
+            identifier: identifier.into(),
+            files,
+        }
+    }
+}
+
+type KeptPlants = Vec<(LoadKey, (String, ArmPlant))>;
+
+fn kept_plants() -> std::sync::MutexGuard<'static, KeptPlants> {
+    static KEPT: Mutex<KeptPlants> = Mutex::new(Vec::new());
+    KEPT.lock().unwrap_or_else(|poisoned| poisoned.into_inner())
+}
+
+fn kept_plant(key: &LoadKey) -> Option<(String, ArmPlant)> {
+    kept_plants()
+        .iter()
+        .find(|(k, _)| k == key)
+        .map(|(_, loaded)| loaded.clone())
+}
+
+fn keep_plant(key: LoadKey, loaded: &(String, ArmPlant)) {
+    let mut kept = kept_plants();
+    kept.retain(|(k, _)| *k != key);
+    if kept.len() >= KEPT_PLANTS {
+        kept.remove(0);
+    }
+    kept.push((key, loaded.clone()));
+}
+
+/// The plant `settings` (read from `settings_path`) describe, with its modelIdentifier.
+fn read_plant(
+    settings: ExportSettings,
+    settings_path: &Path,
+) -> Result<(String, ArmPlant), String> {
     let named = |e: String| format!("{}: {e}", settings_path.display());
     let model_path = settings_path.with_file_name(&settings.model_file);
     let surrogate_path = settings
@@ -359,5 +444,46 @@ pub fn coordinate_units(plant: &ArmPlant, c: usize) -> CoordinateUnits {
         TRANSLATION
     } else {
         ROTATION
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A second load of the same files returns the kept plant; a changed model file is read
+    /// again.
+    #[test]
+    fn loaded_plants_are_kept_until_their_files_change() {
+        let dir = std::env::temp_dir().join(format!("kept-plants-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let model = concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../plant/models/forearm.toml"
+        );
+        std::fs::copy(model, dir.join("model.toml")).unwrap();
+        let settings = ExportSettings {
+            model_identifier: "Kept_Plant".into(),
+            model_file: "model.toml".into(),
+            locked: Vec::new(),
+            path_surrogate: false,
+        };
+        std::fs::write(
+            dir.join(ExportKind::Plant.settings_file()),
+            settings.to_toml(),
+        )
+        .unwrap();
+        let load = || load_plant(Some(&dir), ExportKind::Plant, "ArmPlant").unwrap();
+        let (identifier, first) = load();
+        assert_eq!(identifier, "Kept_Plant");
+        let (_, again) = load();
+        assert!(std::ptr::eq(first.body(), again.body()), "the kept plant");
+        let mut text = std::fs::read_to_string(dir.join("model.toml")).unwrap();
+        text.push_str("\n# changed\n");
+        std::fs::write(dir.join("model.toml"), text).unwrap();
+        let (_, changed) = load();
+        assert!(!std::ptr::eq(first.body(), changed.body()), "read again");
+        assert_eq!(changed.muscle_names(), first.muscle_names());
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -351,6 +351,10 @@ fn build_problem(
         .map_err(|e| solver_error(t0, e))?;
     problem.ode_options.max_number_timesteps = MAX_STEPS_PER_CALL;
     problem.ode_options.min_timestep = MIN_STEP;
+    // Every call sets the solver's state, which factors a fresh Newton matrix, so the one a
+    // step-size change would factor after a call's last step is never used; within a call, a
+    // Newton iteration that fails to converge refactors it.
+    problem.ode_options.threshold_to_update_jacobian = f64::INFINITY;
     Ok(problem)
 }
 

@@ -6,6 +6,7 @@ use nalgebra::{DMatrix, DVector};
 use super::muscle::DirectPartials;
 use super::ArmPlant;
 use crate::error::PlantError;
+use crate::models::multibody::Posture;
 use crate::muscle::thelen::FiberDynamics;
 
 /// The muscles' path lengths l_mt(q) [m] and moment arms A(q) (coordinates x muscles) [m].
@@ -281,48 +282,24 @@ impl ArmPlant {
                 set(2 * n + m + j, c, value);
             }
         }
-        // M⁻¹ A, for ∂q̈/∂l_m,j = M⁻¹ A_j ∂f_T,j/∂l_m,j and a rigid tendon's direct terms.
-        let mass = self.dynamics.mass_matrix(q);
+        // The rest at q's posture, evaluated once: M⁻¹ A, for ∂q̈/∂l_m,j = M⁻¹ A_j ∂f_T,j/∂l_m,j
+        // and a rigid tendon's direct terms, and ∂q̈/∂q̇.
         let arms = &point.geometry.moment_arms;
-        let inverse_times_arms =
-            mass.cholesky()
-                .map(|c| c.solve(arms))
-                .ok_or_else(|| PlantError::InvalidState {
-                    name: "q".into(),
-                    value: f64::NAN,
-                    expected: "a posture where the mass matrix is positive definite".into(),
-                })?;
-        // ∂q̈/∂q̇: the rigid part differenced, plus, exactly, the rigid tendons' forces through
-        // l̇_mt = -Aᵀ q̇: Σ_j M⁻¹ A_j (∂f_T,j/∂l̇_mt) (-A_cj).
-        let speed_gains: Vec<(usize, f64)> = point
-            .direct_partials
-            .iter()
-            .enumerate()
-            .filter(|(_, d)| d.d_force_d_lengthening_speed != 0.0)
-            .map(|(j, d)| (j, d.d_force_d_lengthening_speed))
-            .collect();
-        for c in 0..n {
-            let h = VELOCITY_STEP * qd[c].abs().max(1.0);
-            shifted.copy_from_slice(qd);
-            shifted[c] += h;
-            self.rigid_accelerations(q, &shifted, &point.muscle_torques, tau_ext, &mut qdd)?;
-            for (r, (a, a0)) in qdd.iter().zip(&point.accelerations).enumerate() {
-                let direct: f64 = speed_gains
-                    .iter()
-                    .map(|&(j, k)| -inverse_times_arms[(r, j)] * k * arms[(c, j)])
-                    .sum();
-                set(n + r, n + c, (a - a0) / h + direct);
-            }
-            for (j, d) in point.direct_partials.iter().enumerate() {
-                if d.d_velocity_d_lengthening_speed != 0.0 {
-                    set(
-                        2 * n + m + j,
-                        n + c,
-                        -d.d_velocity_d_lengthening_speed * arms[(c, j)],
-                    );
+        let inverse_times_arms = self
+            .dynamics
+            .with_posture(q, |posture| {
+                let mut inverse_times_arms = arms.clone();
+                for mut column in inverse_times_arms.column_iter_mut() {
+                    posture.solve_mass_matrix(column.as_mut_slice());
                 }
-            }
-        }
+                self.velocity_columns(posture, point, x, tau_ext, &inverse_times_arms, &mut set);
+                inverse_times_arms
+            })
+            .map_err(|e| PlantError::InvalidState {
+                name: "q".into(),
+                value: f64::NAN,
+                expected: e.message,
+            })?;
         for j in 0..m {
             let fiber = &point.fibers[j];
             let direct = &point.direct_partials[j];
@@ -346,6 +323,64 @@ impl ArmPlant {
             set(column, column, fiber.d_velocity_d_fiber_length);
         }
         Ok(())
+    }
+
+    /// ∂q̈/∂q̇ and a rigid tendon's ∂l̇_m/∂q̇ at `point` (see [`ArmPlant::jacobian`]): the rigid
+    /// part differenced at q's `posture`, plus, exactly, the rigid tendons' forces through
+    /// l̇_mt = -Aᵀ q̇: Σ_j M⁻¹ A_j (∂f_T,j/∂l̇_mt) (-A_cj).
+    fn velocity_columns(
+        &self,
+        posture: &mut Posture<'_>,
+        point: &ArmOutputs,
+        x: &[f64],
+        tau_ext: &[f64],
+        inverse_times_arms: &DMatrix<f64>,
+        set: &mut impl FnMut(usize, usize, f64),
+    ) {
+        let (n, m) = (self.n_coordinates(), self.n_muscles());
+        let (q, qd) = (&x[..n], &x[n..2 * n]);
+        let arms = &point.geometry.moment_arms;
+        let mut buffers = [0.0; 48];
+        let mut heap;
+        let buffers: &mut [f64] = if 3 * n <= buffers.len() {
+            &mut buffers[..3 * n]
+        } else {
+            heap = vec![0.0; 3 * n];
+            &mut heap
+        };
+        let (shifted, rest) = buffers.split_at_mut(n);
+        let (tau, qdd) = rest.split_at_mut(n);
+        for c in 0..n {
+            let h = VELOCITY_STEP * qd[c].abs().max(1.0);
+            shifted.copy_from_slice(qd);
+            shifted[c] += h;
+            for (t, (a, b)) in tau.iter_mut().zip(point.muscle_torques.iter().zip(tau_ext)) {
+                *t = a + b;
+            }
+            self.limits.add_torques(q, shifted, tau);
+            posture.accelerations(shifted, tau, qdd);
+            for (r, (a, a0)) in qdd.iter().zip(&point.accelerations).enumerate() {
+                let direct: f64 = point
+                    .direct_partials
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, d)| d.d_force_d_lengthening_speed != 0.0)
+                    .map(|(j, d)| {
+                        -inverse_times_arms[(r, j)] * d.d_force_d_lengthening_speed * arms[(c, j)]
+                    })
+                    .sum();
+                set(n + r, n + c, (a - a0) / h + direct);
+            }
+            for (j, d) in point.direct_partials.iter().enumerate() {
+                if d.d_velocity_d_lengthening_speed != 0.0 {
+                    set(
+                        2 * n + m + j,
+                        n + c,
+                        -d.d_velocity_d_lengthening_speed * arms[(c, j)],
+                    );
+                }
+            }
+        }
     }
 }
 

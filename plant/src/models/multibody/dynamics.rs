@@ -38,17 +38,22 @@ pub(super) struct Workspace {
     composite: Vec<SpatialInertia>,
     /// M(q), n × n row by row; its Cholesky factor in place.
     pub(super) mass_matrix: Vec<f64>,
-    /// The right-hand side of the solve: τ - (C q̇ + G).
-    pub(super) rhs: Vec<f64>,
 }
 
 thread_local! {
     static WORKSPACE: RefCell<Workspace> = RefCell::new(Workspace::default());
+    /// A second workspace, for a [`super::Posture`] kept while the first one evaluates.
+    static POSTURE_WORKSPACE: RefCell<Workspace> = RefCell::new(Workspace::default());
 }
 
 /// Runs `f` with this thread's workspace.
 pub(super) fn with_workspace<R>(f: impl FnOnce(&mut Workspace) -> R) -> R {
     WORKSPACE.with_borrow_mut(f)
+}
+
+/// Runs `f` with this thread's posture workspace.
+pub(super) fn with_posture_workspace<R>(f: impl FnOnce(&mut Workspace) -> R) -> R {
+    POSTURE_WORKSPACE.with_borrow_mut(f)
 }
 
 impl Workspace {
@@ -66,7 +71,6 @@ impl Workspace {
         self.inertia.resize(nodes, SpatialInertia::default());
         self.composite.resize(nodes, SpatialInertia::default());
         self.mass_matrix.resize(n * n, 0.0);
-        self.rhs.resize(n, 0.0);
     }
 }
 
@@ -74,11 +78,18 @@ impl Multibody {
     /// The kinematics pass, parents before children: each node's pose, motion axis, drive
     /// derivatives, velocity (at rest without `qd`) and inertia in ground.
     pub(super) fn kinematics(&self, q: &[f64], qd: Option<&[f64]>, w: &mut Workspace) {
+        self.positions(q, w);
+        self.velocities(qd, w);
+    }
+
+    /// The posture part of [`Multibody::kinematics`]: poses, motion axes, drive derivatives and
+    /// inertias.
+    pub(super) fn positions(&self, q: &[f64], w: &mut Workspace) {
         w.prepare(self.nodes.len(), self.n_coordinates());
         for (i, node) in self.nodes.iter().enumerate() {
-            let (parent_rotation, parent_position, parent_velocity) = match node.parent {
-                Some(p) => (w.rotation[p], w.position[p], w.velocity[p]),
-                None => (Matrix3::identity(), Vector3::zeros(), Motion::zero()),
+            let (parent_rotation, parent_position) = match node.parent {
+                Some(p) => (w.rotation[p], w.position[p]),
+                None => (Matrix3::identity(), Vector3::zeros()),
             };
             let c = node.primitive.drive.coordinate;
             let [theta, slope, curvature] = node.primitive.drive.evaluate(q[c]);
@@ -103,14 +114,11 @@ impl Multibody {
                     },
                 ),
             };
-            let rate = qd.map_or(0.0, |qd| slope * qd[c]);
             w.rotation[i] = rotation;
             w.position[i] = position;
             w.axis[i] = axis;
             w.slope[i] = slope;
             w.curvature[i] = curvature;
-            w.rate[i] = rate;
-            w.velocity[i] = parent_velocity + axis * rate;
             w.inertia[i] = match &node.inertia {
                 Some(body) => SpatialInertia::of_body(
                     body.mass,
@@ -119,6 +127,18 @@ impl Multibody {
                 ),
                 None => SpatialInertia::default(),
             };
+        }
+    }
+
+    /// The velocity part of [`Multibody::kinematics`] after [`Multibody::positions`]: each
+    /// node's drive rate and spatial velocity (at rest without `qd`).
+    pub(super) fn velocities(&self, qd: Option<&[f64]>, w: &mut Workspace) {
+        for (i, node) in self.nodes.iter().enumerate() {
+            let parent_velocity = node.parent.map_or(Motion::zero(), |p| w.velocity[p]);
+            let c = node.primitive.drive.coordinate;
+            let rate = qd.map_or(0.0, |qd| w.slope[i] * qd[c]);
+            w.rate[i] = rate;
+            w.velocity[i] = parent_velocity + w.axis[i] * rate;
         }
     }
 
@@ -188,10 +208,9 @@ impl Multibody {
 /// rounding).
 const PIVOT_TOLERANCE: f64 = 1e-13;
 
-/// Solves `a x = b` in place (`b` becomes x) for the symmetric `n × n` matrix `a` (row by row,
-/// overwritten with its Cholesky factor L, a = L Lᵀ); `Err((k, pivot))` at the first pivot that is
-/// not positive.
-pub(super) fn cholesky_solve(n: usize, a: &mut [f64], b: &mut [f64]) -> Result<(), (usize, f64)> {
+/// Overwrites the symmetric `n × n` matrix `a` (row by row) with its Cholesky factor L in its
+/// lower triangle (a = L Lᵀ); `Err((k, pivot))` at the first pivot that is not positive.
+pub(super) fn cholesky_factor(n: usize, a: &mut [f64]) -> Result<(), (usize, f64)> {
     for j in 0..n {
         let mut d = a[j * n + j];
         for k in 0..j {
@@ -211,26 +230,39 @@ pub(super) fn cholesky_solve(n: usize, a: &mut [f64], b: &mut [f64]) -> Result<(
             a[i * n + j] = s / d;
         }
     }
+    Ok(())
+}
+
+/// `b` becomes L⁻ᵀ L⁻¹ b for the factor L of [`cholesky_factor`] in `l`.
+pub(super) fn cholesky_substitute(n: usize, l: &[f64], b: &mut [f64]) {
     for i in 0..n {
         let mut s = b[i];
         for k in 0..i {
-            s -= a[i * n + k] * b[k];
+            s -= l[i * n + k] * b[k];
         }
-        b[i] = s / a[i * n + i];
+        b[i] = s / l[i * n + i];
     }
     for i in (0..n).rev() {
         let mut s = b[i];
         for k in i + 1..n {
-            s -= a[k * n + i] * b[k];
+            s -= l[k * n + i] * b[k];
         }
-        b[i] = s / a[i * n + i];
+        b[i] = s / l[i * n + i];
     }
-    Ok(())
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Solves `a x = b` in place (`b` becomes x) for the symmetric `n × n` matrix `a` (row by row,
+    /// overwritten with its Cholesky factor L, a = L Lᵀ); `Err((k, pivot))` at the first pivot that is
+    /// not positive.
+    fn cholesky_solve(n: usize, a: &mut [f64], b: &mut [f64]) -> Result<(), (usize, f64)> {
+        cholesky_factor(n, a)?;
+        cholesky_substitute(n, a, b);
+        Ok(())
+    }
 
     #[test]
     fn cholesky_solves_and_refuses_an_indefinite_matrix() {

@@ -77,7 +77,9 @@ use std::fmt;
 
 use nalgebra::{DMatrix, Vector3};
 
-use dynamics::{cholesky_solve, with_workspace};
+use dynamics::{
+    cholesky_factor, cholesky_substitute, with_posture_workspace, with_workspace, Workspace,
+};
 pub use limits::CoordinateLimits;
 use tree::Node;
 
@@ -219,34 +221,58 @@ impl Multibody {
         for (what, v) in [("q", q), ("qd", qd), ("tau", tau), ("qdd", &*qdd)] {
             self.check(what, v);
         }
-        let n = self.n_coordinates();
         with_workspace(|w| {
-            self.kinematics(q, Some(qd), w);
-            // The bias C q̇ + G into qdd, then the right-hand side τ - bias.
-            self.newton_euler(Some(qd), None, w, qdd);
-            for ((r, bias), t) in w.rhs.iter_mut().zip(qdd.iter()).zip(tau) {
-                *r = t - bias;
-            }
-            self.composite_rigid_body(w);
-            match cholesky_solve(n, &mut w.mass_matrix, &mut w.rhs) {
-                Ok(()) => {
-                    qdd.copy_from_slice(&w.rhs);
-                    Ok(())
-                }
-                Err((k, pivot)) => {
-                    qdd.fill(f64::NAN);
-                    Err(MultibodyError {
-                        message: format!(
-                        "{}: the mass matrix is not positive definite at q = {q:?}: the pivot of \
-                         coordinate {} is {pivot:e} (does it move any mass?)",
-                        self.name, self.coordinate_names[k]
-                    ),
-                    })
-                }
+            self.positions(q, w);
+            self.factor_mass_matrix(q, w)?;
+            self.accelerations_in(qd, tau, w, qdd);
+            Ok(())
+        })
+        .inspect_err(|_| qdd.fill(f64::NAN))
+    }
+
+    /// M(q) into the workspace after [`Multibody::positions`], factored (Cholesky).
+    fn factor_mass_matrix(&self, q: &[f64], w: &mut Workspace) -> Result<(), MultibodyError> {
+        self.composite_rigid_body(w);
+        cholesky_factor(self.n_coordinates(), &mut w.mass_matrix).map_err(|(k, pivot)| {
+            MultibodyError {
+                message: format!(
+                    "{}: the mass matrix is not positive definite at q = {q:?}: the pivot of \
+                     coordinate {} is {pivot:e} (does it move any mass?)",
+                    self.name, self.coordinate_names[k]
+                ),
             }
         })
     }
 
+    /// q̈ = M⁻¹ (τ - C q̇ - G) into `qdd`, with the workspace's poses and factored mass matrix.
+    fn accelerations_in(&self, qd: &[f64], tau: &[f64], w: &mut Workspace, qdd: &mut [f64]) {
+        self.velocities(Some(qd), w);
+        // The bias C q̇ + G into qdd, then the right-hand side τ - bias.
+        self.newton_euler(Some(qd), None, w, qdd);
+        for (bias, t) in qdd.iter_mut().zip(tau) {
+            *bias = t - *bias;
+        }
+        cholesky_substitute(self.n_coordinates(), &w.mass_matrix, qdd);
+    }
+
+    /// Runs `f` with the posture-dependent part of the dynamics at `q` evaluated once (the
+    /// poses and the factored mass matrix), for q̈ at several (q̇, τ) and for solves with M(q)
+    /// (a Jacobian's velocity columns). The error is [`Multibody::forward_dynamics`]'s.
+    ///
+    /// # Panics
+    /// If `q` does not have [`Multibody::n_coordinates`] entries.
+    pub fn with_posture<R>(
+        &self,
+        q: &[f64],
+        f: impl FnOnce(&mut Posture<'_>) -> R,
+    ) -> Result<R, MultibodyError> {
+        self.check("q", q);
+        with_posture_workspace(|w| {
+            self.positions(q, w);
+            self.factor_mass_matrix(q, w)?;
+            Ok(f(&mut Posture { body: self, w }))
+        })
+    }
     /// True when free coordinate `c` drives translations only (its value is a length in m,
     /// its generalized force in N); false for a rotation or a mix.
     pub fn is_translation(&self, c: usize) -> bool {
@@ -268,5 +294,33 @@ impl Multibody {
             self.n_coordinates(),
             self.coordinate_names
         );
+    }
+}
+
+/// The dynamics at one posture q (from [`Multibody::with_posture`]).
+pub struct Posture<'a> {
+    body: &'a Multibody,
+    w: &'a mut Workspace,
+}
+
+impl Posture<'_> {
+    /// q̈ at this posture for (q̇, τ), as [`Multibody::forward_dynamics`] gives it, bit for bit.
+    ///
+    /// # Panics
+    /// If a slice does not have [`Multibody::n_coordinates`] entries.
+    pub fn accelerations(&mut self, qd: &[f64], tau: &[f64], qdd: &mut [f64]) {
+        for (what, v) in [("qd", qd), ("tau", tau), ("qdd", &*qdd)] {
+            self.body.check(what, v);
+        }
+        self.body.accelerations_in(qd, tau, self.w, qdd);
+    }
+
+    /// `b` becomes M(q)⁻¹ b.
+    ///
+    /// # Panics
+    /// If `b` does not have [`Multibody::n_coordinates`] entries.
+    pub fn solve_mass_matrix(&self, b: &mut [f64]) {
+        self.body.check("b", b);
+        cholesky_substitute(self.body.n_coordinates(), &self.w.mass_matrix, b);
     }
 }
