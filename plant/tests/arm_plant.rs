@@ -441,3 +441,40 @@ fn thread_cpu_seconds() -> Option<f64> {
     let ticks: f64 = fields.get(11)?.parse::<f64>().ok()? + fields.get(12)?.parse::<f64>().ok()?;
     Some(ticks / 100.0)
 }
+
+/// The tendon force alone (what the controller's prediction ends on) is fiber_dynamics' tendon
+/// force and its fibre-length partial, bit for bit, for Thelen and Millard muscles, from
+/// slack tendons through the toe region to stretched ones and below the minimum fibre length.
+#[test]
+fn tendon_force_alone_matches_the_full_evaluation() {
+    use plant::muscle::millard::{MillardMuscle, MillardParameters};
+    use plant::muscle::thelen::{ThelenMuscle, ThelenParameters};
+    let (f0, lopt, ls, alpha) = (600.0, 0.1, 0.2, 0.3);
+    let muscles = [
+        ArmMuscle::Thelen(
+            ThelenMuscle::new(ThelenParameters::with_defaults(f0, lopt, ls, alpha)).unwrap(),
+        ),
+        ArmMuscle::Millard(Box::new(
+            MillardMuscle::new(MillardParameters::with_defaults(f0, lopt, ls, alpha)).unwrap(),
+        )),
+    ];
+    for muscle in &muscles {
+        let mut compared = 0;
+        for i in 0..=40 {
+            let fiber = 0.002 + 0.2 * i as f64 / 40.0;
+            for k in 0..=40 {
+                let path = 0.15 + 0.25 * k as f64 / 40.0;
+                let full = muscle.fiber_dynamics(0.4, fiber, path);
+                let (force, slope) = muscle.tendon_force(fiber, path);
+                assert_eq!(
+                    force.to_bits(),
+                    full.tendon_force.to_bits(),
+                    "{fiber} {path}"
+                );
+                assert_eq!(slope.to_bits(), full.d_force_d_fiber_length.to_bits());
+                compared += usize::from(force > 0.0);
+            }
+        }
+        assert!(compared > 100, "the grid stretches the tendon");
+    }
+}

@@ -24,8 +24,9 @@ use plant::muscle::thelen::FiberDynamics;
 
 /// The longest implicit Euler step of the prediction [s].
 const MAX_SUBSTEP: f64 = 2e-3;
-/// Force tolerance of the root, relative to F0.
-const FORCE_TOLERANCE: f64 = 1e-7;
+/// Force tolerance of the root, relative to F0 (0.01 N for a 1 kN muscle, far below what the
+/// tracking resolves).
+const FORCE_TOLERANCE: f64 = 1e-5;
 /// Illinois iterations before the bracket's best point is taken.
 const MAX_ITERATIONS: usize = 40;
 
@@ -137,10 +138,10 @@ impl<'a> ForcePrediction<'a> {
                 sl = 0.0;
             }
         }
-        let end = self
+        let (force, d_force) = self
             .muscle
-            .fiber_dynamics(a, l_m, length_at(self.substeps as f64 * h));
-        (end.tendon_force, end.d_force_d_fiber_length * sl)
+            .tendon_force(l_m, length_at(self.substeps as f64 * h));
+        (force, d_force * sl)
     }
 
     /// [`Self::force_and_slope`] for a rigid tendon: the force follows the activation and the
@@ -360,7 +361,7 @@ mod tests {
             let e = p.excitation_for(target, reach);
             assert!(e.reachable && (0.0..=1.0).contains(&e.excitation));
             assert!(
-                (p.force(e.excitation) - target).abs() <= 1e-7 * 500.0,
+                (p.force(e.excitation) - target).abs() <= FORCE_TOLERANCE * 500.0,
                 "{e:?}"
             );
         }
@@ -399,7 +400,10 @@ mod tests {
         assert!(reach.min < reach.max, "{reach:?}");
         let target = 0.5 * (reach.min + reach.max);
         let e = prediction.excitation_for(target, reach);
-        assert!(e.reachable && (prediction.force(e.excitation) - target).abs() <= 1e-7 * 500.0);
+        assert!(
+            e.reachable
+                && (prediction.force(e.excitation) - target).abs() <= FORCE_TOLERANCE * 500.0
+        );
         let (_, slope) = prediction.force_and_slope(0.5);
         let difference = (prediction.force(0.5 + 1e-6) - prediction.force(0.5 - 1e-6)) / 2e-6;
         assert!(

@@ -1232,6 +1232,28 @@ impl MillardMuscle {
         }
     }
 
+    /// The tendon force f_T [N] and ∂f_T/∂l_m at (l_m, l_mt) of a compliant tendon, as
+    /// [`Self::fiber_dynamics`] gives them (bit for bit), without the fibre velocity.
+    pub fn tendon_force(&self, fiber_length: f64, muscle_tendon_length: f64) -> (f64, f64) {
+        let p = &self.parameters;
+        let lce = fiber_length.max(self.min_fiber_length);
+        let dlce = if fiber_length > self.min_fiber_length {
+            1.0
+        } else {
+            0.0
+        };
+        let (phi, dphi) = self.pennation(lce);
+        let (cos_phi, sin_phi) = (phi.cos(), phi.sin());
+        let tl = muscle_tendon_length - lce * cos_phi;
+        let (fse, dfse) = self.tendon_force_length.eval(tl / p.tendon_slack_length);
+        let dtl_dlce = lce * sin_phi * dphi - cos_phi;
+        let dfse_dtl = dfse / p.tendon_slack_length;
+        (
+            fse * p.max_isometric_force,
+            p.max_isometric_force * dfse_dtl * dtl_dlce * dlce,
+        )
+    }
+
     /// The rigid tendon's fibre length at path length l_mt with dl_m/dl_mt
     /// (`calcMuscleLengthInfo`: `clampFiberLength(calcFiberLength(l_mt, l_s))`): the fibre
     /// spans l_mt - l_s along the tendon, at constant height h, but no less than the pennation

@@ -585,6 +585,29 @@ impl ThelenMuscle {
         }
     }
 
+    /// The tendon force f_T [N] and ∂f_T/∂l_m at (l_m, l_mt), as [`Self::fiber_dynamics`]
+    /// gives them (bit for bit), without the fibre velocity: the tendon force depends on the
+    /// fibre only through its length.
+    pub fn tendon_force(&self, fiber_length: f64, muscle_tendon_length: f64) -> (f64, f64) {
+        let p = &self.parameters;
+        let lce = self.min_fiber_length.max(fiber_length);
+        let dlce = if fiber_length > self.min_fiber_length {
+            1.0
+        } else {
+            0.0
+        };
+        let (phi, dphi) = self.pennation(lce);
+        let (cos_phi, sin_phi) = (phi.cos(), phi.sin());
+        let tl = muscle_tendon_length - lce * cos_phi;
+        let (fse, dfse) = self.tendon_force_length(tl / p.tendon_slack_length);
+        let dtl_dlce = lce * sin_phi * dphi - cos_phi;
+        let dfse_dtl = dfse / p.tendon_slack_length;
+        (
+            fse * p.max_isometric_force,
+            p.max_isometric_force * dfse_dtl * dtl_dlce * dlce,
+        )
+    }
+
     /// `Thelen2003Muscle::calcfvInv`: f_v such that ṽ(â, f_l, â f_l f_v) = ṽ_target, by Newton's
     /// method from f_v = 1 (tolerance `tolerance` on ṽ, at most 100 steps), floored at 0.
     fn inverse_force_velocity(

@@ -103,6 +103,16 @@ impl ArmMuscle {
         }
     }
 
+    /// The tendon force f_T [N] and ∂f_T/∂l_m at (l_m, l_mt) of a compliant tendon, as
+    /// [`ArmMuscle::fiber_dynamics`] gives them, without the fibre velocity (a rigid tendon's
+    /// force needs the activation and the path's speed: [`ArmMuscle::muscle_dynamics`]).
+    pub fn tendon_force(&self, fiber_length: f64, muscle_tendon_length: f64) -> (f64, f64) {
+        match self {
+            ArmMuscle::Thelen(m) => m.tendon_force(fiber_length, muscle_tendon_length),
+            ArmMuscle::Millard(m) => m.tendon_force(fiber_length, muscle_tendon_length),
+        }
+    }
+
     /// The fibre length in equilibrium with the tendon at (a, l_mt), the path at rest (for a
     /// rigid tendon, the fibre length l_mt gives).
     pub fn equilibrium_fiber_length(
