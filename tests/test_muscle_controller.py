@@ -114,6 +114,24 @@ def test_bad_inputs_are_refused_by_name(controller, name, value):
         s.close()
 
 
+def test_a_huge_communication_step_is_predicted_over_the_longest_horizon(controller):
+    """A step of 1e5 s (found by the C-ABI fuzzer, where it hung in the prediction's substeps)
+    returns at once with bounded excitations and finite forces: the forces are predicted 1 s
+    ahead, T_lookahead's longest, as for a 1 s step."""
+    def step(h):
+        s = LoggedSlave(controller)
+        try:
+            s.initialize(stop=2e5)
+            s.set(q_ref_elbow_flexion=0.3)
+            s.slave.doStep(0.0, h)
+            return s.get(*[n for n in s.vr if n.startswith(("u_", "fd_"))])
+        finally:
+            s.close()
+    huge = step(1e5)
+    assert all(math.isfinite(x) for x in huge)
+    assert huge == step(1.0)
+
+
 def test_a_fibre_at_zero_length_is_clamped_by_the_muscle_not_an_error(controller):
     """l_m_ >= 0 is declared: a zero fibre length is admissible input (the muscle clamps it to the
     shortest fibre its pennation model allows, as the plant does), and the outputs stay finite."""

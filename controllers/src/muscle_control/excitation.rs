@@ -24,6 +24,10 @@ use plant::muscle::thelen::FiberDynamics;
 
 /// The longest implicit Euler step of the prediction [s].
 const MAX_SUBSTEP: f64 = 2e-3;
+/// The most implicit Euler steps of one prediction: a horizon longer than 0.1 s (an importer's
+/// long communication step) takes longer steps, which, L-stable, settle where the muscle does,
+/// so that one instant's cost stays bounded.
+const MAX_SUBSTEPS: usize = 50;
 /// Force tolerance of the root, relative to F0 (0.01 N for a 1 kN muscle, far below what the
 /// tracking resolves).
 const FORCE_TOLERANCE: f64 = 1e-5;
@@ -82,7 +86,9 @@ pub struct ForcePrediction<'a> {
 impl<'a> ForcePrediction<'a> {
     /// The prediction of `muscle` from `start` over `horizon` > 0 seconds.
     pub fn new(muscle: &'a ArmMuscle, start: MuscleStart, horizon: f64) -> Self {
-        let substeps = (horizon / MAX_SUBSTEP).ceil().max(1.0) as usize;
+        let substeps = (horizon / MAX_SUBSTEP)
+            .ceil()
+            .clamp(1.0, MAX_SUBSTEPS as f64) as usize;
         Self {
             muscle,
             start_fiber: muscle.fiber_dynamics(start.activation, start.fiber_length, start.length),
@@ -349,6 +355,29 @@ mod tests {
             assert!(f > last, "F({}) = {f} after {last}", k as f64 / 10.0);
             last = f;
         }
+    }
+
+    /// A long horizon (an importer's long step) makes a bounded number of steps, which settle
+    /// where the muscle does: on a path at rest, the forces 1e4 s and 1e5 s ahead agree, and
+    /// the excitation for a force between them is found.
+    #[test]
+    fn a_long_horizon_takes_bounded_steps_that_settle() {
+        let m = muscle();
+        let resting = MuscleStart {
+            lengthening_speed: 0.0,
+            lengthening_acceleration: 0.0,
+            ..start(&m, 0.2)
+        };
+        let p = ForcePrediction::new(&m, resting, 1.0e5);
+        let reach = p.reachable();
+        assert!(reach.min.is_finite() && reach.min < reach.max, "{reach:?}");
+        let sooner = ForcePrediction::new(&m, resting, 1.0e4).reachable();
+        assert!(
+            (sooner.max - reach.max).abs() <= 1e-6 * reach.max,
+            "{sooner:?} {reach:?}"
+        );
+        let e = p.excitation_for(0.5 * (reach.min + reach.max), reach);
+        assert!(e.reachable && (0.0..=1.0).contains(&e.excitation));
     }
 
     #[test]

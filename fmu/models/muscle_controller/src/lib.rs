@@ -20,6 +20,11 @@ use variables::Variables;
 
 pub const SETTINGS_FILE: &str = ExportKind::Controller.settings_file();
 
+/// The longest prediction horizon [s]: T_lookahead's maximum. A communication step longer than
+/// it is predicted over it (the reference's and the paths' Taylor extrapolations, and the
+/// muscles' response, mean nothing further ahead).
+const LONGEST_HORIZON: f64 = 1.0;
+
 pub struct MuscleControllerFmu {
     controller: MuscleController,
     vars: Variables,
@@ -38,7 +43,8 @@ const DOCUMENTATION: &str = "\
 Muscle-level tracking control of a forward-dynamic arm (ArmPlant.fmu), in the manner of
 OpenSim's computed muscle control (Thelen, Anderson and Delp 2003), with the exoskeleton's share
 from the three-step muscle force control of Ueda et al. At each instant t, with horizon
-T = max(T_lookahead, communication step):
+T = min(max(T_lookahead, communication step), 1 s) (a longer step is predicted 1 s ahead,
+the longest lookahead; the motion's Taylor extrapolation means nothing beyond):
 
   qdd_d = qdd_ref + kv (qd_ref - qd) + kp (q_ref - q)           desired accelerations
   tau0  = M(q) qdd_d + C(q, qd) qd + G(q) - tau_limit(q, qd)     inverse dynamics
@@ -115,7 +121,11 @@ impl MuscleControllerFmu {
         let output = if at_rest {
             self.controller.hold(reference, measured, &i.ratios, gains)
         } else {
-            let horizon = self.vars.lookahead(v).max(self.last_step);
+            let horizon = self
+                .vars
+                .lookahead(v)
+                .max(self.last_step)
+                .min(LONGEST_HORIZON);
             self.controller
                 .control(reference, measured, &i.ratios, gains, horizon)
         }
