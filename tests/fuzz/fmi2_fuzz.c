@@ -48,31 +48,7 @@
 #include <unistd.h>
 
 /* ---- FMI 2.0 C types (fmi2TypesPlatform.h, fmi2FunctionTypes.h) ---- */
-typedef void *fmi2Component;
-typedef void *fmi2ComponentEnvironment;
-typedef void *fmi2FMUstate;
-typedef unsigned int fmi2ValueReference;
-typedef double fmi2Real;
-typedef int fmi2Integer;
-typedef int fmi2Boolean;
-typedef char fmi2Char;
-typedef const fmi2Char *fmi2String;
-typedef char fmi2Byte;
-typedef int fmi2Status;
-enum { fmi2OK, fmi2Warning, fmi2Discard, fmi2Error, fmi2Fatal, fmi2Pending };
-typedef int fmi2Type;
-enum { fmi2ModelExchange, fmi2CoSimulation };
-typedef int fmi2StatusKind;
-enum { fmi2DoStepStatus, fmi2PendingStatus, fmi2LastSuccessfulTime, fmi2Terminated };
-typedef void (*fmi2CallbackLogger)(fmi2ComponentEnvironment, fmi2String, fmi2Status, fmi2String,
-                                   fmi2String, ...);
-typedef struct {
-    fmi2CallbackLogger logger;
-    void *(*allocateMemory)(size_t, size_t);
-    void (*freeMemory)(void *);
-    void (*stepFinished)(fmi2ComponentEnvironment, fmi2Status);
-    fmi2ComponentEnvironment componentEnvironment;
-} fmi2CallbackFunctions;
+#include "../c_fmu/fmi2_minimal.h"
 
 typedef const char *(*fn_str)(void);
 typedef fmi2Status (*fn_c)(fmi2Component);
