@@ -16,7 +16,6 @@ obtained muscle forces"): ratio = sum_k f(t_k) / sum_k f0(t_k) over the samples 
 not negligible, f0(t_k) >= 5 % of that muscle's largest f0 in the run; a muscle whose largest f0
 is below 1 N carries no load in this motion and gets no ratio (printed as '-').
 """
-import argparse
 import pathlib
 import subprocess
 import sys
@@ -24,11 +23,10 @@ import sys
 import numpy as np
 
 HERE = pathlib.Path(__file__).resolve().parent
-ROOT = HERE.parent.parent
 sys.path.insert(0, str(HERE))
 sys.path.insert(1, str(HERE.parent))
 import make_systems  # noqa: E402
-from csv_ratios import load, time_averaged_ratio  # noqa: E402
+from csv_ratios import example_arguments, load, time_averaged_ratio  # noqa: E402
 
 MUSCLES = ["BRA", "BRD", "BIClong", "BICshort", "FCU", "FCR", "PT", "ECRL"]
 FIGURE_MUSCLES = ["BIClong", "BICshort", "BRA", "BRD", "FCU", "FCR", "PT"]
@@ -94,12 +92,7 @@ def plot(d, name, ratio, png):
 
 
 def main(argv=None):
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--output", type=pathlib.Path, default=ROOT / "results")
-    parser.add_argument("--step", type=float, default=0.01, help="communication step [s]")
-    parser.add_argument("--cosim", type=pathlib.Path, default=ROOT / "target/release/cosim")
-    parser.add_argument("--no-plot", action="store_true")
-    args = parser.parse_args(argv)
+    args = example_arguments(__doc__.split("\n\n")[0], 0.01, argv)
     args.output.mkdir(parents=True, exist_ok=True)
     for name, (ratio, period) in make_systems.SETTINGS.items():
         (HERE / f"{name}.ssd").write_text(make_systems.system(name, ratio, period))

@@ -23,7 +23,6 @@ exo_closed_loop_ratios.csv with, per setting and muscle:
 each over the samples where the denominator's force is at least 5 % of its largest (a muscle
 whose largest force is below 1 N gets no ratio, '-'), as examples/exo/run.py defines it.
 """
-import argparse
 import pathlib
 import subprocess
 import sys
@@ -35,7 +34,7 @@ ROOT = HERE.parent.parent
 sys.path.insert(0, str(HERE))
 sys.path.insert(1, str(HERE.parent))
 import make_systems  # noqa: E402
-from csv_ratios import load, time_averaged_ratio  # noqa: E402
+from csv_ratios import example_arguments, load, time_averaged_ratio  # noqa: E402
 
 
 
@@ -114,12 +113,7 @@ def open_loop_step3(cosim, name, output):
 
 
 def main(argv=None):
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--output", type=pathlib.Path, default=ROOT / "results")
-    parser.add_argument("--step", type=float, default=0.001, help="communication step [s]")
-    parser.add_argument("--cosim", type=pathlib.Path, default=ROOT / "target/release/cosim")
-    parser.add_argument("--no-plot", action="store_true")
-    args = parser.parse_args(argv)
+    args = example_arguments(__doc__.split("\n\n")[0], 0.001, argv)
     args.output.mkdir(parents=True, exist_ok=True)
     runs = {}
     for name, (ratio, period) in make_systems.SETTINGS.items():

@@ -170,54 +170,35 @@ def I(m, l, ks): return [m*(k*l)**2 for k in ks]
 If = I(m_f, L, [0.276, 0.121, 0.265])  # x sagittal, y longitudinal, z transverse
 Ih = I(m_h, Lh, [0.513, 0.401, 0.628])  # hand turned 90 deg (neutral): x transverse, z sagittal
 w('[[segments]]\nname = "humerus"\nsource = "ground: the shoulder is locked; the humerus hangs vertically"\n')
-w(f'''[[segments]]
-name = "ulna"
-parent = "humerus"
-mass = {m_f:.6g}  # 0.0162 x 73 kg [deLeva1996]; the whole forearm (see source)
-center_of_mass = [0.0, {-0.4574*L:.6g}, 0.0]  # 45.74 % of 268.9 mm [deLeva1996]
-inertia = [{If[0]:.6g}, {If[1]:.6g}, {If[2]:.6g}, 0.0, 0.0, 0.0]  # m (k L)^2, k = 0.276, 0.121, 0.265 [deLeva1996]
-source = "[deLeva1996] forearm; its mass is carried by the ulna: the radius, which pronates, is given none (the forearm's own pronation inertia is neglected, the hand's is kept)"
-[segments.joint]
-coordinate = "elbow_flexion"
-origin = [0.0, 0.0, 0.0]
-axis = [0.0, 0.0, 1.0]  # flexion turns the forearm anterior
-range = [0.0, {math.radians(150):.6g}]  # 0..150 deg [AAOS1965]
-''')
-w(f'''[[segments]]
-name = "radius"
-parent = "ulna"
-mass = 0.0
-source = "pronation axis along the forearm's long axis through the elbow and wrist centres (the anatomical radial-head-to-ulnar-head axis is a few degrees oblique: simplification)"
-[segments.joint]
-coordinate = "pronation"
-origin = [0.0, 0.0, 0.0]
-axis = [0.0, 1.0, 0.0]  # positive = pronation, 0 = neutral
-range = [{-math.radians(80):.6g}, {math.radians(80):.6g}]  # supination 80, pronation 80 deg [AAOS1965]
-''')
-w(f'''[[segments]]
-name = "carpus"
-parent = "radius"
-mass = 0.0
-source = "massless intermediate frame of the two-axis wrist"
-[segments.joint]
-coordinate = "wrist_flexion"
-origin = [0.0, {-L:.6g}, 0.0]  # wrist joint centre, 268.9 mm from the elbow [deLeva1996]
-axis = [1.0, 0.0, 0.0]  # positive = flexion (palm side, -z at neutral)
-range = [{-math.radians(70):.6g}, {math.radians(80):.6g}]  # extension 70, flexion 80 deg [AAOS1965]
-''')
-w(f'''[[segments]]
-name = "hand"
-parent = "carpus"
-mass = {m_h:.6g}  # 0.0061 x 73 kg [deLeva1996]
-center_of_mass = [0.0, {-0.79*Lh:.6g}, 0.0]  # 79.00 % of 86.2 mm [deLeva1996]
-inertia = [{Ih[0]:.6g}, {Ih[1]:.6g}, {Ih[2]:.6g}, 0.0, 0.0, 0.0]  # m (k L)^2, k = 0.513, 0.401, 0.628 [deLeva1996]
-source = "[deLeva1996] hand; the radii of gyration are assigned to axes turned by the neutral forearm rotation"
-[segments.joint]
-coordinate = "wrist_deviation"
-origin = [0.0, 0.0, 0.0]
-axis = [0.0, 0.0, 1.0]  # positive = radial deviation (towards the thumb, +x)
-range = [{-math.radians(30):.6g}, {math.radians(20):.6g}]  # ulnar 30, radial 20 deg [AAOS1965]
-''')
+def segment(name, parent, mass, source, joint, body=""):
+    """One [[segments]] table: `mass` and `body` (centre of mass and inertia lines) as written,
+    then its source and its joint's (coordinate, origin, axis, range) lines."""
+    coordinate, origin, axis, limits = joint
+    return (f'[[segments]]\nname = "{name}"\nparent = "{parent}"\nmass = {mass}\n{body}'
+            f'source = "{source}"\n[segments.joint]\ncoordinate = "{coordinate}"\n'
+            f'origin = {origin}\naxis = {axis}\nrange = {limits}\n')
+
+
+w(segment("ulna", "humerus", f"{m_f:.6g}  # 0.0162 x 73 kg [deLeva1996]; the whole forearm (see source)",
+          "[deLeva1996] forearm; its mass is carried by the ulna: the radius, which pronates, is given none (the forearm's own pronation inertia is neglected, the hand's is kept)",
+          ("elbow_flexion", "[0.0, 0.0, 0.0]", "[0.0, 0.0, 1.0]  # flexion turns the forearm anterior",
+           f"[0.0, {math.radians(150):.6g}]  # 0..150 deg [AAOS1965]"),
+          f"center_of_mass = [0.0, {-0.4574*L:.6g}, 0.0]  # 45.74 % of 268.9 mm [deLeva1996]\n"
+          f"inertia = [{If[0]:.6g}, {If[1]:.6g}, {If[2]:.6g}, 0.0, 0.0, 0.0]  # m (k L)^2, k = 0.276, 0.121, 0.265 [deLeva1996]\n"))
+w(segment("radius", "ulna", "0.0",
+          "pronation axis along the forearm's long axis through the elbow and wrist centres (the anatomical radial-head-to-ulnar-head axis is a few degrees oblique: simplification)",
+          ("pronation", "[0.0, 0.0, 0.0]", "[0.0, 1.0, 0.0]  # positive = pronation, 0 = neutral",
+           f"[{-math.radians(80):.6g}, {math.radians(80):.6g}]  # supination 80, pronation 80 deg [AAOS1965]")))
+w(segment("carpus", "radius", "0.0", "massless intermediate frame of the two-axis wrist",
+          ("wrist_flexion", f"[0.0, {-L:.6g}, 0.0]  # wrist joint centre, 268.9 mm from the elbow [deLeva1996]",
+           "[1.0, 0.0, 0.0]  # positive = flexion (palm side, -z at neutral)",
+           f"[{-math.radians(70):.6g}, {math.radians(80):.6g}]  # extension 70, flexion 80 deg [AAOS1965]")))
+w(segment("hand", "carpus", f"{m_h:.6g}  # 0.0061 x 73 kg [deLeva1996]",
+          "[deLeva1996] hand; the radii of gyration are assigned to axes turned by the neutral forearm rotation",
+          ("wrist_deviation", "[0.0, 0.0, 0.0]", "[0.0, 0.0, 1.0]  # positive = radial deviation (towards the thumb, +x)",
+           f"[{-math.radians(30):.6g}, {math.radians(20):.6g}]  # ulnar 30, radial 20 deg [AAOS1965]"),
+          f"center_of_mass = [0.0, {-0.79*Lh:.6g}, 0.0]  # 79.00 % of 86.2 mm [deLeva1996]\n"
+          f"inertia = [{Ih[0]:.6g}, {Ih[1]:.6g}, {Ih[2]:.6g}, 0.0, 0.0, 0.0]  # m (k L)^2, k = 0.513, 0.401, 0.628 [deLeva1996]\n"))
 for m in geom["muscles"]:
     w('[[muscles]]')
     w(f'name = "{m["name"]}"')

@@ -63,17 +63,27 @@ def arm26_reference():
     return fr.simulate(fr.ARM26, excitations, accuracy=1e-8), excitations
 
 
+def assert_tendon_forces_follow(model, result, reference, tolerance):
+    """Every muscle's tendon force within `tolerance` x F0 of OpenSim's, all along the run."""
+    for m in reference["muscles"]:
+        f0 = max_isometric_force(model, m)
+        error = np.max(np.abs(result[f"f_{m}"] - reference[f"f_{m}"])) / f0
+        assert error < tolerance, f"{m}: tendon force {error:.2%} of F0 off OpenSim"
+
+
+def coordinate_error(result, reference, c):
+    return np.max(np.abs(result[f"q_{c}"] - reference[f"q_{c}"]))
+
+
 def test_arm26_follows_opensim_forward_dynamics(tmp_path):
     reference, excitations = arm26_reference()
     result = run_plant(export_plant(fr.ARM26, tmp_path), reference, excitations)
     assert np.allclose(result["time"], reference["time"])
     for c in reference["coordinates"]:
-        error = np.max(np.abs(result[f"q_{c}"] - reference[f"q_{c}"]))
+        error = coordinate_error(result, reference, c)
         assert error < 1e-4, f"{c}: {error} rad off OpenSim"
+    assert_tendon_forces_follow(fr.ARM26, result, reference, 1e-3)
     for m in reference["muscles"]:
-        f0 = max_isometric_force(fr.ARM26, m)
-        error = np.max(np.abs(result[f"f_{m}"] - reference[f"f_{m}"])) / f0
-        assert error < 1e-3, f"{m}: tendon force {error:.2%} of F0 off OpenSim"
         assert np.max(np.abs(result[f"a_{m}"] - reference[f"a_{m}"])) < 1e-3, m
 
 
@@ -104,12 +114,9 @@ def test_tug_of_war_millard_follows_opensim(tmp_path):
         if c in reference["locked"]:
             continue
         moved = np.ptp(reference[f"q_{c}"])
-        error = np.max(np.abs(result[f"q_{c}"] - reference[f"q_{c}"]))
+        error = coordinate_error(result, reference, c)
         assert moved > 1e-3 and error < 1e-4, f"{c}: {error} m off OpenSim (moved {moved} m)"
-    for m in reference["muscles"]:
-        f0 = max_isometric_force(model, m)
-        error = np.max(np.abs(result[f"f_{m}"] - reference[f"f_{m}"])) / f0
-        assert error < 1e-3, f"{m}: tendon force {error:.2%} of F0 off OpenSim"
+    assert_tendon_forces_follow(model, result, reference, 1e-3)
 
 
 def test_arm26_with_the_path_surrogate_follows_opensim(tmp_path):
@@ -119,9 +126,6 @@ def test_arm26_with_the_path_surrogate_follows_opensim(tmp_path):
     result = run_plant(export_plant(fr.ARM26, tmp_path, "--path-surrogate"), reference,
                        excitations)
     for c in reference["coordinates"]:
-        error = np.max(np.abs(result[f"q_{c}"] - reference[f"q_{c}"]))
+        error = coordinate_error(result, reference, c)
         assert error < 5e-5, f"{c}: {error} rad off OpenSim"
-    for m in reference["muscles"]:
-        f0 = max_isometric_force(fr.ARM26, m)
-        error = np.max(np.abs(result[f"f_{m}"] - reference[f"f_{m}"])) / f0
-        assert error < 3e-4, f"{m}: tendon force {error:.2%} of F0 off OpenSim"
+    assert_tendon_forces_follow(fr.ARM26, result, reference, 3e-4)
