@@ -265,11 +265,12 @@ impl ArmEquations {
     }
 
     /// ẋ into `dx` from `point`, an evaluation at x with the current inputs, which becomes the
-    /// evaluation the right-hand side keeps (as if it had made it at x).
-    pub(crate) fn start_from(&self, x: &[f64], point: ArmOutputs, dx: &mut [f64]) {
-        self.rhs.plant.derivatives_from(&point, x, dx);
+    /// evaluation the right-hand side keeps (as if it had made it at x); `point` gets the
+    /// storage of the one it kept before (exchanged, not copied).
+    pub(crate) fn start_from(&self, x: &[f64], point: &mut ArmOutputs, dx: &mut [f64]) {
+        self.rhs.plant.derivatives_from(point, x, dx);
         let mut last = self.rhs.last.borrow_mut();
-        last.point = point;
+        std::mem::swap(&mut last.point, point);
         last.y.clear();
         last.y.extend_from_slice(x);
         last.generation = self.rhs.inputs.generation.load(Ordering::Relaxed);

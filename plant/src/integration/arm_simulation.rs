@@ -60,12 +60,13 @@ pub struct ArmSimulation {
     statistics: IntegratorStatistics,
     /// The last evaluation [`ArmSimulation::outputs`] made, which the next call's first
     /// right-hand side reuses where it is at the same state and external torques.
-    kept: RefCell<Option<KeptEvaluation>>,
+    kept: RefCell<KeptEvaluation>,
 }
 
 /// An evaluation at `state` with external torques `tau_ext` (any excitations: only the
-/// activation rates depend on them).
+/// activation rates depend on them) where `valid`; its storage is reused by the next one.
 struct KeptEvaluation {
+    valid: bool,
     state: Vec<f64>,
     tau_ext: Vec<f64>,
     point: ArmOutputs,
@@ -112,7 +113,12 @@ impl ArmSimulation {
             atol,
             step_size: None,
             statistics: IntegratorStatistics::default(),
-            kept: RefCell::new(None),
+            kept: RefCell::new(KeptEvaluation {
+                valid: false,
+                state: Vec::new(),
+                tau_ext: Vec::new(),
+                point: plant.empty_outputs(),
+            }),
             plant,
             inputs,
         })
@@ -159,25 +165,40 @@ impl ArmSimulation {
     /// same external torques starts from it (its activation rates recomputed for the call's
     /// excitations), which is the evaluation it would make, bit for bit.
     pub fn outputs(&self, u: &[f64], tau_ext: &[f64]) -> Result<ArmOutputs, PlantError> {
-        let point = self.plant.evaluate(&self.state, u, tau_ext)?;
-        *self.kept.borrow_mut() = Some(KeptEvaluation {
-            state: self.state.clone(),
-            tau_ext: tau_ext.to_vec(),
-            point: point.clone(),
-        });
-        Ok(point)
+        self.outputs_with(u, tau_ext, ArmOutputs::clone)
     }
 
-    /// The kept evaluation if it is at the current state with `tau_ext`, made for `u`.
-    fn take_kept(&self, u: &[f64], tau_ext: &[f64]) -> Option<ArmOutputs> {
-        let kept = self.kept.borrow_mut().take()?;
-        if !(same_bits(&kept.state, &self.state) && same_bits(&kept.tau_ext, tau_ext)) {
-            return None;
+    /// [`ArmSimulation::outputs`] given to `read` in the kept evaluation's storage (nothing
+    /// allocated once it has the plant's shapes).
+    pub fn outputs_with<R>(
+        &self,
+        u: &[f64],
+        tau_ext: &[f64],
+        read: impl FnOnce(&ArmOutputs) -> R,
+    ) -> Result<R, PlantError> {
+        let mut kept = self.kept.borrow_mut();
+        kept.valid = false;
+        self.plant
+            .evaluate_into(&self.state, u, tau_ext, &mut kept.point)?;
+        kept.state.clone_from(&self.state);
+        kept.tau_ext.clear();
+        kept.tau_ext.extend_from_slice(tau_ext);
+        kept.valid = true;
+        Ok(read(&kept.point))
+    }
+
+    /// Whether the kept evaluation is at the current state with `tau_ext`; if so, its
+    /// activation rates are made for `u`.
+    fn kept_is_at(&mut self, u: &[f64], tau_ext: &[f64]) -> bool {
+        let kept = self.kept.get_mut();
+        if !(kept.valid && same_bits(&kept.state, &self.state) && same_bits(&kept.tau_ext, tau_ext))
+        {
+            return false;
         }
-        let mut point = kept.point;
         let (n, m) = (self.plant.n_coordinates(), self.plant.n_muscles());
         let activations = &self.state[2 * n..2 * n + m];
-        for (j, (rate, muscle)) in point
+        for (j, (rate, muscle)) in kept
+            .point
             .activation_rates
             .iter_mut()
             .zip(self.plant.muscles())
@@ -185,7 +206,7 @@ impl ArmSimulation {
         {
             *rate = muscle.activation_rate(u[j], activations[j]);
         }
-        Some(point)
+        true
     }
 
     pub fn snapshot(&self) -> ArmSnapshot {
@@ -217,7 +238,7 @@ impl ArmSimulation {
         self.time = snapshot.time;
         self.state.clone_from(&snapshot.state);
         self.step_size = snapshot.step_size;
-        *self.kept.get_mut() = None;
+        self.kept.get_mut().valid = false;
         Ok(())
     }
 
@@ -235,14 +256,14 @@ impl ArmSimulation {
             return Ok(());
         }
         self.inputs.set(u, tau_ext);
-        let kept = self.take_kept(u, tau_ext);
+        let kept = self.kept_is_at(u, tau_ext);
         let mut result = self.integrate(t_end, kept);
         if result.is_err() {
             // Once more from a fresh solver and a fresh step-size estimate: a step size carried
             // into a sudden change (a stop engaging, an input jump) can starve the first try.
             self.forget_solver();
             let kept = self.step_size.take();
-            result = self.integrate(t_end, None);
+            result = self.integrate(t_end, false);
             if result.is_err() {
                 self.step_size = kept;
             }
@@ -270,10 +291,10 @@ impl ArmSimulation {
         }
     }
 
-    /// ESDIRK34 from (t, x, f(x, u), h) to `t_end`, f(x, u) from `start` where given (an
-    /// evaluation at x with the call's inputs); returns the step size it reached.
-    fn integrate(&mut self, t_end: f64, start: Option<ArmOutputs>) -> Result<f64, PlantError> {
-        let mut start_point = start;
+    /// ESDIRK34 from (t, x, f(x, u), h) to `t_end`, f(x, u) from the kept evaluation where
+    /// `from_kept` (it is at x, made for the call's inputs); returns the step size it reached.
+    fn integrate(&mut self, t_end: f64, from_kept: bool) -> Result<f64, PlantError> {
+        let kept = self.kept.get_mut();
         let tableau = self.esdirk34;
         let (time, state, step_size) = (self.time, &self.state, self.step_size);
         let reached = &mut self.reached;
@@ -285,13 +306,13 @@ impl ArmSimulation {
             {
                 let mut s = start.as_mut();
                 s.y.inner_mut().as_mut_slice().copy_from_slice(state);
-                match start_point.take() {
-                    Some(point) => {
-                        problem
-                            .eqn
-                            .start_from(state, point, s.dy.inner_mut().as_mut_slice())
-                    }
-                    None => problem.eqn.rhs().call_inplace(s.y, time, s.dy),
+                if from_kept {
+                    kept.valid = false;
+                    problem
+                        .eqn
+                        .start_from(state, &mut kept.point, s.dy.inner_mut().as_mut_slice());
+                } else {
+                    problem.eqn.rhs().call_inplace(s.y, time, s.dy);
                 }
                 *s.t = time;
                 match step_size {

@@ -92,11 +92,8 @@ impl ArmPlantFmu {
             return Ok(());
         };
         let (u, tau) = self.vars.inputs(v);
-        let outputs = s
-            .outputs(&u, &tau)
-            .map_err(|e| ModelError::Error(e.to_string()))?;
-        self.vars.write_derived(v, &outputs);
-        Ok(())
+        s.outputs_with(&u, &tau, |outputs| self.vars.write_derived(v, outputs))
+            .map_err(|e| ModelError::Error(e.to_string()))
     }
 }
 
