@@ -192,6 +192,18 @@ impl FeasibleSet {
         &self.classes
     }
 
+    /// Checks that `values` (named `what` in the error) has one entry per muscle; returns
+    /// (l, m), the shape of A.
+    fn check_per_muscle(
+        &self,
+        what: &str,
+        values: &DVector<f64>,
+    ) -> Result<(usize, usize), AllocationError> {
+        let (l, m) = self.moment_arms.shape();
+        check_len(what, m, values.len())?;
+        Ok((l, m))
+    }
+
     fn free(&self) -> impl Iterator<Item = usize> + '_ {
         (0..self.classes.len()).filter(|&j| self.classes[j] == NominalBound::Free)
     }
@@ -236,12 +248,8 @@ impl FeasibleSet {
         desired_forces: &DVector<f64>,
         force_tolerance: f64,
     ) -> Result<Membership, AllocationError> {
-        let (l, m) = self.moment_arms.shape();
-        check_len(
-            "desired forces f_d (one per muscle)",
-            m,
-            desired_forces.len(),
-        )?;
+        let (l, m) =
+            self.check_per_muscle("desired forces f_d (one per muscle)", desired_forces)?;
         check_finite_entries(desired_forces.as_slice(), |j| {
             format!("desired force of muscle {j}")
         })?;
@@ -299,12 +307,8 @@ impl FeasibleSet {
         requested_ratios: &DVector<f64>,
         device: Option<(&DMatrix<f64>, &Actuators)>,
     ) -> Result<RatioFeasibility, AllocationError> {
-        let (l, m) = self.moment_arms.shape();
-        check_len(
-            "force ratios alpha (one per muscle)",
-            m,
-            requested_ratios.len(),
-        )?;
+        let (l, m) =
+            self.check_per_muscle("force ratios alpha (one per muscle)", requested_ratios)?;
         for (j, &a) in requested_ratios.iter().enumerate() {
             if !(a.is_finite() && a >= 0.0) {
                 return Err(AllocationError::InvalidValue {
@@ -512,12 +516,22 @@ impl FeasibleSet {
 
 /// A dense matrix as CSC (zeros dropped).
 fn dense_csc(m: &DMatrix<f64>) -> CscMatrix<f64> {
+    columns_csc(m, |_| m.nrows())
+}
+
+/// The upper triangle of a square dense matrix as CSC (zeros dropped).
+fn upper_triangle_csc(m: &DMatrix<f64>) -> CscMatrix<f64> {
+    columns_csc(m, |c| c + 1)
+}
+
+/// Rows 0..`rows_of(c)` of each column c of `m` as CSC, of m's shape (zeros dropped).
+fn columns_csc(m: &DMatrix<f64>, rows_of: impl Fn(usize) -> usize) -> CscMatrix<f64> {
     let (rows, cols) = m.shape();
     let mut colptr = vec![0];
     let mut rowval = Vec::new();
     let mut nzval = Vec::new();
     for c in 0..cols {
-        for r in 0..rows {
+        for r in 0..rows_of(c) {
             if m[(r, c)] != 0.0 {
                 rowval.push(r);
                 nzval.push(m[(r, c)]);
@@ -526,22 +540,4 @@ fn dense_csc(m: &DMatrix<f64>) -> CscMatrix<f64> {
         colptr.push(rowval.len());
     }
     CscMatrix::new(rows, cols, colptr, rowval, nzval)
-}
-
-/// The upper triangle of a square dense matrix as CSC (zeros dropped).
-fn upper_triangle_csc(m: &DMatrix<f64>) -> CscMatrix<f64> {
-    let n = m.nrows();
-    let mut colptr = vec![0];
-    let mut rowval = Vec::new();
-    let mut nzval = Vec::new();
-    for c in 0..n {
-        for r in 0..=c {
-            if m[(r, c)] != 0.0 {
-                rowval.push(r);
-                nzval.push(m[(r, c)]);
-            }
-        }
-        colptr.push(rowval.len());
-    }
-    CscMatrix::new(n, n, colptr, rowval, nzval)
 }
