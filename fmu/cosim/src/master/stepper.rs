@@ -94,6 +94,25 @@ pub(super) fn step<'r>(
     Ok(())
 }
 
+/// Both phases for `group` at (t, dt) through the store: its inputs from the store, then each
+/// component's step with its outputs (strings too) into the store.
+fn set_inputs_and_step(
+    group: &mut [Runtime],
+    store: &mut Store,
+    clock: StepClock,
+    (t, dt): (f64, f64),
+) -> Result<(), Failure> {
+    set_inputs(group.iter_mut(), &store.reals, &store.ints, t)?;
+    let Store {
+        reals,
+        ints,
+        strings,
+    } = store;
+    step(group.iter_mut(), clock, (t, dt), |rt| {
+        rt.get_outputs(reals, ints, strings)
+    })
+}
+
 /// Components one after another in the connection graph's order, each from the newest outputs.
 struct GaussSeidel<'a> {
     order: &'a [usize],
@@ -109,22 +128,11 @@ impl Stepper for GaussSeidel<'_> {
         for k in looping.completed..looping.grid.steps {
             let (t, dt) = looping.grid.step(k);
             for &i in self.order {
-                set_inputs(
-                    std::iter::once(&mut runtimes[i]),
-                    &store.reals,
-                    &store.ints,
-                    t,
-                )?;
-                let Store {
-                    reals,
-                    ints,
-                    strings,
-                } = store;
-                step(
-                    std::iter::once(&mut runtimes[i]),
+                set_inputs_and_step(
+                    std::slice::from_mut(&mut runtimes[i]),
+                    store,
                     looping.clock,
                     (t, dt),
-                    |rt| rt.get_outputs(reals, ints, strings),
                 )?;
             }
             if !looping.after_step(k, runtimes, store)? {
@@ -156,15 +164,7 @@ impl Jacobi {
     ) -> Result<(), Stop> {
         for k in looping.completed..until {
             let (t, dt) = looping.grid.step(k);
-            set_inputs(runtimes.iter_mut(), &store.reals, &store.ints, t)?;
-            let Store {
-                reals,
-                ints,
-                strings,
-            } = store;
-            step(runtimes.iter_mut(), looping.clock, (t, dt), |rt| {
-                rt.get_outputs(reals, ints, strings)
-            })?;
+            set_inputs_and_step(runtimes, store, looping.clock, (t, dt))?;
             if !looping.after_step(k, runtimes, store)? {
                 break;
             }
