@@ -392,20 +392,16 @@ fn panics_are_caught_at_the_boundary_and_enter_the_error_phase() {
     }
 }
 
-#[test]
-fn a_forged_state_with_a_valid_checksum_but_a_nan_value_is_refused() {
-    let mut i = initialized();
-    i.do_step(0.0, 0.1).unwrap();
-    let s = i.get_state(std::ptr::null_mut()).unwrap();
-    let mut bytes = i.serialize_state(s).unwrap();
-    // Header (28 bytes), phase (4), time (8), initialized (1), start time (8), stop time
-    // Some(10) (9), tolerance None (1), length of the reals (8): then the first real, 'u'.
-    let first_real = 28 + 4 + 8 + 1 + 8 + 9 + 1 + 8;
-    assert_eq!(
-        f64::from_le_bytes(bytes[first_real..first_real + 8].try_into().unwrap()),
-        0.0
-    );
-    bytes[first_real..first_real + 8].copy_from_slice(&f64::NAN.to_le_bytes());
+/// The message with which `i` refuses the serialized state `bytes` forged by writing `value` at
+/// `offset` and recomputing the trailing FNV-1a checksum (so that only the value check can
+/// catch it).
+fn refusal_of_forged<M: Model>(
+    i: &mut Instance<M>,
+    mut bytes: Vec<u8>,
+    offset: usize,
+    value: &[u8],
+) -> String {
+    bytes[offset..offset + value.len()].copy_from_slice(value);
     let body = bytes.len() - 8;
     let mut hash: u64 = 0xcbf2_9ce4_8422_2325;
     for b in &bytes[..body] {
@@ -413,14 +409,28 @@ fn a_forged_state_with_a_valid_checksum_but_a_nan_value_is_refused() {
         hash = hash.wrapping_mul(0x0000_0100_0000_01b3);
     }
     bytes[body..].copy_from_slice(&hash.to_le_bytes());
-    let e = i
-        .deserialize_state(&bytes, std::ptr::null_mut())
-        .unwrap_err();
+    i.deserialize_state(&bytes, std::ptr::null_mut())
+        .unwrap_err()
+        .message
+}
+
+#[test]
+fn a_forged_state_with_a_valid_checksum_but_a_nan_value_is_refused() {
+    let mut i = initialized();
+    i.do_step(0.0, 0.1).unwrap();
+    let s = i.get_state(std::ptr::null_mut()).unwrap();
+    let bytes = i.serialize_state(s).unwrap();
+    // Header (28 bytes), phase (4), time (8), initialized (1), start time (8), stop time
+    // Some(10) (9), tolerance None (1), length of the reals (8): then the first real, 'u'.
+    let first_real = 28 + 4 + 8 + 1 + 8 + 9 + 1 + 8;
+    assert_eq!(
+        f64::from_le_bytes(bytes[first_real..first_real + 8].try_into().unwrap()),
+        0.0
+    );
+    let e = refusal_of_forged(&mut i, bytes, first_real, &f64::NAN.to_le_bytes());
     assert!(
-        e.message
-            .contains("'u' = NaN is not a finite value in its range"),
-        "{}",
-        e.message
+        e.contains("'u' = NaN is not a finite value in its range"),
+        "{e}"
     );
     i.free_state(s).unwrap();
 }
@@ -769,7 +779,7 @@ fn a_huge_step_does_not_widen_the_check_of_the_communication_point() {
 fn a_forged_state_with_an_integer_outside_its_range_is_refused() {
     let mut i = initialized_of::<Blowup>(10.0);
     let s = i.get_state(std::ptr::null_mut()).unwrap();
-    let mut bytes = i.serialize_state(s).unwrap();
+    let bytes = i.serialize_state(s).unwrap();
     // Header (28), phase (4), time (8), initialized (1), start time (8), stop time Some(10)
     // (9), tolerance None (1), the reals (length 8, 'gain' and 'y' 16), the integers' length
     // (8): then 'segments'.
@@ -778,22 +788,10 @@ fn a_forged_state_with_an_integer_outside_its_range_is_refused() {
         i32::from_le_bytes(bytes[first_integer..first_integer + 4].try_into().unwrap()),
         3
     );
-    bytes[first_integer..first_integer + 4].copy_from_slice(&67i32.to_le_bytes());
-    let body = bytes.len() - 8;
-    let mut hash: u64 = 0xcbf2_9ce4_8422_2325;
-    for b in &bytes[..body] {
-        hash ^= u64::from(*b);
-        hash = hash.wrapping_mul(0x0000_0100_0000_01b3);
-    }
-    bytes[body..].copy_from_slice(&hash.to_le_bytes());
-    let e = i
-        .deserialize_state(&bytes, std::ptr::null_mut())
-        .unwrap_err();
+    let e = refusal_of_forged(&mut i, bytes, first_integer, &67i32.to_le_bytes());
     assert!(
-        e.message
-            .contains("'segments' = 67 is not a finite value in its range"),
-        "{}",
-        e.message
+        e.contains("'segments' = 67 is not a finite value in its range"),
+        "{e}"
     );
     i.free_state(s).unwrap();
 }
