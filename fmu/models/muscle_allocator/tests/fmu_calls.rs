@@ -157,9 +157,15 @@ fn snapshot_bits(i: &Instance<MuscleAllocator>) -> (Vec<u64>, Vec<bool>) {
     )
 }
 
-/// One random frame as the issue's user made it: a posture, then tau = R f with R read from
-/// the r_ outputs at that posture, f within the force bounds, alpha in [0, 2]; a doStep.
-fn random_frame(i: &mut Instance<MuscleAllocator>, io: &Inputs, rng: &mut Rng, t: f64, h: f64) {
+/// Sets one random frame as the issue's user made it: a posture, then tau = R f with R read
+/// from the r_ outputs at that posture, f within the force bounds, alpha within `alpha_range`.
+/// Returns q and tau.
+fn set_random_frame(
+    i: &mut Instance<MuscleAllocator>,
+    io: &Inputs,
+    rng: &mut Rng,
+    (alpha_min, alpha_max): (f64, f64),
+) -> (Vec<f64>, Vec<f64>) {
     let q: Vec<f64> = io
         .angles
         .iter()
@@ -179,8 +185,18 @@ fn random_frame(i: &mut Instance<MuscleAllocator>, io: &Inputs, rng: &mut Rng, t
         tau[k] = r.iter().zip(&f).map(|(a, f)| a * f).sum();
     }
     i.set_real(&io.torques, &tau).unwrap();
-    let alpha: Vec<f64> = io.ratios.iter().map(|_| rng.uniform(0.0, 2.0)).collect();
+    let alpha: Vec<f64> = io
+        .ratios
+        .iter()
+        .map(|_| rng.uniform(alpha_min, alpha_max))
+        .collect();
     i.set_real(&io.ratios, &alpha).unwrap();
+    (q, tau)
+}
+
+/// One random frame (alpha in [0, 2]) and a doStep.
+fn random_frame(i: &mut Instance<MuscleAllocator>, io: &Inputs, rng: &mut Rng, t: f64, h: f64) {
+    let (q, tau) = set_random_frame(i, io, rng, (0.0, 2.0));
     if let Err(e) = i.do_step(t, h) {
         panic!(
             "doStep at t = {t} failed: {} (q = {q:?}, tau = {tau:?})",
@@ -237,27 +253,7 @@ fn the_frames_of_issue_15_never_fail() {
     let mut rng = Rng(1500);
     let h = 1e-3;
     for k in 0..1500 {
-        let q: Vec<f64> = io
-            .angles
-            .iter()
-            .map(|&(_, lo, hi)| rng.uniform(lo, hi))
-            .collect();
-        let vrs: Vec<_> = io.angles.iter().map(|a| a.0).collect();
-        i.set_real(&vrs, &q).unwrap();
-        let f: Vec<f64> = io
-            .force_bounds
-            .iter()
-            .map(|&(lo, hi)| rng.uniform(lo, hi))
-            .collect();
-        let mut tau = vec![0.0; io.torques.len()];
-        for (c, row) in io.moment_arms.iter().enumerate() {
-            let mut r = vec![0.0; row.len()];
-            i.get_real(row, &mut r).unwrap();
-            tau[c] = r.iter().zip(&f).map(|(a, f)| a * f).sum();
-        }
-        i.set_real(&io.torques, &tau).unwrap();
-        let alpha: Vec<f64> = io.ratios.iter().map(|_| rng.uniform(0.3, 1.5)).collect();
-        i.set_real(&io.ratios, &alpha).unwrap();
+        set_random_frame(&mut i, &io, &mut rng, (0.3, 1.5));
         if let Err(e) = i.do_step(k as f64 * h, h) {
             panic!("doStep {k} failed: {}", e.message);
         }
