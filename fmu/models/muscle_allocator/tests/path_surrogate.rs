@@ -34,6 +34,20 @@ fn staged(name: &str, model: &Path, model_file: &str, surrogate: bool) -> PathBu
     dir
 }
 
+/// OpenSim's arm26 from ../shared, or `None` with a message when it is absent.
+fn arm26_model() -> Option<PathBuf> {
+    let arm26 =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../../shared/models/opensim/arm26.osim");
+    if !arm26.exists() {
+        println!(
+            "skipped: {} is absent (../shared is not in this checkout)",
+            arm26.display()
+        );
+        return None;
+    }
+    Some(arm26)
+}
+
 #[test]
 fn a_toml_model_refuses_the_surrogate_by_name() {
     let forearm = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../plant/models/forearm.toml");
@@ -51,15 +65,7 @@ fn a_toml_model_refuses_the_surrogate_by_name() {
 
 #[test]
 fn arm26_fits_checks_and_reads_back_its_surrogate() {
-    let arm26 =
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../../shared/models/opensim/arm26.osim");
-    if !arm26.exists() {
-        println!(
-            "skipped: {} is absent (../shared is not in this checkout)",
-            arm26.display()
-        );
-        return;
-    }
+    let Some(arm26) = arm26_model() else { return };
     let dir = staged("arm26", &arm26, "model.osim", true);
     // The packager's describe: fits, checks, writes the surrogate and its check.
     MuscleAllocator::configure(Some(&dir)).unwrap();
@@ -89,15 +95,7 @@ fn arm26_fits_checks_and_reads_back_its_surrogate() {
 
 #[test]
 fn a_surrogate_too_coarse_for_the_check_is_refused() {
-    let arm26 =
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../../shared/models/opensim/arm26.osim");
-    if !arm26.exists() {
-        println!(
-            "skipped: {} is absent (../shared is not in this checkout)",
-            arm26.display()
-        );
-        return;
-    }
+    let Some(arm26) = arm26_model() else { return };
     let dir = staged("arm26_coarse", &arm26, "model.osim", true);
     let settings = ExportSettings::read(&dir.join(SETTINGS_FILE)).unwrap();
     let body = Musculoskeletal::load(&dir.join("model.osim"), &[]).unwrap();
