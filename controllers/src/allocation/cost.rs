@@ -8,6 +8,8 @@
 //! Karlsson) and the actuator bounds 0 ≤ p_j ≤ p_j,max = 60 N, C_j = 1e-4 π m² of Step 2
 //! (the pneumatic actuators of section II.B).
 
+use std::marker::PhantomData;
+
 use nalgebra::DVector;
 
 use super::error::{check_finite_entries, check_len, AllocationError};
@@ -22,16 +24,75 @@ pub const PNEUMATIC_ACTUATOR_MAX_FORCE: f64 = 60.0;
 /// step a quadratic program.
 pub const COST_EXPONENT: i32 = 2;
 
-/// The skeletal muscles: names, PCSA_j and force bounds.
+/// Force generators of one kind, the terms of one sum of (2): names, an area each (PCSA_j of
+/// a muscle, C_j of an actuator) and force bounds. [`Muscles`] and [`Actuators`] are its two
+/// kinds.
 #[derive(Debug, Clone, PartialEq)]
-pub struct Muscles {
+pub struct ForceGenerators<K> {
     names: Vec<String>,
-    /// PCSA_j (m²).
-    pcsa: DVector<f64>,
-    /// Lower force bound (N): 0 in the paper, 0.01 F0 in OpenSim's static optimization.
+    /// PCSA_j or C_j (m²).
+    area: DVector<f64>,
+    /// Lower force bound (N): 0 in the paper, 0.01 F0 in OpenSim's static optimization; 0 for
+    /// an actuator.
     min_force: DVector<f64>,
-    /// f_j,max (N).
+    /// f_j,max or p_j,max (N).
     max_force: DVector<f64>,
+    kind: PhantomData<K>,
+}
+
+/// The kind of the skeletal muscles.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct SkeletalMuscle;
+
+/// The kind of the exoskeleton's actuators.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ExoskeletonActuator;
+
+/// The skeletal muscles: names, PCSA_j and force bounds.
+pub type Muscles = ForceGenerators<SkeletalMuscle>;
+
+/// The actuators of the exoskeleton: names, C_j and p_j,max (lower bound 0: they only pull).
+pub type Actuators = ForceGenerators<ExoskeletonActuator>;
+
+impl<K> ForceGenerators<K> {
+    /// The number of generators: m muscles or n actuators.
+    pub fn len(&self) -> usize {
+        self.names.len()
+    }
+
+    /// Never true (a set has at least one generator).
+    pub fn is_empty(&self) -> bool {
+        self.names.is_empty()
+    }
+
+    /// The names.
+    pub fn names(&self) -> &[String] {
+        &self.names
+    }
+
+    /// Lower force bounds (N).
+    pub fn min_force(&self) -> &DVector<f64> {
+        &self.min_force
+    }
+
+    /// f_j,max or p_j,max (N).
+    pub fn max_force(&self) -> &DVector<f64> {
+        &self.max_force
+    }
+
+    /// The weights 1/PCSA_j² or 1/C_j² of this kind's term of (2).
+    pub fn cost_weights(&self) -> DVector<f64> {
+        self.area.map(|a| 1.0 / (a * a))
+    }
+
+    /// The term of (2) for `forces`: Σ (f_j / area_j)^r.
+    fn cost_term(&self, forces: &DVector<f64>) -> f64 {
+        forces
+            .iter()
+            .zip(self.area.iter())
+            .map(|(f, a)| (f / a).powi(COST_EXPONENT))
+            .sum()
+    }
 }
 
 impl Muscles {
@@ -78,56 +139,17 @@ impl Muscles {
         )?;
         Ok(Self {
             names,
-            pcsa,
+            area: pcsa,
             min_force,
             max_force,
+            kind: PhantomData,
         })
-    }
-
-    /// m, the number of muscles.
-    pub fn len(&self) -> usize {
-        self.names.len()
-    }
-
-    /// Never true (a muscle set has at least one muscle).
-    pub fn is_empty(&self) -> bool {
-        self.names.is_empty()
-    }
-
-    /// The muscle names.
-    pub fn names(&self) -> &[String] {
-        &self.names
     }
 
     /// PCSA_j (m²).
     pub fn pcsa(&self) -> &DVector<f64> {
-        &self.pcsa
+        &self.area
     }
-
-    /// Lower force bounds (N).
-    pub fn min_force(&self) -> &DVector<f64> {
-        &self.min_force
-    }
-
-    /// f_j,max (N).
-    pub fn max_force(&self) -> &DVector<f64> {
-        &self.max_force
-    }
-
-    /// The weights 1/PCSA_j² of the muscle term of (2).
-    pub fn cost_weights(&self) -> DVector<f64> {
-        self.pcsa.map(|a| 1.0 / (a * a))
-    }
-}
-
-/// The actuators of the exoskeleton: names, C_j and p_j,max (lower bound 0: they only pull).
-#[derive(Debug, Clone, PartialEq)]
-pub struct Actuators {
-    names: Vec<String>,
-    /// C_j (m²).
-    cross_section: DVector<f64>,
-    /// p_j,max (N).
-    max_force: DVector<f64>,
 }
 
 impl Actuators {
@@ -160,39 +182,16 @@ impl Actuators {
         )?;
         Ok(Self {
             names,
-            cross_section,
+            area: cross_section,
+            min_force: zeros,
             max_force,
+            kind: PhantomData,
         })
-    }
-
-    /// n, the number of actuators.
-    pub fn len(&self) -> usize {
-        self.names.len()
-    }
-
-    /// Never true (an actuator set has at least one actuator).
-    pub fn is_empty(&self) -> bool {
-        self.names.is_empty()
-    }
-
-    /// The actuator names.
-    pub fn names(&self) -> &[String] {
-        &self.names
     }
 
     /// C_j (m²).
     pub fn cross_section(&self) -> &DVector<f64> {
-        &self.cross_section
-    }
-
-    /// p_j,max (N).
-    pub fn max_force(&self) -> &DVector<f64> {
-        &self.max_force
-    }
-
-    /// The weights 1/C_j² of the actuator term of (2).
-    pub fn cost_weights(&self) -> DVector<f64> {
-        self.cross_section.map(|c| 1.0 / (c * c))
+        &self.area
     }
 }
 
@@ -293,15 +292,5 @@ pub fn crowninshield_cost(
         actuators.len(),
         driving_forces.len(),
     )?;
-    let muscle_term: f64 = forces
-        .iter()
-        .zip(muscles.pcsa.iter())
-        .map(|(f, a)| (f / a).powi(COST_EXPONENT))
-        .sum();
-    let actuator_term: f64 = driving_forces
-        .iter()
-        .zip(actuators.cross_section.iter())
-        .map(|(p, c)| (p / c).powi(COST_EXPONENT))
-        .sum();
-    Ok(muscle_term + actuator_term)
+    Ok(muscles.cost_term(forces) + actuators.cost_term(driving_forces))
 }
