@@ -5,7 +5,10 @@
 
 mod common;
 
-use common::{allocator, allocator_for, check_kkt, elbow_model, reachable_torque, synthetic, Rng};
+use common::{
+    allocator, allocator_for, check_kkt, elbow_model, reachable_torque, synthetic, Rng,
+    EVERY_SOLVER,
+};
 use controllers::allocation::{
     Actuators, AllocationError, AllocationStep, Frame, Muscles, PiecewiseLinearRatios, SolveMethod,
     SolverChoice,
@@ -21,14 +24,7 @@ fn kkt_conditions_hold_at_step_one() {
     for (l, m, seed) in [(2, 6, 1), (4, 20, 2), (4, 50, 3)] {
         let model = synthetic(l, m, seed);
         let mut rng = Rng(seed * 77 + 5);
-        for (k, solver) in [
-            SolverChoice::DualNewtonWithFallback,
-            SolverChoice::ActiveSetOnly,
-            SolverChoice::ClarabelOnly,
-        ]
-        .into_iter()
-        .enumerate()
-        {
+        for (k, solver) in EVERY_SOLVER.into_iter().enumerate() {
             let mut alloc = allocator(&model, solver);
             for _ in 0..20 {
                 let tau = reachable_torque(&model, &mut rng);
@@ -62,14 +58,7 @@ fn badly_scaled_problems_are_solved_by_every_method() {
         model.a[(2, j)] *= 1e-6;
     }
     let mut worst = [0.0f64; 3];
-    for (k, solver) in [
-        SolverChoice::DualNewtonWithFallback,
-        SolverChoice::ActiveSetOnly,
-        SolverChoice::ClarabelOnly,
-    ]
-    .into_iter()
-    .enumerate()
-    {
+    for (k, solver) in EVERY_SOLVER.into_iter().enumerate() {
         let mut alloc = allocator(&model, solver);
         for frame in 0..40 {
             let size = 10f64.powi(frame % 5 - 3);
@@ -111,11 +100,7 @@ fn kkt_conditions_hold_with_active_upper_bounds() {
         }
     }
     let tau = &model.a * (f * 0.97);
-    for solver in [
-        SolverChoice::DualNewtonWithFallback,
-        SolverChoice::ActiveSetOnly,
-        SolverChoice::ClarabelOnly,
-    ] {
+    for solver in EVERY_SOLVER {
         let mut alloc = allocator(&model, solver);
         let sol = alloc.nominal_forces(&model.a, &tau).unwrap();
         assert!(

@@ -9,6 +9,13 @@ use controllers::allocation::{
 };
 use nalgebra::{DMatrix, DVector};
 
+/// Every solver choice, for the tests that hold each to the same conditions.
+pub const EVERY_SOLVER: [SolverChoice; 3] = [
+    SolverChoice::DualNewtonWithFallback,
+    SolverChoice::ActiveSetOnly,
+    SolverChoice::ClarabelOnly,
+];
+
 /// A small deterministic generator (xorshift), so the tests need no crates.
 pub struct Rng(pub u64);
 
