@@ -57,12 +57,20 @@ pub fn assist_torque(
         moment_arms.ncols(),
         desired_forces.len(),
     )?;
+    check_torque_rows(moment_arms, nominal_torque)?;
+    Ok(moment_arms * desired_forces - nominal_torque)
+}
+
+/// Checks that τ0 has one entry per row of A.
+fn check_torque_rows(
+    moment_arms: &DMatrix<f64>,
+    nominal_torque: &DVector<f64>,
+) -> Result<(), AllocationError> {
     check_len(
         "joint torque tau0 (rows of A)",
         moment_arms.nrows(),
         nominal_torque.len(),
-    )?;
-    Ok(moment_arms * desired_forces - nominal_torque)
+    )
 }
 
 /// The torque the actuators must produce under eq. (1), E p_d = τ0 − A f_d = −τ_a (N m).
@@ -151,11 +159,7 @@ impl FeasibleSet {
             m,
             moment_arms.ncols(),
         )?;
-        check_len(
-            "joint torque tau0 (rows of A)",
-            moment_arms.nrows(),
-            nominal_torque.len(),
-        )?;
+        check_torque_rows(moment_arms, nominal_torque)?;
         check_len("nominal forces f0", m, nominal.x.len())?;
         check_len(
             "multipliers mu0 (rows of A)",
