@@ -1,0 +1,172 @@
+//! Probing a fitted surrogate: the stencil it combines at a posture, the third differences
+//! of its samples there, and its errors against the exact geometry.
+
+use super::{ranges_and_defaults, Grid, Musculoskeletal, PathSurrogate, Target};
+
+impl Grid {
+    /// Per grid coordinate: the first point of the stencil [`PathSurrogate::geometry`]
+    /// combines at q.
+    fn stencil_firsts(&self, q: &[f64]) -> Vec<usize> {
+        (0..self.coordinates.len())
+            .map(|k| self.locate(k, q[self.coordinates[k]]).2)
+            .collect()
+    }
+}
+
+impl PathSurrogate {
+    /// The grid postures (free coordinates, the others of q kept) whose samples
+    /// [`Self::geometry`] combines for muscle `m` at q: the 4^d stencil around q clamped into
+    /// the grid.
+    pub fn stencil(&self, m: usize, q: &[f64]) -> Vec<Vec<f64>> {
+        let Some(g) = self.grid_of(m) else {
+            return vec![q.to_vec()];
+        };
+        let d = g.coordinates.len();
+        let firsts = g.stencil_firsts(q);
+        (0..1usize << (2 * d))
+            .map(|corner| {
+                let mut p = q.to_vec();
+                for k in 0..d {
+                    p[g.coordinates[k]] = g.point(k, firsts[k] + ((corner >> (2 * k)) & 3));
+                }
+                p
+            })
+            .collect()
+    }
+
+    /// The largest third differences (length, moment arm) of muscle `m`'s fitted samples along
+    /// the grid lines of the stencil [`Self::geometry`] combines at q (m), from the stored
+    /// samples (no exact evaluation): about h³ f‴ where the path is smooth over the stencil,
+    /// about the slope jump times h across a kink and the jump itself across a jump, so a
+    /// bound on them tells postures where the geometry is smooth from wrap transitions. Zeros
+    /// for a muscle that spans no coordinate.
+    pub fn stencil_third_differences(&self, m: usize, q: &[f64]) -> (f64, f64) {
+        let Some(g) = self.grid_of(m) else {
+            return (0.0, 0.0);
+        };
+        let d = g.coordinates.len();
+        let nf = g.targets.len();
+        let Some((f, rows)) = g
+            .lengths
+            .iter()
+            .find(|(f, _)| g.targets[*f] == Target::Length { muscle: m })
+        else {
+            return (0.0, 0.0);
+        };
+        let firsts = g.stencil_firsts(q);
+        let sample = |node: usize, t: usize| f64::from(g.values[node * nf + t]);
+        let (mut worst_l, mut worst_a) = (0.0f64, 0.0f64);
+        for k in 0..d {
+            for corner in 0..1usize << (2 * d) {
+                if (corner >> (2 * k)) & 3 != 0 {
+                    continue;
+                }
+                let node0: usize = (0..d)
+                    .map(|j| (firsts[j] + ((corner >> (2 * j)) & 3)) * g.strides[j])
+                    .sum();
+                let third = |t: usize| {
+                    let at = |i: usize| sample(node0 + i * g.strides[k], t);
+                    (at(3) - 3.0 * at(2) + 3.0 * at(1) - at(0)).abs()
+                };
+                worst_l = worst_l.max(third(*f));
+                for &r in rows {
+                    worst_a = worst_a.max(third(r));
+                }
+            }
+        }
+        (worst_l, worst_a)
+    }
+
+    /// The largest errors (length (m), moment arm (m)) against `body` at `postures` postures
+    /// drawn uniformly (a fixed pseudo-random sequence) over the fitted ranges, which are almost
+    /// surely off the fitting grid.
+    pub fn validate(&self, body: &Musculoskeletal, postures: usize) -> (f64, f64) {
+        let report = self.errors(body, postures);
+        (report.length, report.moment_arm)
+    }
+
+    /// [`PathSurrogate::validate`] with the largest errors per muscle and where they are.
+    pub fn errors(&self, body: &Musculoskeletal, postures: usize) -> SurrogateErrors {
+        let (ranges, _) = ranges_and_defaults(body);
+        let mut rng = SplitMix(0x5eed_cafe_f00d_0001);
+        let mut report = SurrogateErrors {
+            per_muscle: vec![(0.0, 0.0); self.n_muscles],
+            ..SurrogateErrors::default()
+        };
+        let (mut all_l, mut all_a) = (Vec::new(), Vec::new());
+        for _ in 0..postures {
+            let q: Vec<f64> = ranges
+                .iter()
+                .map(|r| r[0] + (r[1] - r[0]) * rng.uniform())
+                .collect();
+            let Ok((l, a)) = body.muscle_geometry(&q) else {
+                continue;
+            };
+            let (ls, as_) = self.geometry(&q);
+            for m in 0..self.n_muscles {
+                let el = (l[m] - ls[m]).abs();
+                let ea = (0..self.n_coordinates)
+                    .map(|k| (a[(k, m)] - as_[(k, m)]).abs())
+                    .fold(0.0, f64::max);
+                all_l.push(el);
+                all_a.push(ea);
+                let e = &mut report.per_muscle[m];
+                e.0 = e.0.max(el);
+                e.1 = e.1.max(ea);
+                if el > report.length {
+                    report.length = el;
+                    report.length_at = (m, q.clone());
+                }
+                if ea > report.moment_arm {
+                    report.moment_arm = ea;
+                    report.moment_arm_at = (m, q.clone());
+                }
+            }
+        }
+        report.length_quantiles = quantiles(all_l);
+        report.moment_arm_quantiles = quantiles(all_a);
+        report
+    }
+}
+
+/// The median, 99th and 99.9th percentiles of `v`.
+fn quantiles(mut v: Vec<f64>) -> [f64; 3] {
+    if v.is_empty() {
+        return [0.0; 3];
+    }
+    v.sort_by(f64::total_cmp);
+    let at = |p: f64| v[((v.len() - 1) as f64 * p).round() as usize];
+    [at(0.5), at(0.99), at(0.999)]
+}
+
+/// The largest errors of a surrogate against the exact geometry ([`PathSurrogate::errors`]).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct SurrogateErrors {
+    /// The largest length error (m) and the muscle and posture where it is.
+    pub length: f64,
+    pub length_at: (usize, Vec<f64>),
+    /// The largest moment-arm error (m) and the muscle and posture where it is.
+    pub moment_arm: f64,
+    pub moment_arm_at: (usize, Vec<f64>),
+    /// Per muscle: (length, moment arm) largest errors (m).
+    pub per_muscle: Vec<(f64, f64)>,
+    /// The median, 99th and 99.9th percentiles over (posture, muscle) of the length error and
+    /// of the largest moment-arm error of a muscle (m).
+    pub length_quantiles: [f64; 3],
+    pub moment_arm_quantiles: [f64; 3],
+}
+
+/// SplitMix64: a fixed, dependency-free pseudo-random sequence for the validation postures.
+pub struct SplitMix(pub u64);
+
+impl SplitMix {
+    /// The next value, uniform in [0, 1).
+    pub fn uniform(&mut self) -> f64 {
+        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+        z ^= z >> 31;
+        (z >> 11) as f64 / (1u64 << 53) as f64
+    }
+}

@@ -1,0 +1,241 @@
+//! A fast surrogate of muscle path geometry: l_mt(q) and A(q) (free coordinates x muscles,
+//! OpenSim's sign r = -dl/dq) as [`Musculoskeletal::muscle_geometry`] gives them, interpolated
+//! on regular grids of samples of the exact geometry taken once by [`PathSurrogate::fit`].
+//!
+//! # Method
+//!
+//! - **Spanned coordinates.** A muscle spans a free coordinate where its moment arm about it
+//!   exceeds 1e-9 m somewhere on a coarse probe grid (`probe_points` per coordinate over every
+//!   free coordinate). Its length and its moment-arm rows about the spanned coordinates are
+//!   functions of those coordinates only; its other rows are 0.
+//! - **Grids.** Muscles that span the same set of coordinates share one regular grid over that
+//!   set, from each coordinate's range (a range that is not finite or empty: the default ± 1
+//!   rad), with points per coordinate from `spacing` (at least 4), the spacing widened evenly
+//!   over the grid's coordinates until the grid has at most `max_samples` postures. Every
+//!   posture of a grid is one `muscle_geometry` call (the coordinates off the grid at their
+//!   defaults), spread over threads; the samples land in fixed slots, so a fit is
+//!   deterministic (bit for bit, whatever the thread count).
+//! - **Interpolant.** Each length and each spanned moment-arm row is interpolated separately by
+//!   the tensor product of 4-point cubic Lagrange stencils (the cell's two points and one on
+//!   each side, shifted inward at the grid's edges): exact for cubics, O(h⁴) where the path is
+//!   smooth, continuous everywhere (C⁰: the slope jumps between cells by O(h³)). A local
+//!   stencil rather than a global spline because OpenSim paths are not smooth everywhere: a
+//!   wrap that flips sides, or engages only in a thin sliver of postures, makes the exact
+//!   length jump by millimetres to centimetres, and a global (not-a-knot) spline spreads the
+//!   ringing of such a jump over the grid, decaying only by a factor of about 0.27 per grid
+//!   point; a local stencil keeps it within two cells. The samples of a grid are stored interleaved (all functions at
+//!   one grid point together), so an evaluation computes 4 weights per coordinate once per grid
+//!   and then runs 4^d contiguous multiply-adds over the grid's functions.
+//! - **Storage.** Each function's samples are kept as f32 deviations from its sample at the
+//!   grid's first node (an f64 base): the deviations are at most the path's excursion over the
+//!   grid (centimetres), so their rounding stays below 1e-9 m, far below the interpolation
+//!   error, and the samples take half the memory (arm26's exported surrogate 3.9 MB instead of
+//!   7.8). [`PathSurrogate::write`] and [`PathSurrogate::read`] keep a surrogate in its own
+//!   little-endian format (the samples raw), which loads at about the speed of a copy (arm26:
+//!   2-3 ms, where bincode of the f64 samples took 7-9 ms); serde still works for other uses.
+//! - **Outside the grid.** The moment arms are held at the grid's edge (each coordinate clamped
+//!   into its grid range), and the length is continued linearly with those edge moment arms,
+//!   l(q) = l(q_c) - Σ_k r_k(q_c) (q_k - q_c,k), so that it stays continuous and consistent
+//!   with the held moment arms to first order.
+//!
+//! # Errors and costs
+//!
+//! Measured by `plant/tests/path_surrogate.rs` (release build; the MoBL test is `#[ignore]`d
+//! for its fitting time, run it with `--ignored`; default settings: spacing 0.02
+//! rad, at most 40 000 postures per grid, 2 threads): the largest errors and the 99th percentile
+//! over (posture, muscle) at random postures off the fitting grid, and the largest errors
+//! *away from transitions*, where the muscle's wrap set is the same at the posture and at every
+//! grid sample the stencil combines and the exact geometry's third differences along the
+//! stencil's grid lines stay below 2e-6 m (length) and 2e-5 m (moment arm). Costs per call;
+//! `geometry` along a slow trajectory (as a plant steps) and at random postures (cache misses on
+//! the larger grids).
+//!
+//! | model | grids, postures sampled, fit | largest length / moment arm | 99 % | away from transitions | `geometry` | exact |
+//! | --- | --- | --- | --- | --- | --- | --- |
+//! | shipped forearm (18 muscles, 4 coordinates) | 5, 95 874, 0.3 s | 3.4e-4 / 1.4e-2 m | 7.6e-6 / 1.4e-4 m | 7.8e-9 / 1.2e-7 m | 3.5 µs (6-7 µs random) | 3-6 µs |
+//! | arm26 (6 muscles, 2 coordinates) | 2, 27 395, 1-2 s | 8.5e-3 / 2.4e-2 m | 5.1e-5 / 5.3e-5 m | 6.7e-7 / 8.0e-7 m | 0.3 µs | 55 µs |
+//! | MoBL forearm (50 muscles, 4 coordinates) | 7, 92 567, 70-77 s | 0.86 / 0.24 m | 2.7e-3 / 1.0e-3 m | 3.1e-7 / 3.1e-6 m | 6.5-10 µs (13-16 µs random) | 600-1500 µs |
+//!
+//! The largest errors are where the exact path is discontinuous: arm26's TRIlong, whose
+//! glenoid wrap engages in a sliver about 2 mrad wide (its length 8.5 mm longer there),
+//! BIClong, whose humeral-head wrap flips sides near shoulder elevation -1.37 rad (its
+//! shoulder moment arm jumps from -0.010 to +0.018 m within 5 mrad), and the MoBL wrist
+//! extensors and flexors (ECRL, FCU, EDCM) whose exact paths jump by decimetres: ECRL's length
+//! is about 0.57 m near full pronation (pro_sup -1.57 to -1.1 rad) but 0.88-0.90 m at postures
+//! scattered among those (neighbouring grid samples differ by 0.3 m), a wrap solution that
+//! fails there, which no interpolant of the samples can follow. Of the (posture, muscle) pairs
+//! drawn, about 6 % are near transitions for arm26 (h = 0.02 rad) and 44 % for MoBL (whose
+//! coarse 4-D grid makes the third-difference test stricter).
+//! Where a wrap engages smoothly the length is C¹ and the moment arm has a kink; the stencil's
+//! error there is of the order of the slope jump times the spacing. The MoBL muscles that span
+//! all four coordinates get a coarse grid (16 x 22 x 5 x 17 within 40 000 postures, about 0.15
+//! rad), which is where its 99th percentile comes from; a larger `max_samples` trades fitting
+//! time (about 1 ms a posture there) for it. The shipped forearm's exact geometry is as cheap
+//! as the surrogate: the surrogate pays off for OpenSim models.
+mod checks;
+mod fit;
+mod format;
+mod grid;
+
+pub use checks::{SplitMix, SurrogateErrors};
+
+use nalgebra::{DMatrix, DVector};
+use serde::{Deserialize, Serialize};
+
+use super::musculoskeletal::Musculoskeletal;
+
+/// How [`PathSurrogate::fit`] samples a body.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SurrogateSettings {
+    /// The grid spacing aimed at (rad) (m for a translation).
+    pub spacing: f64,
+    /// The most postures one grid may have; the spacing is widened to stay within it.
+    pub max_samples: usize,
+    /// Points per coordinate of the probe grid that finds the spanned coordinates.
+    pub probe_points: usize,
+    /// Threads that sample (0: the machine's available parallelism).
+    pub threads: usize,
+}
+
+impl Default for SurrogateSettings {
+    fn default() -> Self {
+        Self {
+            spacing: 0.02,
+            max_samples: 40_000,
+            probe_points: 5,
+            threads: 0,
+        }
+    }
+}
+
+/// The fewest points per grid coordinate (one 4-point stencil).
+const MIN_POINTS: usize = 4;
+/// A moment arm larger than this somewhere on the probe grid makes a coordinate spanned (m).
+const SPAN_THRESHOLD: f64 = 1e-9;
+
+/// What one fitted function gives: a muscle's length or one of its moment-arm rows.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+enum Target {
+    Length { muscle: usize },
+    MomentArm { muscle: usize, coordinate: usize },
+}
+
+/// One regular grid over a set of free coordinates and the samples of the functions on it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+struct Grid {
+    /// The free coordinates (indices into q), ascending.
+    coordinates: Vec<usize>,
+    /// Per grid coordinate: the first point, the spacing and the number of points.
+    lo: Vec<f64>,
+    step: Vec<f64>,
+    points: Vec<usize>,
+    /// Strides of the sample array, in grid nodes.
+    strides: Vec<usize>,
+    /// The functions of this grid, in the order of the interleaved samples.
+    targets: Vec<Target>,
+    /// Per function: its sample at the grid's first node (m), which `values` are relative to.
+    base: Vec<f64>,
+    /// The samples less their function's `base`, node-major: values[node * targets.len() + f].
+    /// In f32: the deviations are at most the path's excursion over the grid (centimetres),
+    /// so their rounding (below 1e-9 m) stays far below the interpolation error, and the
+    /// surrogate loads and caches in half the memory.
+    values: Vec<f32>,
+    /// Per muscle of the grid (by its length's position in `targets`): the positions in
+    /// `targets` of its moment-arm rows, in the order of `coordinates`.
+    lengths: Vec<(usize, Vec<usize>)>,
+}
+
+/// A surrogate of a body's muscle path geometry (see the module docs).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PathSurrogate {
+    n_coordinates: usize,
+    n_muscles: usize,
+    /// Per muscle: the free coordinates it spans.
+    spans: Vec<Vec<usize>>,
+    grids: Vec<Grid>,
+    /// The number of `muscle_geometry` calls the fit made.
+    samples: usize,
+}
+
+/// The sampling range of each free coordinate and the posture the off-grid ones are held at.
+fn ranges_and_defaults(body: &Musculoskeletal) -> (Vec<[f64; 2]>, Vec<f64>) {
+    body.free_coordinates()
+        .iter()
+        .map(|c| {
+            let [lo, hi] = c.range;
+            let range = if lo.is_finite() && hi.is_finite() && hi > lo {
+                [lo, hi]
+            } else {
+                [c.default - 1.0, c.default + 1.0]
+            };
+            (range, c.default.clamp(range[0], range[1]))
+        })
+        .unzip()
+}
+
+impl PathSurrogate {
+    /// (l_mt, A) at free coordinates q, the shapes of [`Musculoskeletal::muscle_geometry`]:
+    /// lengths (m) per muscle, moment arms (m) free coordinates x muscles. Outside a grid the
+    /// moment arms are those at its edge and the lengths continue linearly (module docs).
+    ///
+    /// # Panics
+    /// If `q` does not have one value per free coordinate.
+    pub fn geometry(&self, q: &[f64]) -> (DVector<f64>, DMatrix<f64>) {
+        let mut lengths = DVector::zeros(self.n_muscles);
+        let mut arms = DMatrix::zeros(self.n_coordinates, self.n_muscles);
+        self.geometry_into(q, &mut lengths, &mut arms);
+        (lengths, arms)
+    }
+
+    /// [`PathSurrogate::geometry`] into existing storage (its shapes: n_muscles, and
+    /// n_coordinates x n_muscles), which it overwrites.
+    pub fn geometry_into(&self, q: &[f64], lengths: &mut DVector<f64>, arms: &mut DMatrix<f64>) {
+        assert_eq!(q.len(), self.n_coordinates, "one value per free coordinate");
+        assert_eq!(lengths.len(), self.n_muscles);
+        assert_eq!(arms.shape(), (self.n_coordinates, self.n_muscles));
+        arms.fill(0.0);
+        for grid in &self.grids {
+            grid.evaluate(q, lengths, arms);
+        }
+    }
+
+    /// The free coordinates muscle `m` spans (indices into q).
+    pub fn spanned(&self, m: usize) -> &[usize] {
+        &self.spans[m]
+    }
+
+    /// The grid spacing of muscle `m` along each coordinate it spans (in [`Self::spanned`]'s
+    /// order) (rad).
+    pub fn spacing(&self, m: usize) -> Vec<f64> {
+        self.grid_of(m).map_or(Vec::new(), |g| g.step.clone())
+    }
+
+    /// The number of `muscle_geometry` calls the fit made (probes and grids).
+    pub fn samples(&self) -> usize {
+        self.samples
+    }
+
+    /// The grids: per distinct spanned set, its coordinates, points per coordinate and muscles.
+    pub fn grids(&self) -> Vec<(Vec<usize>, Vec<usize>, Vec<usize>)> {
+        self.grids
+            .iter()
+            .map(|g| {
+                let muscles = g
+                    .lengths
+                    .iter()
+                    .map(|(f, _)| match g.targets[*f] {
+                        Target::Length { muscle } => muscle,
+                        Target::MomentArm { muscle, .. } => muscle,
+                    })
+                    .collect();
+                (g.coordinates.clone(), g.points.clone(), muscles)
+            })
+            .collect()
+    }
+
+    fn grid_of(&self, m: usize) -> Option<&Grid> {
+        self.grids
+            .iter()
+            .find(|g| g.targets.contains(&Target::Length { muscle: m }))
+    }
+}
