@@ -161,11 +161,17 @@ mod bench {
         None
     }
 
-    pub fn main() -> Result<(), String> {
-        let rtol0 = env_or("PLANT_BENCH_RTOL", 1e-6);
-        let atol0 = env_or("PLANT_BENCH_ATOL", 1e-8);
-        let repeats = env_or("CVODE_BENCH_REPEATS", 5.0).max(1.0) as usize;
-        let inputs = excitations(STEPS);
+    /// The sweep point of `sweep` with the largest error at most `target`: the loosest one as
+    /// accurate as it.
+    fn as_accurate_as<'a>(sweep: &[&'a Config], target: f64) -> Option<&'a Config> {
+        sweep
+            .iter()
+            .copied()
+            .filter(|c| c.error <= target)
+            .max_by(|a, b| a.error.total_cmp(&b.error))
+    }
+
+    fn print_header() {
         println!(
             "ElbowPlant doStep: {STEPS} communication steps of {} ms, excitations changing every \
              step, from rest at α = {START_ANGLE} rad; one integrator kept across all steps",
@@ -187,11 +193,14 @@ mod bench {
             "  with its history kept across input changes ('8 states') or restarted by \
              CVodeReInit at each one with the step size kept ('8, ReInit')"
         );
+    }
 
-        // The reference, and how much two other tight integrations differ from it.
+    /// The reference angles, after printing how much two other tight integrations differ
+    /// from them.
+    fn reference(inputs: &[[f64; 2]]) -> Result<Vec<f64>, String> {
         let reference = run(
             &mut CvodeMechanical::new(REFERENCE_RTOL, REFERENCE_ATOL)?,
-            &inputs,
+            inputs,
             |_, _| {},
         )?;
         println!(
@@ -202,21 +211,32 @@ mod bench {
         );
         let full = run(
             &mut CvodeFull::new(REFERENCE_RTOL, REFERENCE_ATOL, true)?,
-            &inputs,
+            inputs,
             |_, _| {},
         )?;
         println!(
             "  check: CVODE, 8 states, ReInit at every input change, same tolerances, differs by max |Δα| = {:.1e} rad",
             max_difference(&full, &reference)
         );
-        match DiffsolBdf::new(1e-11, 1e-13).and_then(|mut s| run(&mut s, &inputs, |_, _| {})) {
+        match DiffsolBdf::new(1e-11, 1e-13).and_then(|mut s| run(&mut s, inputs, |_, _| {})) {
             Ok(a) => println!(
                 "  check: diffsol BDF at rtol 1e-11, atol 1e-13 differs by max |Δα| = {:.1e} rad",
                 max_difference(&a, &reference)
             ),
             Err(e) => println!("  check: diffsol BDF at rtol 1e-11 failed: {e}"),
         }
+        Ok(reference)
+    }
 
+    /// Every solver at every scale of (rtol0, atol0), run `repeats` times, with its error
+    /// against `reference`.
+    fn sweep(
+        rtol0: f64,
+        atol0: f64,
+        repeats: usize,
+        inputs: &[[f64; 2]],
+        reference: &[f64],
+    ) -> Result<Vec<Config>, String> {
         let mut configs: Vec<Config> = Solver::ALL
             .iter()
             .flat_map(|&solver| {
@@ -238,16 +258,19 @@ mod bench {
             let n = configs.len();
             for i in 0..n {
                 let c = &mut configs[(i + r) % n];
-                run_config(c, &inputs, r == 0)?;
+                run_config(c, inputs, r == 0)?;
             }
         }
         for c in &mut configs {
-            c.error = max_difference(&c.angles, &reference);
+            c.error = max_difference(&c.angles, reference);
             if c.scale == 1.0 {
-                c.raw_statistics = raw_statistics(c.solver, c.rtol, c.atol, &inputs);
+                c.raw_statistics = raw_statistics(c.solver, c.rtol, c.atol, inputs);
             }
         }
+        Ok(configs)
+    }
 
+    fn print_work_precision(configs: &[Config], rtol0: f64, atol0: f64, repeats: usize) {
         println!(
             "\nwork-precision, rtol = s * {rtol0:e}, atol = s * {atol0:e} (v_T: x10), median \
              over {repeats} x {STEPS} steps; error = max |α - α_ref| over the communication points"
@@ -256,7 +279,7 @@ mod bench {
             "{:20} {:>6} {:>8} {:>10} {:>10} {:>7} {:>7} {:>6} {:>6} {:>7} {:>5}",
             "solver", "s", "rtol", "µs/step", "error", "steps", "rhs", "jac", "LU", "newton", "etf"
         );
-        for c in &configs {
+        for c in configs {
             println!(
                 "{:20} {:>6} {:>8.0e} {:>10.2} {:>10.2e} {:>7} {:>7} {:>6} {:>6} {:>7} {:>5}",
                 c.solver.name(),
@@ -276,14 +299,55 @@ mod bench {
             "  (diffsol 'jac' = Jacobian-vector products / 6, the JVPs one dense Jacobian \
              takes; 'LU' = linear solver setups, 'etf' = error test failures)"
         );
+    }
 
-        let find = |solver: Solver, scale: f64| {
-            configs
-                .iter()
-                .find(|c| c.solver == solver && c.scale == scale)
-                .expect("configured")
-        };
-        let ours = find(Solver::Diffsol, 1.0);
+    /// `solver` against ours (median `t_ours` µs, error `e_ours`): at the same tolerances
+    /// and at equal accuracy, from its sweep point and interpolated.
+    fn print_cvode_comparison(configs: &[Config], solver: Solver, t_ours: f64, e_ours: f64) {
+        let sweep: Vec<&Config> = configs.iter().filter(|c| c.solver == solver).collect();
+        let same = sweep.iter().find(|c| c.scale == 1.0).expect("configured");
+        println!(
+            "  {:24}  median {:7.2} µs per step, max angle error {:.2e} rad at the same \
+             tolerances: ours / CVODE = {:.2}",
+            solver.name(),
+            same.median_us(),
+            same.error,
+            t_ours / same.median_us()
+        );
+        println!("        statistics {}", same.raw_statistics);
+        match as_accurate_as(&sweep, e_ours) {
+            Some(c) => println!(
+                "        equal accuracy (the sweep point with the largest error <= ours): \
+                 s = {}, error {:.2e}, median {:.2} µs: ours / CVODE = {:.2}",
+                c.scale,
+                c.error,
+                c.median_us(),
+                t_ours / c.median_us()
+            ),
+            None => println!(
+                "        equal accuracy: no sweep point is as accurate as ours (error <= \
+                 {e_ours:.2e})"
+            ),
+        }
+        match interpolate(&sweep, e_ours) {
+            Some((t, loose, tight)) => println!(
+                "        equal accuracy, interpolated (log time vs log error between s = \
+                 {loose} and s = {tight}) at error {e_ours:.2e}: {t:.2} µs: ours / CVODE = \
+                 {:.2}",
+                t_ours / t
+            ),
+            None => println!(
+                "        equal accuracy, interpolated: our error {e_ours:.2e} is not \
+                 bracketed by two adjacent sweep points"
+            ),
+        }
+    }
+
+    fn print_summary(configs: &[Config], rtol0: f64, atol0: f64) {
+        let ours = configs
+            .iter()
+            .find(|c| c.solver == Solver::Diffsol && c.scale == 1.0)
+            .expect("configured");
         let (t_ours, e_ours) = (ours.median_us(), ours.error);
         println!("\nsummary (rtol {rtol0:e}, atol {atol0:e}):");
         println!(
@@ -295,11 +359,7 @@ mod bench {
             .iter()
             .filter(|c| c.solver == Solver::DiffsolEsdirk)
             .collect();
-        match sweep
-            .iter()
-            .filter(|c| c.error <= e_ours)
-            .max_by(|a, b| a.error.total_cmp(&b.error))
-        {
+        match as_accurate_as(&sweep, e_ours) {
             Some(c) => println!(
                 "  diffsol ESDIRK34 (the ElbowPlant FMU's default) at BDF's accuracy: s = {}, rtol \
                  {:e}, error {:.2e}, median {:.2} µs per step",
@@ -324,48 +384,20 @@ mod bench {
             );
         }
         for solver in [Solver::Cvode6, Solver::Cvode8, Solver::Cvode8Restart] {
-            let same = find(solver, 1.0);
-            println!(
-                "  {:24}  median {:7.2} µs per step, max angle error {:.2e} rad at the same \
-                 tolerances: ours / CVODE = {:.2}",
-                solver.name(),
-                same.median_us(),
-                same.error,
-                t_ours / same.median_us()
-            );
-            println!("        statistics {}", same.raw_statistics);
-            let sweep: Vec<&Config> = configs.iter().filter(|c| c.solver == solver).collect();
-            match sweep
-                .iter()
-                .filter(|c| c.error <= e_ours)
-                .max_by(|a, b| a.error.total_cmp(&b.error))
-            {
-                Some(c) => println!(
-                    "        equal accuracy (the sweep point with the largest error <= ours): \
-                     s = {}, error {:.2e}, median {:.2} µs: ours / CVODE = {:.2}",
-                    c.scale,
-                    c.error,
-                    c.median_us(),
-                    t_ours / c.median_us()
-                ),
-                None => println!(
-                    "        equal accuracy: no sweep point is as accurate as ours (error <= \
-                     {e_ours:.2e})"
-                ),
-            }
-            match interpolate(&sweep, e_ours) {
-                Some((t, loose, tight)) => println!(
-                    "        equal accuracy, interpolated (log time vs log error between s = \
-                     {loose} and s = {tight}) at error {e_ours:.2e}: {t:.2} µs: ours / CVODE = \
-                     {:.2}",
-                    t_ours / t
-                ),
-                None => println!(
-                    "        equal accuracy, interpolated: our error {e_ours:.2e} is not \
-                     bracketed by two adjacent sweep points"
-                ),
-            }
+            print_cvode_comparison(configs, solver, t_ours, e_ours);
         }
+    }
+
+    pub fn main() -> Result<(), String> {
+        let rtol0 = env_or("PLANT_BENCH_RTOL", 1e-6);
+        let atol0 = env_or("PLANT_BENCH_ATOL", 1e-8);
+        let repeats = env_or("CVODE_BENCH_REPEATS", 5.0).max(1.0) as usize;
+        let inputs = excitations(STEPS);
+        print_header();
+        let reference = reference(&inputs)?;
+        let configs = sweep(rtol0, atol0, repeats, &inputs, &reference)?;
+        print_work_precision(&configs, rtol0, atol0, repeats);
+        print_summary(&configs, rtol0, atol0);
         Ok(())
     }
 }
