@@ -14,17 +14,10 @@ use plant::arm::ArmModel;
 use plant::multibody::{Multibody, MultibodyError};
 use plant::opensim::OsimModel;
 
-fn shared(relative: &str) -> Option<PathBuf> {
-    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../../shared/models/opensim")
-        .join(relative);
-    if path.exists() {
-        Some(path)
-    } else {
-        eprintln!("SKIPPED: {} is absent", path.display());
-        None
-    }
+mod common {
+    pub mod opensim_files;
 }
+use common::opensim_files::shared;
 
 /// The coordinates the project locks in the full MoBL model to leave its forearm: the thorax's
 /// six and the shoulder's three (as `MOBL_ARMS_41_forearm.osim` has them locked in the file).
@@ -454,36 +447,43 @@ joint = { coordinate = "pointer", origin = [0.0, -0.4, 0.0], axis = [0.0, 0.0, 1
     assert!(qdd.iter().all(|x| x.is_nan()));
 }
 
-/// OpenSim's passive motion of `model` from (q, q̇), coordinates `lock` locked, at `times`:
-/// each free coordinate's values; None (with a message) without OpenSim.
-fn opensim_passive_motion(
+/// `names=values` pairs, comma-separated, as `passive_motion.py` takes a posture.
+fn assignments(names: &[String], v: &[f64]) -> String {
+    names
+        .iter()
+        .zip(v)
+        .map(|(n, x)| format!("{n}={x:e}"))
+        .collect::<Vec<_>>()
+        .join(",")
+}
+
+/// What `tests/opensim/passive_motion.py` printed as its JSON result for `model` from (q, q̇),
+/// coordinates `lock` locked, at `times`; None (with a message) without OpenSim.
+fn run_passive_motion_script(
     model: &PathBuf,
     lock: &[String],
     names: &[String],
     q: &[f64],
     qd: &[f64],
     times: &[f64],
-) -> Option<Vec<Vec<f64>>> {
+) -> Option<serde_json::Value> {
     let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..");
     let python = root.join(".venv/bin/python");
     if !python.exists() {
         eprintln!("SKIPPED: {} is absent", python.display());
         return None;
     }
-    let assign = |v: &[f64]| -> String {
-        names
-            .iter()
-            .zip(v)
-            .map(|(n, x)| format!("{n}={x:e}"))
-            .collect::<Vec<_>>()
-            .join(",")
-    };
     let times_arg: Vec<String> = times.iter().map(|t| t.to_string()).collect();
     let output = Command::new(&python)
         .arg(root.join("tests/opensim/passive_motion.py"))
         .arg(model)
         .args(["--lock", &lock.join(",")])
-        .args(["--q", &assign(q), "--qd", &assign(qd)])
+        .args([
+            "--q",
+            &assignments(names, q),
+            "--qd",
+            &assignments(names, qd),
+        ])
         .args(["--times", &times_arg.join(","), "--accuracy", "1e-10"])
         .output()
         .unwrap();
@@ -497,12 +497,30 @@ fn opensim_passive_motion(
         output.status.success(),
         "passive_motion.py failed:\n{stderr}"
     );
-    let json = stdout
+    // The result is the last line that is a JSON object (the script's log lines come before).
+    let result = stdout
         .lines()
         .rev()
-        .find(|l| l.starts_with('{'))
+        .find_map(|l| {
+            serde_json::from_str::<serde_json::Value>(l)
+                .ok()
+                .filter(serde_json::Value::is_object)
+        })
         .expect("JSON output");
-    let result: serde_json::Value = serde_json::from_str(json).unwrap();
+    Some(result)
+}
+
+/// OpenSim's passive motion of `model` from (q, q̇), coordinates `lock` locked, at `times`:
+/// each free coordinate's values; None (with a message) without OpenSim.
+fn opensim_passive_motion(
+    model: &PathBuf,
+    lock: &[String],
+    names: &[String],
+    q: &[f64],
+    qd: &[f64],
+    times: &[f64],
+) -> Option<Vec<Vec<f64>>> {
+    let result = run_passive_motion_script(model, lock, names, q, qd, times)?;
     println!(
         "OpenSim 4.6 integrated {} s in {:.3} s",
         times.last().unwrap(),

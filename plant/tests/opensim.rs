@@ -8,17 +8,10 @@ use std::path::PathBuf;
 
 use plant::opensim::OsimModel;
 
-fn shared(relative: &str) -> Option<PathBuf> {
-    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../../shared/models/opensim")
-        .join(relative);
-    if path.exists() {
-        Some(path)
-    } else {
-        eprintln!("SKIPPED: {} is absent", path.display());
-        None
-    }
+mod common {
+    pub mod opensim_files;
 }
+use common::opensim_files::shared;
 
 /// Header and rows of a CSV file of numbers.
 fn read_csv(path: &PathBuf) -> (Vec<String>, Vec<Vec<f64>>) {
