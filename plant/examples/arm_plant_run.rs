@@ -9,41 +9,23 @@ use plant::integration::arm_simulation::ArmSimulation;
 use plant::models::arm_plant::ArmPlant;
 use plant::models::musculoskeletal::Musculoskeletal;
 
+mod arm26_excitations;
+use arm26_excitations::{export_surrogate_settings, Excitations};
+
 fn main() {
     let path = std::env::args().nth(1).expect("model path");
     let rtol: f64 = std::env::args().nth(2).map_or(1e-6, |s| s.parse().unwrap());
     let body = Musculoskeletal::load(std::path::Path::new(&path), &[]).unwrap();
     let mut plant = ArmPlant::new(body.clone()).unwrap();
     if std::env::args().nth(3).as_deref() == Some("surrogate") {
-        let settings = plant::models::path_surrogate::SurrogateSettings {
-            spacing: 0.01,
-            max_samples: 160_000,
-            ..Default::default()
-        };
+        let settings = export_surrogate_settings();
         let surrogate =
             plant::models::path_surrogate::PathSurrogate::fit(&body, &settings).unwrap();
         plant = plant.with_path_surrogate(surrogate).unwrap();
     }
     let plant = Arc::new(plant);
-    let sines: Vec<(f64, f64, f64, f64)> = plant
-        .muscle_names()
-        .iter()
-        .map(|m| match m.as_str() {
-            "BIClong" => (0.19, 0.145, 1.0, 0.0),
-            "BICshort" => (0.19, 0.145, 0.9, 0.25),
-            "BRA" => (0.19, 0.145, 1.1, -0.25),
-            "TRIlong" => (0.065, 0.045, 1.0, -1.3),
-            "TRIlat" => (0.21, 0.16, 0.9, -1.05),
-            "TRImed" => (0.21, 0.16, 1.1, -1.55),
-            _ => (0.3, 0.0, 1.0, 0.0),
-        })
-        .collect();
-    let u_at = |t: f64| -> Vec<f64> {
-        sines
-            .iter()
-            .map(|(o, a, f, p)| o + a * (2.0 * std::f64::consts::PI * f * t + p).sin())
-            .collect()
-    };
+    let excitations = Excitations::arm26(plant.muscle_names());
+    let u_at = |t: f64| excitations.at(t);
     let (n, m) = (plant.n_coordinates(), plant.n_muscles());
     let q0 = plant.dynamics().default_coordinates();
     let x0 = plant

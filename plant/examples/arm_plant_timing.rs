@@ -15,6 +15,9 @@ use plant::models::arm_plant::ArmPlant;
 use plant::models::musculoskeletal::Musculoskeletal;
 use plant::models::path_surrogate::PathSurrogate;
 
+mod arm26_excitations;
+use arm26_excitations::{export_surrogate_settings, Excitations};
+
 fn main() {
     let path = std::env::args().nth(1).expect("model path");
     let surrogate = std::env::args().nth(2).filter(|s| s != "-");
@@ -29,13 +32,7 @@ fn main() {
         .as_ref()
         .filter(|f| !std::path::Path::new(f).exists())
     {
-        // Fitted as ArmPlant.fmu's export fits it.
-        let settings = plant::models::path_surrogate::SurrogateSettings {
-            spacing: 0.01,
-            max_samples: 160_000,
-            ..Default::default()
-        };
-        let s = PathSurrogate::fit(plant.body(), &settings).unwrap();
+        let s = PathSurrogate::fit(plant.body(), &export_surrogate_settings()).unwrap();
         s.write(std::fs::File::create(file).unwrap()).unwrap();
     }
     let t = Instant::now();
@@ -46,25 +43,8 @@ fn main() {
     }
     let read = t.elapsed();
     let plant = Arc::new(plant);
-    let sines: Vec<(f64, f64, f64, f64)> = plant
-        .muscle_names()
-        .iter()
-        .map(|m| match m.as_str() {
-            "BIClong" => (0.19, 0.145, 1.0, 0.0),
-            "BICshort" => (0.19, 0.145, 0.9, 0.25),
-            "BRA" => (0.19, 0.145, 1.1, -0.25),
-            "TRIlong" => (0.065, 0.045, 1.0, -1.3),
-            "TRIlat" => (0.21, 0.16, 0.9, -1.05),
-            "TRImed" => (0.21, 0.16, 1.1, -1.55),
-            _ => (0.3, 0.0, 1.0, 0.0),
-        })
-        .collect();
-    let u_at = |t: f64| -> Vec<f64> {
-        sines
-            .iter()
-            .map(|(o, a, f, p)| o + a * (2.0 * std::f64::consts::PI * f * t + p).sin())
-            .collect()
-    };
+    let excitations = Excitations::arm26(plant.muscle_names());
+    let u_at = |t: f64| excitations.at(t);
     let n = plant.n_coordinates();
     let t = Instant::now();
     let q0 = plant.dynamics().default_coordinates();
