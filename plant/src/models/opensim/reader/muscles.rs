@@ -114,42 +114,31 @@ impl Reader<'_> {
         f: &Element,
         defaults: ThelenParameters,
     ) -> Result<ThelenParameters, OsimError> {
-        let d = defaults;
-        Ok(ThelenParameters {
-            max_contraction_velocity: self.number_or(
-                f,
-                "max_contraction_velocity",
-                d.max_contraction_velocity,
-            )?,
-            activation_time_constant: self.number_or(
-                f,
-                "activation_time_constant",
-                d.activation_time_constant,
-            )?,
-            deactivation_time_constant: self.number_or(
-                f,
-                "deactivation_time_constant",
-                d.deactivation_time_constant,
-            )?,
-            fmax_tendon_strain: self.number_or(f, "FmaxTendonStrain", d.fmax_tendon_strain)?,
-            fmax_muscle_strain: self.number_or(f, "FmaxMuscleStrain", d.fmax_muscle_strain)?,
-            kshape_active: self.number_or(f, "KshapeActive", d.kshape_active)?,
-            kshape_passive: self.number_or(f, "KshapePassive", d.kshape_passive)?,
-            af: self.number_or(f, "Af", d.af)?,
-            flen: self.number_or(f, "Flen", d.flen)?,
-            fv_linear_extrap_threshold: self.number_or(
-                f,
-                "fv_linear_extrap_threshold",
-                d.fv_linear_extrap_threshold,
-            )?,
-            minimum_activation: self.number_or(f, "minimum_activation", d.minimum_activation)?,
-            maximum_pennation_angle: self.number_or(
-                f,
-                "maximum_pennation_angle",
-                d.maximum_pennation_angle,
-            )?,
-            ..d
-        })
+        let mut p = defaults;
+        self.numbers_or(
+            f,
+            &mut [
+                ("max_contraction_velocity", &mut p.max_contraction_velocity),
+                ("activation_time_constant", &mut p.activation_time_constant),
+                (
+                    "deactivation_time_constant",
+                    &mut p.deactivation_time_constant,
+                ),
+                ("FmaxTendonStrain", &mut p.fmax_tendon_strain),
+                ("FmaxMuscleStrain", &mut p.fmax_muscle_strain),
+                ("KshapeActive", &mut p.kshape_active),
+                ("KshapePassive", &mut p.kshape_passive),
+                ("Af", &mut p.af),
+                ("Flen", &mut p.flen),
+                (
+                    "fv_linear_extrap_threshold",
+                    &mut p.fv_linear_extrap_threshold,
+                ),
+                ("minimum_activation", &mut p.minimum_activation),
+                ("maximum_pennation_angle", &mut p.maximum_pennation_angle),
+            ],
+        )?;
+        Ok(p)
     }
 
     /// A `Millard2012EquilibriumMuscle`'s other properties and its four curves' (each curve's
@@ -161,111 +150,141 @@ impl Reader<'_> {
         f: &Element,
         defaults: MillardParameters,
     ) -> Result<MillardParameters, OsimError> {
-        let d = defaults;
-        let mut p = MillardParameters {
-            max_contraction_velocity: self.number_or(
-                f,
-                "max_contraction_velocity",
-                d.max_contraction_velocity,
-            )?,
-            activation_time_constant: self.number_or(
-                f,
-                "activation_time_constant",
-                d.activation_time_constant,
-            )?,
-            deactivation_time_constant: self.number_or(
-                f,
-                "deactivation_time_constant",
-                d.deactivation_time_constant,
-            )?,
-            minimum_activation: self.number_or(f, "minimum_activation", d.minimum_activation)?,
-            maximum_pennation_angle: self.number_or(
-                f,
-                "maximum_pennation_angle",
-                d.maximum_pennation_angle,
-            )?,
-            fiber_damping: self.number_or(f, "fiber_damping", d.fiber_damping)?,
-            ignore_tendon_compliance: match f.child_text("ignore_tendon_compliance") {
-                Some(t) => match t.trim() {
-                    "true" => true,
-                    "false" | "" => false,
-                    other => {
-                        return Err(self.invalid(
-                            f,
-                            format!("<ignore_tendon_compliance> {other:?} is not a boolean"),
-                        ))
-                    }
-                },
-                None => d.ignore_tendon_compliance,
-            },
-            ..d
-        };
+        let mut p = defaults;
+        self.numbers_or(
+            f,
+            &mut [
+                ("max_contraction_velocity", &mut p.max_contraction_velocity),
+                ("activation_time_constant", &mut p.activation_time_constant),
+                (
+                    "deactivation_time_constant",
+                    &mut p.deactivation_time_constant,
+                ),
+                ("minimum_activation", &mut p.minimum_activation),
+                ("maximum_pennation_angle", &mut p.maximum_pennation_angle),
+                ("fiber_damping", &mut p.fiber_damping),
+            ],
+        )?;
+        if let Some(t) = f.child_text("ignore_tendon_compliance") {
+            p.ignore_tendon_compliance = match t.trim() {
+                "true" => true,
+                "false" | "" => false,
+                other => {
+                    return Err(self.invalid(
+                        f,
+                        format!("<ignore_tendon_compliance> {other:?} is not a boolean"),
+                    ))
+                }
+            };
+        }
         if let Some(c) = f.child("ActiveForceLengthCurve") {
             let q = &mut p.active_force_length;
-            q.min_norm_active_fiber_length = self.number_or(
+            self.numbers_or(
                 c,
-                "min_norm_active_fiber_length",
-                q.min_norm_active_fiber_length,
+                &mut [
+                    (
+                        "min_norm_active_fiber_length",
+                        &mut q.min_norm_active_fiber_length,
+                    ),
+                    (
+                        "transition_norm_fiber_length",
+                        &mut q.transition_norm_fiber_length,
+                    ),
+                    (
+                        "max_norm_active_fiber_length",
+                        &mut q.max_norm_active_fiber_length,
+                    ),
+                    ("shallow_ascending_slope", &mut q.shallow_ascending_slope),
+                    ("minimum_value", &mut q.minimum_value),
+                ],
             )?;
-            q.transition_norm_fiber_length = self.number_or(
-                c,
-                "transition_norm_fiber_length",
-                q.transition_norm_fiber_length,
-            )?;
-            q.max_norm_active_fiber_length = self.number_or(
-                c,
-                "max_norm_active_fiber_length",
-                q.max_norm_active_fiber_length,
-            )?;
-            q.shallow_ascending_slope =
-                self.number_or(c, "shallow_ascending_slope", q.shallow_ascending_slope)?;
-            q.minimum_value = self.number_or(c, "minimum_value", q.minimum_value)?;
         }
         if let Some(c) = f.child("ForceVelocityCurve") {
             let q = &mut p.force_velocity;
-            q.concentric_slope_at_vmax =
-                self.number_or(c, "concentric_slope_at_vmax", q.concentric_slope_at_vmax)?;
-            q.concentric_slope_near_vmax = self.number_or(
+            self.numbers_or(
                 c,
-                "concentric_slope_near_vmax",
-                q.concentric_slope_near_vmax,
+                &mut [
+                    ("concentric_slope_at_vmax", &mut q.concentric_slope_at_vmax),
+                    (
+                        "concentric_slope_near_vmax",
+                        &mut q.concentric_slope_near_vmax,
+                    ),
+                    ("isometric_slope", &mut q.isometric_slope),
+                    ("eccentric_slope_at_vmax", &mut q.eccentric_slope_at_vmax),
+                    (
+                        "eccentric_slope_near_vmax",
+                        &mut q.eccentric_slope_near_vmax,
+                    ),
+                    (
+                        "max_eccentric_velocity_force_multiplier",
+                        &mut q.max_eccentric_velocity_force_multiplier,
+                    ),
+                    ("concentric_curviness", &mut q.concentric_curviness),
+                    ("eccentric_curviness", &mut q.eccentric_curviness),
+                ],
             )?;
-            q.isometric_slope = self.number_or(c, "isometric_slope", q.isometric_slope)?;
-            q.eccentric_slope_at_vmax =
-                self.number_or(c, "eccentric_slope_at_vmax", q.eccentric_slope_at_vmax)?;
-            q.eccentric_slope_near_vmax =
-                self.number_or(c, "eccentric_slope_near_vmax", q.eccentric_slope_near_vmax)?;
-            q.max_eccentric_velocity_force_multiplier = self.number_or(
-                c,
-                "max_eccentric_velocity_force_multiplier",
-                q.max_eccentric_velocity_force_multiplier,
-            )?;
-            q.concentric_curviness =
-                self.number_or(c, "concentric_curviness", q.concentric_curviness)?;
-            q.eccentric_curviness =
-                self.number_or(c, "eccentric_curviness", q.eccentric_curviness)?;
         }
         if let Some(c) = f.child("FiberForceLengthCurve") {
             let q = &mut p.fiber_force_length;
-            q.strain_at_zero_force =
-                self.number_or(c, "strain_at_zero_force", q.strain_at_zero_force)?;
-            q.strain_at_one_norm_force =
-                self.number_or(c, "strain_at_one_norm_force", q.strain_at_one_norm_force)?;
-            q.stiffness_at_low_force = self.optional_number(c, "stiffness_at_low_force")?;
-            q.stiffness_at_one_norm_force =
-                self.optional_number(c, "stiffness_at_one_norm_force")?;
-            q.curviness = self.optional_number(c, "curviness")?;
+            self.numbers_or(
+                c,
+                &mut [
+                    ("strain_at_zero_force", &mut q.strain_at_zero_force),
+                    ("strain_at_one_norm_force", &mut q.strain_at_one_norm_force),
+                ],
+            )?;
+            self.optional_numbers(
+                c,
+                &mut [
+                    ("stiffness_at_low_force", &mut q.stiffness_at_low_force),
+                    (
+                        "stiffness_at_one_norm_force",
+                        &mut q.stiffness_at_one_norm_force,
+                    ),
+                    ("curviness", &mut q.curviness),
+                ],
+            )?;
         }
         if let Some(c) = f.child("TendonForceLengthCurve") {
             let q = &mut p.tendon_force_length;
-            q.strain_at_one_norm_force =
-                self.number_or(c, "strain_at_one_norm_force", q.strain_at_one_norm_force)?;
-            q.stiffness_at_one_norm_force =
-                self.optional_number(c, "stiffness_at_one_norm_force")?;
-            q.norm_force_at_toe_end = self.optional_number(c, "norm_force_at_toe_end")?;
-            q.curviness = self.optional_number(c, "curviness")?;
+            self.numbers_or(
+                c,
+                &mut [("strain_at_one_norm_force", &mut q.strain_at_one_norm_force)],
+            )?;
+            self.optional_numbers(
+                c,
+                &mut [
+                    (
+                        "stiffness_at_one_norm_force",
+                        &mut q.stiffness_at_one_norm_force,
+                    ),
+                    ("norm_force_at_toe_end", &mut q.norm_force_at_toe_end),
+                    ("curviness", &mut q.curviness),
+                ],
+            )?;
         }
         Ok(p)
+    }
+
+    /// Each (tag, value) in turn: the file's number at `<tag>` where `e` has one, else the
+    /// value kept.
+    fn numbers_or(&self, e: &Element, fields: &mut [(&str, &mut f64)]) -> Result<(), OsimError> {
+        for (tag, value) in fields.iter_mut() {
+            **value = self.number_or(e, tag, **value)?;
+        }
+        Ok(())
+    }
+
+    /// Each (tag, value) in turn: [`Self::optional_number`] of `<tag>`.
+    fn optional_numbers(
+        &self,
+        e: &Element,
+        fields: &mut [(&str, &mut Option<f64>)],
+    ) -> Result<(), OsimError> {
+        for (tag, value) in fields.iter_mut() {
+            **value = self.optional_number(e, tag)?;
+        }
+        Ok(())
     }
 
     /// An optional property: `None` when `<tag>` is absent or empty, else its one number.
