@@ -23,7 +23,7 @@ use diffsol::{
 };
 
 use super::arm_equations::{ArmEquations, HeldInputs};
-use super::simulation::{check_tolerances, run_to_stop, IntegratorStatistics};
+use super::simulation::{check_tolerances, end_before_now, run_to_stop, IntegratorStatistics};
 use super::Mat;
 use crate::error::PlantError;
 use crate::models::arm_plant::{ArmOutputs, ArmPlant};
@@ -246,11 +246,7 @@ impl ArmSimulation {
     pub fn advance_to(&mut self, t_end: f64, u: &[f64], tau_ext: &[f64]) -> Result<(), PlantError> {
         self.plant.check_sizes(&self.state, u, tau_ext)?;
         if !(t_end.is_finite() && t_end >= self.time) {
-            return Err(PlantError::InvalidState {
-                name: "t_end".into(),
-                value: t_end,
-                expected: format!("a time >= the current time {} s", self.time),
-            });
+            return Err(end_before_now(t_end, self.time));
         }
         if t_end == self.time {
             return Ok(());

@@ -244,6 +244,15 @@ fn check_time(name: &str, t: f64) -> Result<(), PlantError> {
     }
 }
 
+/// The error of an end time `t_end` that is not a time at or after `now`.
+pub(crate) fn end_before_now(t_end: f64, now: f64) -> PlantError {
+    PlantError::InvalidState {
+        name: "t_end".into(),
+        value: t_end,
+        expected: format!("a time >= the current time {now} s"),
+    }
+}
+
 fn solver_error(time: f64, error: impl std::fmt::Display) -> PlantError {
     PlantError::Solver {
         time,
@@ -523,11 +532,7 @@ impl SingleJointSimulation {
         self.plant.check_inputs(u, &self.input_names)?;
         check_time("t_end", t_end)?;
         if t_end < self.time {
-            return Err(PlantError::InvalidState {
-                name: "t_end".into(),
-                value: t_end,
-                expected: format!("a time >= the current time {} s", self.time),
-            });
+            return Err(end_before_now(t_end, self.time));
         }
         if t_end == self.time {
             return Ok(());
