@@ -31,6 +31,7 @@ use diffsol::{LaError, LaLinearOp as LinearOp, Matrix, MatrixCommon, NalgebraCon
 use diffsol_la::error::LinearSolverError;
 use diffsol_la::LinearSolver;
 
+use crate::integration::dense_lu::{lu_solve, lu_solve_transpose};
 use crate::integration::{Mat, Vect};
 
 /// A muscle diagonal smaller than this (relative to 1, the identity's) is not eliminated
@@ -89,45 +90,12 @@ impl Lu {
     }
 
     fn solve(&self, b: &mut [f64]) {
-        let k = self.k;
-        for (i, &p) in self.pivots.iter().enumerate() {
-            b.swap(i, p);
-        }
-        for (j, column) in self.factors.chunks_exact(k).enumerate() {
-            let (head, tail) = b.split_at_mut(j + 1);
-            let bj = head[j];
-            if bj != 0.0 {
-                for (x, l) in tail.iter_mut().zip(&column[j + 1..]) {
-                    *x -= l * bj;
-                }
-            }
-        }
-        for (j, column) in self.factors.chunks_exact(k).enumerate().rev() {
-            let (head, tail) = b.split_at_mut(j);
-            tail[0] /= column[j];
-            let bj = tail[0];
-            for (x, u) in head.iter_mut().zip(&column[..j]) {
-                *x -= u * bj;
-            }
-        }
+        lu_solve(&self.factors, &self.pivots, self.k, b);
     }
 
     /// Solves Aᵀ x = b: Uᵀ z = b, Lᵀ w = z, then the row swaps undone.
     fn solve_transpose(&self, b: &mut [f64]) {
-        let k = self.k;
-        for (j, column) in self.factors.chunks_exact(k).enumerate() {
-            let (head, tail) = b.split_at_mut(j);
-            let s: f64 = head.iter().zip(&column[..j]).map(|(x, u)| x * u).sum();
-            tail[0] = (tail[0] - s) / column[j];
-        }
-        for (j, column) in self.factors.chunks_exact(k).enumerate().rev() {
-            let (head, tail) = b.split_at_mut(j + 1);
-            let s: f64 = tail.iter().zip(&column[j + 1..]).map(|(x, l)| x * l).sum();
-            head[j] -= s;
-        }
-        for (i, &p) in self.pivots.iter().enumerate().rev() {
-            b.swap(i, p);
-        }
+        lu_solve_transpose(&self.factors, &self.pivots, self.k, b);
     }
 }
 

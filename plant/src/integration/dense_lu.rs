@@ -109,54 +109,60 @@ impl DenseLu {
             6 => solve_fixed::<6>(&self.factors, &self.pivots, b),
             8 => solve_fixed::<8>(&self.factors, &self.pivots, b),
             10 => solve_fixed::<10>(&self.factors, &self.pivots, b),
-            _ => self.solve_any(b),
+            n => lu_solve(&self.factors, &self.pivots, n, b),
         }
         Ok(())
-    }
-
-    /// [`Self::solve_slice`] for any n, after the checks.
-    fn solve_any(&self, b: &mut [f64]) {
-        let n = self.n;
-        for (k, &p) in self.pivots.iter().enumerate() {
-            b.swap(k, p);
-        }
-        for (j, column) in self.factors.chunks_exact(n).enumerate() {
-            let (head, tail) = b.split_at_mut(j + 1);
-            let bj = head[j];
-            if bj != 0.0 {
-                for (x, l) in tail.iter_mut().zip(&column[j + 1..]) {
-                    *x -= l * bj;
-                }
-            }
-        }
-        for (j, column) in self.factors.chunks_exact(n).enumerate().rev() {
-            let (head, tail) = b.split_at_mut(j);
-            tail[0] /= column[j];
-            let bj = tail[0];
-            for (x, u) in head.iter_mut().zip(&column[..j]) {
-                *x -= u * bj;
-            }
-        }
     }
 
     /// Solves Aᵀ x = b in place: Uᵀ z = b, Lᵀ w = z, then the row swaps undone.
     fn solve_transpose_slice(&self, b: &mut [f64]) -> Result<(), LaError> {
         self.ready(b.len())?;
-        let n = self.n;
-        for (j, column) in self.factors.chunks_exact(n).enumerate() {
-            let (head, tail) = b.split_at_mut(j);
-            let s: f64 = head.iter().zip(&column[..j]).map(|(x, u)| x * u).sum();
-            tail[0] = (tail[0] - s) / column[j];
-        }
-        for (j, column) in self.factors.chunks_exact(n).enumerate().rev() {
-            let (head, tail) = b.split_at_mut(j + 1);
-            let s: f64 = tail.iter().zip(&column[j + 1..]).map(|(x, l)| x * l).sum();
-            head[j] -= s;
-        }
-        for (k, &p) in self.pivots.iter().enumerate().rev() {
-            b.swap(k, p);
-        }
+        lu_solve_transpose(&self.factors, &self.pivots, self.n, b);
         Ok(())
+    }
+}
+
+/// Solves A x = b in place with a partial-pivoting LU of A: the row swaps, L y = b, U x = y.
+/// `factors`: L (unit diagonal, below) and U (on and above), column-major n x n; row i was
+/// swapped with row `pivots[i]` at elimination step i.
+pub(crate) fn lu_solve(factors: &[f64], pivots: &[usize], n: usize, b: &mut [f64]) {
+    for (k, &p) in pivots.iter().enumerate() {
+        b.swap(k, p);
+    }
+    for (j, column) in factors.chunks_exact(n).enumerate() {
+        let (head, tail) = b.split_at_mut(j + 1);
+        let bj = head[j];
+        if bj != 0.0 {
+            for (x, l) in tail.iter_mut().zip(&column[j + 1..]) {
+                *x -= l * bj;
+            }
+        }
+    }
+    for (j, column) in factors.chunks_exact(n).enumerate().rev() {
+        let (head, tail) = b.split_at_mut(j);
+        tail[0] /= column[j];
+        let bj = tail[0];
+        for (x, u) in head.iter_mut().zip(&column[..j]) {
+            *x -= u * bj;
+        }
+    }
+}
+
+/// Solves Aᵀ x = b in place with the factors of [`lu_solve`]: Uᵀ z = b, Lᵀ w = z, then the
+/// row swaps undone.
+pub(crate) fn lu_solve_transpose(factors: &[f64], pivots: &[usize], n: usize, b: &mut [f64]) {
+    for (j, column) in factors.chunks_exact(n).enumerate() {
+        let (head, tail) = b.split_at_mut(j);
+        let s: f64 = head.iter().zip(&column[..j]).map(|(x, u)| x * u).sum();
+        tail[0] = (tail[0] - s) / column[j];
+    }
+    for (j, column) in factors.chunks_exact(n).enumerate().rev() {
+        let (head, tail) = b.split_at_mut(j + 1);
+        let s: f64 = tail.iter().zip(&column[j + 1..]).map(|(x, l)| x * l).sum();
+        head[j] -= s;
+    }
+    for (k, &p) in pivots.iter().enumerate().rev() {
+        b.swap(k, p);
     }
 }
 
