@@ -74,6 +74,42 @@ impl<R: Read> Reader<R> {
             })
             .collect()
     }
+    /// One grid, its fields in the order [`PathSurrogate::write`] writes them (unchecked).
+    fn grid(&mut self) -> Result<Grid, String> {
+        // A struct expression evaluates its fields in the order written: the file's order.
+        Ok(Grid {
+            coordinates: self.usizes()?,
+            lo: self.f64s()?,
+            step: self.f64s()?,
+            points: self.usizes()?,
+            strides: self.usizes()?,
+            targets: self.targets()?,
+            lengths: self.lengths()?,
+            base: self.f64s()?,
+            values: self.f32s()?,
+        })
+    }
+    /// A grid's functions: each its kind (0 length, 1 moment arm), muscle and coordinate.
+    fn targets(&mut self) -> Result<Vec<Target>, String> {
+        let n = self.len()?;
+        (0..n)
+            .map(|_| {
+                let (kind, muscle, coordinate) = (self.usize()?, self.usize()?, self.usize()?);
+                match kind {
+                    0 => Ok(Target::Length { muscle }),
+                    1 => Ok(Target::MomentArm { muscle, coordinate }),
+                    k => Err(format!("the path surrogate has a target of kind {k}")),
+                }
+            })
+            .collect()
+    }
+    /// A grid's lengths: each its position among the targets and its moment-arm rows'.
+    fn lengths(&mut self) -> Result<Vec<(usize, Vec<usize>)>, String> {
+        let n = self.len()?;
+        (0..n)
+            .map(|_| Ok((self.usize()?, self.usizes()?)))
+            .collect()
+    }
     /// Read in chunks through a small buffer into the one allocation they end in.
     fn f32s(&mut self) -> Result<Vec<f32>, String> {
         let n = self.len()?;
@@ -162,39 +198,7 @@ impl PathSurrogate {
         let n_grids = r.len()?;
         let mut grids = Vec::new();
         for _ in 0..n_grids {
-            let coordinates = r.usizes()?;
-            let lo = r.f64s()?;
-            let step = r.f64s()?;
-            let points = r.usizes()?;
-            let strides = r.usizes()?;
-            let n_targets = r.len()?;
-            let targets = (0..n_targets)
-                .map(|_| {
-                    let (kind, muscle, coordinate) = (r.usize()?, r.usize()?, r.usize()?);
-                    match kind {
-                        0 => Ok(Target::Length { muscle }),
-                        1 => Ok(Target::MomentArm { muscle, coordinate }),
-                        k => Err(format!("the path surrogate has a target of kind {k}")),
-                    }
-                })
-                .collect::<Result<Vec<_>, String>>()?;
-            let n_lengths = r.len()?;
-            let lengths = (0..n_lengths)
-                .map(|_| Ok((r.usize()?, r.usizes()?)))
-                .collect::<Result<Vec<_>, String>>()?;
-            let base = r.f64s()?;
-            let values = r.f32s()?;
-            let grid = Grid {
-                coordinates,
-                lo,
-                step,
-                points,
-                strides,
-                targets,
-                base,
-                values,
-                lengths,
-            };
+            let grid = r.grid()?;
             grid.check(n_coordinates, n_muscles)?;
             grids.push(grid);
         }
