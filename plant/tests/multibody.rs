@@ -5,8 +5,8 @@
 //! gravity), and passive motion under gravity against OpenSim 4.6's forward dynamics
 //! (`tests/opensim/passive_motion.py`). Tests needing ../shared or OpenSim print a skip message
 //! and return when it is absent.
-use std::path::PathBuf;
-use std::process::Command;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
 use std::sync::Mutex;
 
 use nalgebra::{DMatrix, DVector, Vector3};
@@ -457,16 +457,56 @@ fn assignments(names: &[String], v: &[f64]) -> String {
         .join(",")
 }
 
-/// What `tests/opensim/passive_motion.py` printed as its JSON result for `model` from (q, q̇),
-/// coordinates `lock` locked, at `times`; None (with a message) without OpenSim.
-fn run_passive_motion_script(
+/// The JSON result `passive_motion.py` printed (the last line that is a JSON object; its log
+/// lines come before); None (with a message) where the Python has no OpenSim.
+fn passive_motion_result(output: &Output, python: &Path) -> Option<serde_json::Value> {
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    if stderr.contains("No module named 'opensim'") {
+        eprintln!("SKIPPED: OpenSim is not installed in {}", python.display());
+        return None;
+    }
+    assert!(
+        output.status.success(),
+        "passive_motion.py failed:\n{stderr}"
+    );
+    let result = stdout
+        .lines()
+        .rev()
+        .find_map(|l| {
+            serde_json::from_str::<serde_json::Value>(l)
+                .ok()
+                .filter(serde_json::Value::is_object)
+        })
+        .expect("JSON output");
+    Some(result)
+}
+
+/// Each of `names`' series of values in a `passive_motion.py` result.
+fn coordinate_series(result: &serde_json::Value, names: &[String]) -> Vec<Vec<f64>> {
+    names
+        .iter()
+        .map(|n| {
+            result["q"][n]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|v| v.as_f64().unwrap())
+                .collect()
+        })
+        .collect()
+}
+
+/// OpenSim's passive motion of `model` from (q, q̇), coordinates `lock` locked, at `times`:
+/// each free coordinate's values; None (with a message) without OpenSim.
+fn opensim_passive_motion(
     model: &PathBuf,
     lock: &[String],
     names: &[String],
     q: &[f64],
     qd: &[f64],
     times: &[f64],
-) -> Option<serde_json::Value> {
+) -> Option<Vec<Vec<f64>>> {
     let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..");
     let python = root.join(".venv/bin/python");
     if !python.exists() {
@@ -487,58 +527,13 @@ fn run_passive_motion_script(
         .args(["--times", &times_arg.join(","), "--accuracy", "1e-10"])
         .output()
         .unwrap();
-    let stdout = String::from_utf8_lossy(&output.stdout);
-    let stderr = String::from_utf8_lossy(&output.stderr);
-    if stderr.contains("No module named 'opensim'") {
-        eprintln!("SKIPPED: OpenSim is not installed in {}", python.display());
-        return None;
-    }
-    assert!(
-        output.status.success(),
-        "passive_motion.py failed:\n{stderr}"
-    );
-    // The result is the last line that is a JSON object (the script's log lines come before).
-    let result = stdout
-        .lines()
-        .rev()
-        .find_map(|l| {
-            serde_json::from_str::<serde_json::Value>(l)
-                .ok()
-                .filter(serde_json::Value::is_object)
-        })
-        .expect("JSON output");
-    Some(result)
-}
-
-/// OpenSim's passive motion of `model` from (q, q̇), coordinates `lock` locked, at `times`:
-/// each free coordinate's values; None (with a message) without OpenSim.
-fn opensim_passive_motion(
-    model: &PathBuf,
-    lock: &[String],
-    names: &[String],
-    q: &[f64],
-    qd: &[f64],
-    times: &[f64],
-) -> Option<Vec<Vec<f64>>> {
-    let result = run_passive_motion_script(model, lock, names, q, qd, times)?;
+    let result = passive_motion_result(&output, &python)?;
     println!(
         "OpenSim 4.6 integrated {} s in {:.3} s",
         times.last().unwrap(),
         result["seconds"].as_f64().unwrap()
     );
-    Some(
-        names
-            .iter()
-            .map(|n| {
-                result["q"][n]
-                    .as_array()
-                    .unwrap()
-                    .iter()
-                    .map(|v| v.as_f64().unwrap())
-                    .collect()
-            })
-            .collect(),
-    )
+    Some(coordinate_series(&result, names))
 }
 
 /// The passive dynamics `y = [q; q̇]`, `ẏ = [q̇; q̈(τ = 0)]`.
