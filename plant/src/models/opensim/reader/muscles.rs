@@ -177,6 +177,13 @@ impl Reader<'_> {
                 }
             };
         }
+        self.millard_curves(f, &mut p)?;
+        Ok(p)
+    }
+
+    /// The four curves' properties of a `Millard2012EquilibriumMuscle` into `p`, from each
+    /// curve's sub-object where the file has one.
+    fn millard_curves(&self, f: &Element, p: &mut MillardParameters) -> Result<(), OsimError> {
         if let Some(c) = f.child("ActiveForceLengthCurve") {
             let q = &mut p.active_force_length;
             self.numbers_or(
@@ -263,7 +270,7 @@ impl Reader<'_> {
                 ],
             )?;
         }
-        Ok(p)
+        Ok(())
     }
 
     /// Each (tag, value) in turn: the file's number at `<tag>` where `e` has one, else the
