@@ -19,52 +19,17 @@
 //! `MillardMuscle::rigid_tendon_dynamics`), and in copies whose tendon slack lengths put the
 //! fibre at and around its minimum length. The test prints a message and returns when ../shared
 //! or the venv's `opensim` is absent.
+mod common;
+
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
+use common::opensim_points::{
+    number, run_points_script, states_and_slack_lengths, workspace_root, Worst,
+};
 use plant::muscle::millard::{ActiveForceLengthCurveParameters, MillardMuscle, MillardParameters};
 use plant::opensim::OsimModel;
 use serde_json::Value;
-
-fn number(v: &Value, key: &str) -> f64 {
-    v[key]
-        .as_f64()
-        .unwrap_or_else(|| panic!("{key} is not a number in {v}"))
-}
-
-/// The largest deviation seen per quantity, with where, and its tolerance.
-#[derive(Default)]
-struct Worst {
-    rows: Vec<(&'static str, f64, f64, String)>,
-}
-
-impl Worst {
-    fn see(&mut self, what: &'static str, error: f64, tolerance: f64, at: impl Fn() -> String) {
-        let error = if error.is_nan() { f64::INFINITY } else { error };
-        match self.rows.iter_mut().find(|r| r.0 == what) {
-            Some(r) if error > r.1 => {
-                r.1 = error;
-                r.3 = at();
-            }
-            Some(_) => {}
-            None => self.rows.push((what, error, tolerance, at())),
-        }
-    }
-
-    /// Prints every quantity's largest deviation, then fails on any above its tolerance.
-    fn check(&self) {
-        for (what, error, tolerance, at) in &self.rows {
-            eprintln!("  {what}: largest deviation {error:e} (tolerance {tolerance:e}; {at})");
-        }
-        for (what, error, tolerance, at) in &self.rows {
-            assert!(
-                error <= tolerance,
-                "{what}: deviation {error:e} > {tolerance:e} at {at}"
-            );
-        }
-    }
-}
 
 fn opensim_points(model: &Path, posture: &str, muscles: &[&str], undamped: bool) -> Option<Value> {
     run_points(model, posture, muscles, undamped, false)
@@ -77,22 +42,8 @@ fn run_points(
     undamped: bool,
     rigid: bool,
 ) -> Option<Value> {
-    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..");
     if !model.exists() {
         eprintln!("SKIPPED: {} is absent", model.display());
-        return None;
-    }
-    let python = root.join(".venv/bin/python");
-    let has_opensim = Command::new(&python)
-        .args(["-c", "import opensim"])
-        .output()
-        .map(|o| o.status.success())
-        .unwrap_or(false);
-    if !has_opensim {
-        eprintln!(
-            "SKIPPED: {} cannot import opensim (pip install opensim==4.6)",
-            python.display()
-        );
         return None;
     }
     let stem = model.file_stem().unwrap().to_string_lossy().to_string();
@@ -102,24 +53,16 @@ fn run_points(
         if undamped { "undamped" } else { "damped" },
         if rigid { "_rigid" } else { "" }
     );
-    let out = std::env::temp_dir().join(format!(
-        "millard_points_{stem}_{variant}_{}.json",
-        std::process::id()
-    ));
-    let status = Command::new(&python)
-        .arg(root.join("tests/opensim/millard_points.py"))
-        .arg(model)
-        .arg(&out)
-        .arg(posture)
-        .args(muscles)
-        .args(undamped.then_some("--undamped"))
-        .args(rigid.then_some("--rigid"))
-        .status()
-        .expect("run millard_points.py");
-    assert!(status.success(), "millard_points.py failed: {status}");
-    let text = std::fs::read_to_string(&out).unwrap();
-    std::fs::remove_file(&out).ok();
-    Some(serde_json::from_str(&text).unwrap())
+    let mut trailing = vec![posture];
+    trailing.extend(muscles);
+    trailing.extend(undamped.then_some("--undamped"));
+    trailing.extend(rigid.then_some("--rigid"));
+    run_points_script(
+        "millard_points.py",
+        model,
+        &format!("millard_points_{stem}_{variant}"),
+        &trailing,
+    )
 }
 
 /// The model's Millard muscles (elastic tendon) as this crate's reader gives them.
@@ -142,54 +85,22 @@ fn read_muscles(model_file: &Path) -> HashMap<String, MillardMuscle> {
         .collect()
 }
 
-fn compare(
-    model_file: &Path,
-    posture: &str,
-    muscles: &[&str],
-    undamped: bool,
-    built: impl FnOnce() -> HashMap<String, MillardMuscle>,
-) {
-    let Some(points) = opensim_points(model_file, posture, muscles, undamped) else {
-        return;
-    };
-    let mut built = built();
-    if undamped {
-        // As millard_points.py --undamped sets them.
-        for m in built.values_mut() {
-            let mut p = m.parameters().clone();
-            p.fiber_damping = 0.0;
-            p.minimum_activation = p.minimum_activation.max(0.01);
-            *m = MillardMuscle::new(p).unwrap();
-            assert!(!m.is_damped());
-        }
+/// The muscles with the undamped model, as millard_points.py --undamped sets them.
+fn undamped(built: &mut HashMap<String, MillardMuscle>) {
+    for m in built.values_mut() {
+        let mut p = m.parameters().clone();
+        p.fiber_damping = 0.0;
+        p.minimum_activation = p.minimum_activation.max(0.01);
+        *m = MillardMuscle::new(p).unwrap();
+        assert!(!m.is_damped());
     }
-    let names: Vec<&str> = points["muscles"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|n| n.as_str().unwrap())
-        .collect();
-    assert!(!names.is_empty());
-    assert_eq!(points["failures"].as_u64(), Some(0));
-    let mut worst = Worst::default();
-    for (i, name) in names.iter().enumerate() {
-        let m = &built[*name];
-        worst.see(
-            "minimum fibre length [m]",
-            (m.minimum_fiber_length() - points["minimum_fiber_length"][i].as_f64().unwrap()).abs(),
-            1e-15,
-            || name.to_string(),
-        );
-    }
+}
 
-    let dynamics = points["dynamics"].as_array().unwrap();
-    let clamp = points["clamp"].as_array().unwrap();
+/// The fibre dynamics at every sampled state (the clamp states with their tendon slack
+/// lengths); returns how many are clamped.
+fn see_states(worst: &mut Worst, points: &Value, built: &HashMap<String, MillardMuscle>) -> usize {
     let mut clamped = 0;
-    for (p, slack) in dynamics.iter().map(|p| (p, None)).chain(
-        clamp
-            .iter()
-            .map(|p| (p, Some(number(p, "tendon_slack_length")))),
-    ) {
+    for (p, slack) in states_and_slack_lengths(points) {
         let name = p["muscle"].as_str().unwrap();
         let modified;
         let m = match slack {
@@ -225,70 +136,66 @@ fn compare(
             5e-10,
             at,
         );
-        for (what, ours, key) in [
-            ("tendon force [F0]", d.tendon_force, "tendon_force"),
-            (
-                "active fibre force [F0]",
-                d.active_fiber_force,
-                "active_fiber_force",
-            ),
-            (
-                "passive fibre force [F0]",
-                d.passive_fiber_force,
-                "passive_fiber_force",
-            ),
-        ] {
-            worst.see(what, (ours - number(p, key)).abs() / f0, 1e-11, at);
-        }
-        worst.see(
-            "pennation angle [rad]",
-            (d.pennation_angle - number(p, "pennation_angle")).abs(),
-            1e-14,
-            at,
-        );
-        worst.see(
-            "tendon length [m]",
-            (d.tendon_length - number(p, "tendon_length")).abs(),
-            1e-14,
-            at,
-        );
+        worst.see_forces_and_geometry(&d, p, f0, 1e-11, 1e-14, at);
     }
+    clamped
+}
 
-    let rates = points["activation"].as_array().unwrap();
-    for p in rates {
-        let name = p["muscle"].as_str().unwrap();
-        let (u, a) = (number(p, "excitation"), number(p, "activation"));
-        let rate = number(p, "rate");
-        let (ours, _) = built[name].activation_rate(u, a);
+/// Each muscle's minimum fibre length against OpenSim's.
+fn see_minimum_fiber_lengths(
+    worst: &mut Worst,
+    points: &Value,
+    built: &HashMap<String, MillardMuscle>,
+) {
+    let names = points["muscles"].as_array().unwrap();
+    for (i, name) in names.iter().enumerate() {
+        let name = name.as_str().unwrap();
         worst.see(
-            "activation rate (relative above 1/s)",
-            (ours - rate).abs() / rate.abs().max(1.0),
-            1e-14,
-            || format!("{name} u {u} a {a}"),
+            "minimum fibre length [m]",
+            (built[name].minimum_fiber_length()
+                - points["minimum_fiber_length"][i].as_f64().unwrap())
+            .abs(),
+            1e-15,
+            || name.to_string(),
         );
     }
+}
 
-    let equilibria = points["equilibrium"].as_array().unwrap();
-    for p in equilibria {
-        let name = p["muscle"].as_str().unwrap();
-        let (a, lmt) = (number(p, "activation"), number(p, "muscle_tendon_length"));
-        let ours = built[name].equilibrium_fiber_length(a, lmt).unwrap();
-        worst.see(
-            "equilibrium fibre length [m]",
-            (ours - number(p, "fiber_length")).abs(),
-            1e-12,
-            || format!("{name} a {a} l_mt {lmt}"),
-        );
+fn compare(
+    model_file: &Path,
+    posture: &str,
+    muscles: &[&str],
+    undamped_model: bool,
+    built: impl FnOnce() -> HashMap<String, MillardMuscle>,
+) {
+    let Some(points) = opensim_points(model_file, posture, muscles, undamped_model) else {
+        return;
+    };
+    let mut built = built();
+    if undamped_model {
+        undamped(&mut built);
     }
+    assert!(!points["muscles"].as_array().unwrap().is_empty());
+    assert_eq!(points["failures"].as_u64(), Some(0));
+    let mut worst = Worst::default();
+    see_minimum_fiber_lengths(&mut worst, &points, &built);
+    let clamped = see_states(&mut worst, &points, &built);
+    let name = |p: &Value| p["muscle"].as_str().unwrap().to_string();
+    let rates = worst.see_activation_rates(&points, 1e-14, name, |p, u, a| {
+        built[p["muscle"].as_str().unwrap()].activation_rate(u, a).0
+    });
+    let equilibria = worst.see_equilibria(&points, 1e-12, name, |p, a, lmt| {
+        built[p["muscle"].as_str().unwrap()]
+            .equilibrium_fiber_length(a, lmt)
+            .unwrap()
+    });
 
     eprintln!(
-        "{}{}: {} states ({clamped} clamped), {} activation rates, {} equilibria ({} postures \
-         where OpenSim's equilibrateMuscles throws) against OpenSim {}:",
+        "{}{}: {} states ({clamped} clamped), {rates} activation rates, {equilibria} equilibria \
+         ({} postures where OpenSim's equilibrateMuscles throws) against OpenSim {}:",
         model_file.display(),
-        if undamped { " (undamped)" } else { "" },
-        dynamics.len() + clamp.len(),
-        rates.len(),
-        equilibria.len(),
+        if undamped_model { " (undamped)" } else { "" },
+        points["dynamics"].as_array().unwrap().len() + points["clamp"].as_array().unwrap().len(),
         points["equilibrium_failures"],
         points["opensim"]
     );
@@ -297,9 +204,7 @@ fn compare(
 }
 
 fn shared(file: &str) -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../../shared/models/opensim")
-        .join(file)
+    workspace_root().join("../shared/models/opensim").join(file)
 }
 
 /// Tug_of_War_Millard's two muscles, from the file's properties: this crate's OpenSim reader
@@ -398,18 +303,7 @@ fn compare_rigid(model_file: &Path, posture: &str, muscles: &[&str], undamped: b
     assert_eq!(built.len(), muscles.len());
     assert_eq!(points["failures"].as_u64(), Some(0));
     let mut worst = Worst::default();
-    let names = points["muscles"].as_array().unwrap();
-    for (i, name) in names.iter().enumerate() {
-        let name = name.as_str().unwrap();
-        worst.see(
-            "minimum fibre length [m]",
-            (built[name].minimum_fiber_length()
-                - points["minimum_fiber_length"][i].as_f64().unwrap())
-            .abs(),
-            1e-15,
-            || name.to_string(),
-        );
-    }
+    see_minimum_fiber_lengths(&mut worst, &points, &built);
     let sampled = points["rigid"].as_array().unwrap();
     let clamp = points["rigid_clamp"].as_array().unwrap();
     let (mut clamped, mut saturated, mut fast) = (0, 0, 0);
@@ -465,33 +359,7 @@ fn compare_rigid(model_file: &Path, posture: &str, muscles: &[&str], undamped: b
             1e-13,
             at,
         );
-        for (what, ours, key) in [
-            ("tendon force [F0]", d.tendon_force, "tendon_force"),
-            (
-                "active fibre force [F0]",
-                d.active_fiber_force,
-                "active_fiber_force",
-            ),
-            (
-                "passive fibre force [F0]",
-                d.passive_fiber_force,
-                "passive_fiber_force",
-            ),
-        ] {
-            worst.see(what, (ours - number(p, key)).abs() / f0, 1e-13, at);
-        }
-        worst.see(
-            "pennation angle [rad]",
-            (d.pennation_angle - number(p, "pennation_angle")).abs(),
-            1e-14,
-            at,
-        );
-        worst.see(
-            "tendon length [m]",
-            (d.tendon_length - number(p, "tendon_length")).abs(),
-            1e-14,
-            at,
-        );
+        worst.see_forces_and_geometry(d, p, f0, 1e-13, 1e-14, at);
     }
     eprintln!(
         "{} rigid tendons{}: {} states ({clamped} clamped or buckled while moving, {saturated} \
