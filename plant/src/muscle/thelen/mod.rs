@@ -806,35 +806,35 @@ mod tests {
                         &format!("dv/da at {a} {lm} {lmt}"),
                     );
                 }
-                let (p, q) = (at(a, lm + h_l, lmt), at(a, lm - h_l, lmt));
-                if same(&p, &q) {
-                    close(
+                // The partials in l_m and in l_mt, each against central differences in it.
+                for (length, (p, q), d_velocity, d_force) in [
+                    (
+                        "l_m",
+                        (at(a, lm + h_l, lmt), at(a, lm - h_l, lmt)),
                         d.d_velocity_d_fiber_length,
-                        (p.fiber_velocity - q.fiber_velocity) / (2.0 * h_l),
-                        v_scale / m.parameters.optimal_fiber_length,
-                        &format!("dv/dl_m at {a} {lm} {lmt}"),
-                    );
-                    close(
                         d.d_force_d_fiber_length,
-                        (p.tendon_force - q.tendon_force) / (2.0 * h_l),
-                        f0 / m.parameters.tendon_slack_length,
-                        &format!("dF/dl_m at {a} {lm} {lmt}"),
-                    );
-                }
-                let (p, q) = (at(a, lm, lmt + h_l), at(a, lm, lmt - h_l));
-                if same(&p, &q) {
-                    close(
+                    ),
+                    (
+                        "l_mt",
+                        (at(a, lm, lmt + h_l), at(a, lm, lmt - h_l)),
                         d.d_velocity_d_mt_length,
-                        (p.fiber_velocity - q.fiber_velocity) / (2.0 * h_l),
-                        v_scale / m.parameters.optimal_fiber_length,
-                        &format!("dv/dl_mt at {a} {lm} {lmt}"),
-                    );
-                    close(
                         d.d_force_d_mt_length,
-                        (p.tendon_force - q.tendon_force) / (2.0 * h_l),
-                        f0 / m.parameters.tendon_slack_length,
-                        &format!("dF/dl_mt at {a} {lm} {lmt}"),
-                    );
+                    ),
+                ] {
+                    if same(&p, &q) {
+                        close(
+                            d_velocity,
+                            (p.fiber_velocity - q.fiber_velocity) / (2.0 * h_l),
+                            v_scale / m.parameters.optimal_fiber_length,
+                            &format!("dv/d{length} at {a} {lm} {lmt}"),
+                        );
+                        close(
+                            d_force,
+                            (p.tendon_force - q.tendon_force) / (2.0 * h_l),
+                            f0 / m.parameters.tendon_slack_length,
+                            &format!("dF/d{length} at {a} {lm} {lmt}"),
+                        );
+                    }
                 }
             }
             // Every branch of the force-velocity inverse was visited.
