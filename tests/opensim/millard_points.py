@@ -41,6 +41,8 @@ import sys
 
 import opensim as osim
 
+from muscle_points import velocity_forces_and_geometry
+
 ACTIVATIONS = [0.0, 0.005, 0.01, 0.05, 0.2, 0.5, 0.8, 1.0, 1.2]
 LENGTH_FACTORS = [0.55, 0.75, 0.9, 0.97, 1.0, 1.03, 1.1, 1.25, 1.5]
 EXCITATIONS = [0.0, 0.005, 0.01, 0.2, 0.5, 1.0, 1.3]
@@ -94,12 +96,7 @@ def observe(state, m, a):
         "activation": a,
         "fiber_length": m.getStateVariableValue(state, "fiber_length"),
         "muscle_tendon_length": m.getLength(state),
-        "fiber_velocity": m.getFiberVelocity(state),
-        "tendon_force": m.getTendonForce(state),
-        "active_fiber_force": m.getActiveFiberForce(state),
-        "passive_fiber_force": m.getPassiveFiberForce(state),
-        "pennation_angle": m.getPennationAngle(state),
-        "tendon_length": m.getTendonLength(state),
+        **velocity_forces_and_geometry(state, m),
     }
 
 
@@ -110,13 +107,22 @@ def observe_rigid(state, m, a):
         "fiber_length": m.getFiberLength(state),
         "muscle_tendon_length": m.getLength(state),
         "lengthening_speed": m.getLengtheningSpeed(state),
-        "fiber_velocity": m.getFiberVelocity(state),
-        "tendon_force": m.getTendonForce(state),
-        "active_fiber_force": m.getActiveFiberForce(state),
-        "passive_fiber_force": m.getPassiveFiberForce(state),
-        "pennation_angle": m.getPennationAngle(state),
-        "tendon_length": m.getTendonLength(state),
+        **velocity_forces_and_geometry(state, m),
     }
+
+
+def write_points(out_path, muscles, minimum, **samples):
+    """The JSON: the OpenSim version, the muscles' names, minimum fibre lengths and damping, then
+    the samples in the order given."""
+    out = {
+        "opensim": osim.GetVersion(),
+        "muscles": [m.getName() for m in muscles],
+        "minimum_fiber_length": minimum,
+        "fiber_damping": [m.getFiberDamping() for m in muscles],
+        **samples,
+    }
+    with open(out_path, "w") as f:
+        json.dump(out, f)
 
 
 def free(model, state, coordinate_name):
@@ -183,17 +189,9 @@ def main_rigid(path, out_path, coordinate_name, values, names, undamped):
         clamp += points
         failures += failed
 
-    out = {
-        "opensim": osim.GetVersion(),
-        "muscles": [m.getName() for m in muscles],
-        "minimum_fiber_length": minimum,
-        "fiber_damping": [m.getFiberDamping() for m in muscles],
-        "rigid": rigid,
-        "rigid_clamp": clamp,
-        "failures": failures,
-    }
-    with open(out_path, "w") as f:
-        json.dump(out, f)
+    write_points(
+        out_path, muscles, minimum, rigid=rigid, rigid_clamp=clamp, failures=failures
+    )
 
 
 def main():
@@ -310,20 +308,17 @@ def main():
                     point["tendon_slack_length"] = s
                     clamp.append(point)
 
-    out = {
-        "opensim": osim.GetVersion(),
-        "muscles": [m.getName() for m in muscles],
-        "minimum_fiber_length": minimum,
-        "fiber_damping": [m.getFiberDamping() for m in muscles],
-        "dynamics": dynamics,
-        "activation": activation,
-        "equilibrium": equilibrium,
-        "clamp": clamp,
-        "failures": failures,
-        "equilibrium_failures": equilibrium_failures,
-    }
-    with open(out_path, "w") as f:
-        json.dump(out, f)
+    write_points(
+        out_path,
+        muscles,
+        minimum,
+        dynamics=dynamics,
+        activation=activation,
+        equilibrium=equilibrium,
+        clamp=clamp,
+        failures=failures,
+        equilibrium_failures=equilibrium_failures,
+    )
 
 
 if __name__ == "__main__":

@@ -27,6 +27,8 @@ import sys
 
 import opensim as osim
 
+from muscle_points import velocity_forces_and_geometry
+
 POSTURES = [
     # (shoulder, elbow) angles [rad], and their speeds [rad/s]
     ((0.0, 0.0), (0.0, 0.0)),
@@ -50,12 +52,7 @@ def observe(state, i, m, a):
         "fiber_length": m.getStateVariableValue(state, "fiber_length"),
         "muscle_tendon_length": m.getLength(state),
         "lengthening_speed": m.getLengtheningSpeed(state),
-        "fiber_velocity": m.getFiberVelocity(state),
-        "tendon_force": m.getTendonForce(state),
-        "active_fiber_force": m.getActiveFiberForce(state),
-        "passive_fiber_force": m.getPassiveFiberForce(state),
-        "pennation_angle": m.getPennationAngle(state),
-        "tendon_length": m.getTendonLength(state),
+        **velocity_forces_and_geometry(state, m),
     }
 
 
