@@ -1,7 +1,8 @@
 //! What OpenSim's muscle classes share in this crate: the checks of the properties every
 //! `Muscle` has (its size and architecture, `MuscleFixedWidthPennationModel`'s and the
 //! first-order activation model's time constants), as OpenSim's `extendFinalizeFromProperties`
-//! accepts them, and the one error message a refused property gets; SimTK's `clamp`, `sign` and
+//! accepts them, and the one error message a refused property gets; the first-order activation
+//! dynamics and the clamps of the activation and fibre-length states; SimTK's `clamp`, `sign` and
 //! SignificantReal as OpenSim's code uses them.
 
 /// SimTK::clamp(low, v, high).
@@ -23,6 +24,56 @@ pub(crate) fn sign(x: f64) -> f64 {
         -1.0
     } else {
         0.0
+    }
+}
+
+/// â = clamp(a_min, a, 1), as OpenSim's `getActivation` clamps the state, with dâ/da (0 outside
+/// [a_min, 1]).
+pub(crate) fn clamped_activation(minimum_activation: f64, activation: f64) -> (f64, f64) {
+    let d = if activation < minimum_activation || activation > 1.0 {
+        0.0
+    } else {
+        1.0
+    };
+    (clamp(minimum_activation, activation, 1.0), d)
+}
+
+/// The fibre length state as used, max(l_m, l_min) (`clampFiberLength`), with its derivative
+/// (0 at or below l_min).
+pub(crate) fn clamped_fiber_length(minimum_fiber_length: f64, fiber_length: f64) -> (f64, f64) {
+    let d = if fiber_length > minimum_fiber_length {
+        1.0
+    } else {
+        0.0
+    };
+    (fiber_length.max(minimum_fiber_length), d)
+}
+
+/// `MuscleFirstOrderActivationDynamicModel::calcDerivative`: da/dt at excitation u and
+/// activation a, and ∂(da/dt)/∂a. â = clamp(a_min, a, 1) (the partial is 0 outside); u is used
+/// as given (OpenSim does not clamp controls); τ = τ_act (0.5 + 1.5 â) when u > â, else
+/// τ_deact / (0.5 + 1.5 â) (at u = â the deactivation branch), and da/dt = (u - â)/τ.
+pub(crate) fn first_order_activation_rate(
+    excitation: f64,
+    activation: f64,
+    minimum_activation: f64,
+    activation_time_constant: f64,
+    deactivation_time_constant: f64,
+) -> (f64, f64) {
+    let (a, da) = clamped_activation(minimum_activation, activation);
+    let factor = 0.5 + 1.5 * a;
+    if excitation > a {
+        let tau = activation_time_constant * factor;
+        let rate = (excitation - a) / tau;
+        // d/da [(u - a) / (τ_act (0.5 + 1.5 a))]
+        let d = -1.0 / tau - rate * 1.5 / factor;
+        (rate, d * da)
+    } else {
+        let tau = deactivation_time_constant / factor;
+        let rate = (excitation - a) / tau;
+        // d/da [(u - a) (0.5 + 1.5 a) / τ_deact]
+        let d = (-factor + 1.5 * (excitation - a)) / deactivation_time_constant;
+        (rate, d * da)
     }
 }
 

@@ -67,8 +67,8 @@
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
 use super::opensim_muscle::{
-    clamp, common_checks, run_checks, significant_real, Check, CommonProperties,
-    FixedWidthPennation,
+    clamp, clamped_activation, clamped_fiber_length, common_checks, first_order_activation_rate,
+    run_checks, significant_real, Check, CommonProperties, FixedWidthPennation,
 };
 pub use crate::muscle::thelen::FiberDynamics;
 
@@ -392,27 +392,14 @@ impl MillardMuscle {
     /// (`MuscleFirstOrderActivationDynamicModel::calcDerivative`); a is clamped to [a_min, 1]
     /// (partial 0 outside), u is not. At u = â OpenSim takes the deactivation branch.
     pub fn activation_rate(&self, excitation: f64, activation: f64) -> (f64, f64) {
-        let amin = self.minimum_activation;
-        let a = clamp(amin, activation, 1.0);
-        let da = if activation < amin || activation > 1.0 {
-            0.0
-        } else {
-            1.0
-        };
         let p = &self.parameters;
-        let factor = 0.5 + 1.5 * a;
-        if excitation > a {
-            let tau = p.activation_time_constant * factor;
-            let rate = (excitation - a) / tau;
-            (rate, (-1.0 / tau - rate * 1.5 / factor) * da)
-        } else {
-            let tau = p.deactivation_time_constant / factor;
-            let rate = (excitation - a) / tau;
-            (
-                rate,
-                (-factor + 1.5 * (excitation - a)) / p.deactivation_time_constant * da,
-            )
-        }
+        first_order_activation_rate(
+            excitation,
+            activation,
+            self.minimum_activation,
+            p.activation_time_constant,
+            p.deactivation_time_constant,
+        )
     }
 
     /// `MuscleFixedWidthPennationModel::calcPennationAngle` with dα/dl (0 where constant).
@@ -459,19 +446,8 @@ impl MillardMuscle {
             p.max_isometric_force,
             p.max_contraction_velocity,
         );
-        let amin = self.minimum_activation;
-        let a = clamp(amin, activation, 1.0);
-        let da = if activation < amin || activation > 1.0 {
-            0.0
-        } else {
-            1.0
-        };
-        let lce = fiber_length.max(self.min_fiber_length);
-        let dlce = if fiber_length > self.min_fiber_length {
-            1.0
-        } else {
-            0.0
-        };
+        let (a, da) = clamped_activation(self.minimum_activation, activation);
+        let (lce, dlce) = clamped_fiber_length(self.min_fiber_length, fiber_length);
         // calcMuscleLengthInfo
         let lce_n = lce / lopt;
         let (phi, dphi) = self.pennation(lce);
@@ -570,12 +546,7 @@ impl MillardMuscle {
     /// [`Self::fiber_dynamics`] gives them (bit for bit), without the fibre velocity.
     pub fn tendon_force(&self, fiber_length: f64, muscle_tendon_length: f64) -> (f64, f64) {
         let p = &self.parameters;
-        let lce = fiber_length.max(self.min_fiber_length);
-        let dlce = if fiber_length > self.min_fiber_length {
-            1.0
-        } else {
-            0.0
-        };
+        let (lce, dlce) = clamped_fiber_length(self.min_fiber_length, fiber_length);
         let (phi, dphi) = self.pennation(lce);
         let (cos_phi, sin_phi) = (phi.cos(), phi.sin());
         let tl = muscle_tendon_length - lce * cos_phi;

@@ -10,7 +10,7 @@
 //! model's: f_L's minimum 0, f_V's end slopes at most 0, a_min may be 0).
 
 use super::{FiberDynamics, MillardMuscle};
-use crate::muscle::opensim_muscle::{clamp, significant_real};
+use crate::muscle::opensim_muscle::{clamped_activation, significant_real};
 
 /// A rigid-tendon Millard muscle at one (a, l_mt, dl_mt/dt)
 /// ([`MillardMuscle::rigid_tendon_dynamics`]).
@@ -82,13 +82,7 @@ impl MillardMuscle {
             p.max_isometric_force,
             p.max_contraction_velocity,
         );
-        let amin = self.minimum_activation;
-        let a = clamp(amin, activation, 1.0);
-        let da = if activation < amin || activation > 1.0 {
-            0.0
-        } else {
-            1.0
-        };
+        let (a, da) = clamped_activation(self.minimum_activation, activation);
         // calcMuscleLengthInfo
         let (lce, dlce_dlmt) = self.rigid_tendon_fiber_length(muscle_tendon_length);
         let lce_n = lce / lopt;

@@ -101,8 +101,8 @@
 mod equilibrium;
 
 use super::opensim_muscle::{
-    clamp, common_checks, run_checks, significant_real, Check, CommonProperties,
-    FixedWidthPennation,
+    clamped_activation, clamped_fiber_length, common_checks, first_order_activation_rate,
+    run_checks, significant_real, Check, CommonProperties, FixedWidthPennation,
 };
 use serde::{Deserialize, Serialize};
 
@@ -360,26 +360,13 @@ impl ThelenMuscle {
     /// there).
     pub fn activation_rate(&self, excitation: f64, activation: f64) -> (f64, f64) {
         let p = &self.parameters;
-        let a = clamp(p.minimum_activation, activation, 1.0);
-        let da = if activation < p.minimum_activation || activation > 1.0 {
-            0.0
-        } else {
-            1.0
-        };
-        let factor = 0.5 + 1.5 * a;
-        if excitation > a {
-            let tau = p.activation_time_constant * factor;
-            let rate = (excitation - a) / tau;
-            // d/da [(u - a) / (τ_act (0.5 + 1.5 a))]
-            let d = -1.0 / tau - rate * 1.5 / factor;
-            (rate, d * da)
-        } else {
-            let tau = p.deactivation_time_constant / factor;
-            let rate = (excitation - a) / tau;
-            // d/da [(u - a) (0.5 + 1.5 a) / τ_deact]
-            let d = (-factor + 1.5 * (excitation - a)) / p.deactivation_time_constant;
-            (rate, d * da)
-        }
+        first_order_activation_rate(
+            excitation,
+            activation,
+            p.minimum_activation,
+            p.activation_time_constant,
+            p.deactivation_time_constant,
+        )
     }
 
     /// `MuscleFixedWidthPennationModel::calcPennationAngle` at a clamped fibre length, with
@@ -513,18 +500,8 @@ impl ThelenMuscle {
             p.max_isometric_force,
         );
         // Clamps of the two states, and the derivatives of the clamped values.
-        let a = clamp(p.minimum_activation, activation, 1.0);
-        let da = if activation < p.minimum_activation || activation > 1.0 {
-            0.0
-        } else {
-            1.0
-        };
-        let lce = self.min_fiber_length.max(fiber_length);
-        let dlce = if fiber_length > self.min_fiber_length {
-            1.0
-        } else {
-            0.0
-        };
+        let (a, da) = clamped_activation(p.minimum_activation, activation);
+        let (lce, dlce) = clamped_fiber_length(self.min_fiber_length, fiber_length);
         // calcMuscleLengthInfo
         let lce_n = lce / lopt;
         let (phi, dphi) = self.pennation(lce);
@@ -584,12 +561,7 @@ impl ThelenMuscle {
     /// fibre only through its length.
     pub fn tendon_force(&self, fiber_length: f64, muscle_tendon_length: f64) -> (f64, f64) {
         let p = &self.parameters;
-        let lce = self.min_fiber_length.max(fiber_length);
-        let dlce = if fiber_length > self.min_fiber_length {
-            1.0
-        } else {
-            0.0
-        };
+        let (lce, dlce) = clamped_fiber_length(self.min_fiber_length, fiber_length);
         let (phi, dphi) = self.pennation(lce);
         let (cos_phi, sin_phi) = (phi.cos(), phi.sin());
         let tl = muscle_tendon_length - lce * cos_phi;
