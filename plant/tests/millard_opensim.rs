@@ -25,7 +25,8 @@ use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
 use common::opensim_points::{
-    number, run_points_script, states_and_slack_lengths, workspace_root, Worst,
+    at_slack_length, number, run_points_script, state, states_and_slack_lengths, workspace_root,
+    Worst,
 };
 use plant::muscle::millard::{ActiveForceLengthCurveParameters, MillardMuscle, MillardParameters};
 use plant::opensim::OsimModel;
@@ -102,22 +103,9 @@ fn see_states(worst: &mut Worst, points: &Value, built: &HashMap<String, Millard
     let mut clamped = 0;
     for (p, slack) in states_and_slack_lengths(points) {
         let name = p["muscle"].as_str().unwrap();
-        let modified;
-        let m = match slack {
-            None => &built[name],
-            Some(slack) => {
-                let mut parameters = built[name].parameters().clone();
-                parameters.tendon_slack_length = slack;
-                modified = MillardMuscle::new(parameters).unwrap();
-                &modified
-            }
-        };
+        let m = at_slack_length(&built[name], slack);
         let f0 = m.parameters().max_isometric_force;
-        let (a, lm, lmt) = (
-            number(p, "activation"),
-            number(p, "fiber_length"),
-            number(p, "muscle_tendon_length"),
-        );
+        let (a, lm, lmt) = state(p);
         let d = m.fiber_dynamics(a, lm, lmt);
         let at = || {
             format!(
@@ -309,16 +297,8 @@ fn compare_rigid(model_file: &Path, posture: &str, muscles: &[&str], undamped: b
     let (mut clamped, mut saturated, mut fast) = (0, 0, 0);
     for p in sampled.iter().chain(clamp) {
         let name = p["muscle"].as_str().unwrap();
-        let modified;
-        let m = match p.get("tendon_slack_length") {
-            None => &built[name],
-            Some(slack) => {
-                let mut parameters = built[name].parameters().clone();
-                parameters.tendon_slack_length = slack.as_f64().unwrap();
-                modified = MillardMuscle::new(parameters).unwrap();
-                &modified
-            }
-        };
+        let slack = p.get("tendon_slack_length").map(|s| s.as_f64().unwrap());
+        let m = at_slack_length(&built[name], slack);
         let (f0, lopt, vmax) = (
             m.parameters().max_isometric_force,
             m.parameters().optimal_fiber_length,

@@ -9,7 +9,8 @@
 mod common;
 
 use common::opensim_points::{
-    number, run_points_script, states_and_slack_lengths, workspace_root, Worst,
+    at_slack_length, number, run_points_script, state, states_and_slack_lengths, workspace_root,
+    Worst,
 };
 use plant::muscle::thelen::ThelenMuscle;
 use plant::opensim::OsimModel;
@@ -40,16 +41,7 @@ fn see_states(
     let mut clamped = 0;
     for (p, slack) in states_and_slack_lengths(points) {
         let i = p["muscle"].as_u64().unwrap() as usize;
-        let modified;
-        let m = match slack {
-            None => &muscles[i],
-            Some(slack) => {
-                let mut parameters = muscles[i].parameters().clone();
-                parameters.tendon_slack_length = slack;
-                modified = ThelenMuscle::new(parameters).unwrap();
-                &modified
-            }
-        };
+        let m = at_slack_length(&muscles[i], slack);
         if number(p, "lengthening_speed") != 0.0 {
             moving_path += 1;
         }
@@ -57,11 +49,7 @@ fn see_states(
             clamped += 1;
         }
         let f0 = m.parameters().max_isometric_force;
-        let (a, lm, lmt) = (
-            number(p, "activation"),
-            number(p, "fiber_length"),
-            number(p, "muscle_tendon_length"),
-        );
+        let (a, lm, lmt) = state(p);
         let d = m.fiber_dynamics(a, lm, lmt);
         let at = || {
             format!(

@@ -1,10 +1,12 @@
 //! Comparing this crate's OpenSim muscles with reference points from OpenSim 4.6 itself: running
 //! a `tests/opensim/*_points.py` script in the venv (skipped when it cannot import `opensim`),
 //! reading its JSON, and recording the largest deviation per quantity against its tolerance.
+use std::borrow::Cow;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use plant::muscle::thelen::FiberDynamics;
+use plant::muscle::millard::MillardMuscle;
+use plant::muscle::thelen::{FiberDynamics, ThelenMuscle};
 use serde_json::Value;
 
 /// The workspace's root.
@@ -97,6 +99,23 @@ impl Worst {
         );
     }
 
+    /// `error_and_where(point)` for every point of `points[key]`, as `what`; returns how many.
+    fn see_each(
+        &mut self,
+        points: &Value,
+        key: &str,
+        what: &'static str,
+        tolerance: f64,
+        error_and_where: impl Fn(&Value) -> (f64, String),
+    ) -> usize {
+        let samples = points[key].as_array().unwrap();
+        for p in samples {
+            let (error, at) = error_and_where(p);
+            self.see(what, error, tolerance, || at.clone());
+        }
+        samples.len()
+    }
+
     /// OpenSim's activation rates (`points["activation"]`) against `ours(point, u, a)`, relative
     /// above 1/s; `name(point)` says where.
     pub fn see_activation_rates(
@@ -106,18 +125,13 @@ impl Worst {
         name: impl Fn(&Value) -> String,
         ours: impl Fn(&Value, f64, f64) -> f64,
     ) -> usize {
-        let rates = points["activation"].as_array().unwrap();
-        for p in rates {
+        let what = "activation rate (relative above 1/s)";
+        self.see_each(points, "activation", what, tolerance, |p| {
             let (u, a) = (number(p, "excitation"), number(p, "activation"));
             let rate = number(p, "rate");
-            self.see(
-                "activation rate (relative above 1/s)",
-                (ours(p, u, a) - rate).abs() / rate.abs().max(1.0),
-                tolerance,
-                || format!("{} u {u} a {a}", name(p)),
-            );
-        }
-        rates.len()
+            let error = (ours(p, u, a) - rate).abs() / rate.abs().max(1.0);
+            (error, format!("{} u {u} a {a}", name(p)))
+        })
     }
 
     /// OpenSim's equilibrium fibre lengths (`points["equilibrium"]`) against
@@ -129,17 +143,50 @@ impl Worst {
         name: impl Fn(&Value) -> String,
         ours: impl Fn(&Value, f64, f64) -> f64,
     ) -> usize {
-        let equilibria = points["equilibrium"].as_array().unwrap();
-        for p in equilibria {
+        let what = "equilibrium fibre length [m]";
+        self.see_each(points, "equilibrium", what, tolerance, |p| {
             let (a, lmt) = (number(p, "activation"), number(p, "muscle_tendon_length"));
-            self.see(
-                "equilibrium fibre length [m]",
-                (ours(p, a, lmt) - number(p, "fiber_length")).abs(),
-                tolerance,
-                || format!("{} a {a} l_mt {lmt}", name(p)),
-            );
-        }
-        equilibria.len()
+            let error = (ours(p, a, lmt) - number(p, "fiber_length")).abs();
+            (error, format!("{} a {a} l_mt {lmt}", name(p)))
+        })
+    }
+}
+
+/// A point's (a, l_m, l_mt).
+pub fn state(p: &Value) -> (f64, f64, f64) {
+    (
+        number(p, "activation"),
+        number(p, "fiber_length"),
+        number(p, "muscle_tendon_length"),
+    )
+}
+
+/// A muscle rebuilt with another tendon slack length (the clamp samples' copies of the model).
+pub trait WithTendonSlackLength: Clone {
+    fn with_tendon_slack_length(&self, slack: f64) -> Self;
+}
+
+impl WithTendonSlackLength for ThelenMuscle {
+    fn with_tendon_slack_length(&self, slack: f64) -> Self {
+        let mut parameters = self.parameters().clone();
+        parameters.tendon_slack_length = slack;
+        ThelenMuscle::new(parameters).unwrap()
+    }
+}
+
+impl WithTendonSlackLength for MillardMuscle {
+    fn with_tendon_slack_length(&self, slack: f64) -> Self {
+        let mut parameters = self.parameters().clone();
+        parameters.tendon_slack_length = slack;
+        MillardMuscle::new(parameters).unwrap()
+    }
+}
+
+/// `muscle` itself, or with the tendon slack length `slack` when one is given.
+pub fn at_slack_length<M: WithTendonSlackLength>(muscle: &M, slack: Option<f64>) -> Cow<'_, M> {
+    match slack {
+        None => Cow::Borrowed(muscle),
+        Some(slack) => Cow::Owned(muscle.with_tendon_slack_length(slack)),
     }
 }
 
