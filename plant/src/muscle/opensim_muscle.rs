@@ -49,6 +49,31 @@ pub(crate) fn clamped_fiber_length(minimum_fiber_length: f64, fiber_length: f64)
     (fiber_length.max(minimum_fiber_length), d)
 }
 
+/// A compliant tendon's force F0 f_T(l_t/l_s) [N] and its partial in the fibre-length state, at
+/// (l_m, l_mt): the fibre length clamped at l_min ([`clamped_fiber_length`]), (α, dα/dl_m) =
+/// `pennation(l_m)`, l_t = l_mt - l_m cos α, and (f_T, df_T/dl̃_t) = `tendon_force_length(l̃_t)`.
+pub(crate) fn compliant_tendon_force(
+    max_isometric_force: f64,
+    tendon_slack_length: f64,
+    min_fiber_length: f64,
+    pennation: impl Fn(f64) -> (f64, f64),
+    tendon_force_length: impl Fn(f64) -> (f64, f64),
+    fiber_length: f64,
+    muscle_tendon_length: f64,
+) -> (f64, f64) {
+    let (lce, dlce) = clamped_fiber_length(min_fiber_length, fiber_length);
+    let (phi, dphi) = pennation(lce);
+    let (cos_phi, sin_phi) = (phi.cos(), phi.sin());
+    let tl = muscle_tendon_length - lce * cos_phi;
+    let (fse, dfse) = tendon_force_length(tl / tendon_slack_length);
+    let dtl_dlce = lce * sin_phi * dphi - cos_phi;
+    let dfse_dtl = dfse / tendon_slack_length;
+    (
+        fse * max_isometric_force,
+        max_isometric_force * dfse_dtl * dtl_dlce * dlce,
+    )
+}
+
 /// `MuscleFirstOrderActivationDynamicModel::calcDerivative`: da/dt at excitation u and
 /// activation a, and ∂(da/dt)/∂a. â = clamp(a_min, a, 1) (the partial is 0 outside); u is used
 /// as given (OpenSim does not clamp controls); τ = τ_act (0.5 + 1.5 â) when u > â, else

@@ -101,8 +101,9 @@
 mod equilibrium;
 
 use super::opensim_muscle::{
-    clamped_activation, clamped_fiber_length, common_checks, first_order_activation_rate,
-    run_checks, significant_real, Check, CommonProperties, FixedWidthPennation,
+    clamped_activation, clamped_fiber_length, common_checks, compliant_tendon_force,
+    first_order_activation_rate, run_checks, significant_real, Check, CommonProperties,
+    FixedWidthPennation,
 };
 use serde::{Deserialize, Serialize};
 
@@ -561,16 +562,14 @@ impl ThelenMuscle {
     /// fibre only through its length.
     pub fn tendon_force(&self, fiber_length: f64, muscle_tendon_length: f64) -> (f64, f64) {
         let p = &self.parameters;
-        let (lce, dlce) = clamped_fiber_length(self.min_fiber_length, fiber_length);
-        let (phi, dphi) = self.pennation(lce);
-        let (cos_phi, sin_phi) = (phi.cos(), phi.sin());
-        let tl = muscle_tendon_length - lce * cos_phi;
-        let (fse, dfse) = self.tendon_force_length(tl / p.tendon_slack_length);
-        let dtl_dlce = lce * sin_phi * dphi - cos_phi;
-        let dfse_dtl = dfse / p.tendon_slack_length;
-        (
-            fse * p.max_isometric_force,
-            p.max_isometric_force * dfse_dtl * dtl_dlce * dlce,
+        compliant_tendon_force(
+            p.max_isometric_force,
+            p.tendon_slack_length,
+            self.min_fiber_length,
+            |l| self.pennation(l),
+            |l| self.tendon_force_length(l),
+            fiber_length,
+            muscle_tendon_length,
         )
     }
 
