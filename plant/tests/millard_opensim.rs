@@ -169,14 +169,14 @@ fn compare(
     see_minimum_fiber_lengths(&mut worst, &points, &built);
     let clamped = see_states(&mut worst, &points, &built);
     let name = |p: &Value| p["muscle"].as_str().unwrap().to_string();
-    let rates = worst.see_activation_rates(&points, 1e-14, name, |p, u, a| {
-        built[p["muscle"].as_str().unwrap()].activation_rate(u, a).0
-    });
-    let equilibria = worst.see_equilibria(&points, 1e-12, name, |p, a, lmt| {
-        built[p["muscle"].as_str().unwrap()]
-            .equilibrium_fiber_length(a, lmt)
-            .unwrap()
-    });
+    let muscle = |p: &Value| &built[p["muscle"].as_str().unwrap()];
+    let (rates, equilibria) = worst.see_activation_rates_and_equilibria(
+        &points,
+        (1e-14, 1e-12),
+        name,
+        |p, u, a| muscle(p).activation_rate(u, a).0,
+        |p, a, lmt| muscle(p).equilibrium_fiber_length(a, lmt).unwrap(),
+    );
 
     eprintln!(
         "{}{}: {} states ({clamped} clamped), {rates} activation rates, {equilibria} equilibria \

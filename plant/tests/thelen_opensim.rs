@@ -117,12 +117,13 @@ fn thelen_matches_opensim_on_arm26() {
 
     let muscle = |p: &Value| p["muscle"].as_u64().unwrap() as usize;
     let name = |p: &Value| names[muscle(p)].to_string();
-    let rates = worst.see_activation_rates(&points, 1e-12, name, |p, u, a| {
-        muscles[muscle(p)].activation_rate(u, a).0
-    });
-    let equilibria = worst.see_equilibria(&points, 1e-8, name, |p, a, lmt| {
-        muscles[muscle(p)].equilibrium_fiber_length(a, lmt).unwrap()
-    });
+    let (rates, equilibria) = worst.see_activation_rates_and_equilibria(
+        &points,
+        (1e-12, 1e-8),
+        name,
+        |p, u, a| muscles[muscle(p)].activation_rate(u, a).0,
+        |p, a, lmt| muscles[muscle(p)].equilibrium_fiber_length(a, lmt).unwrap(),
+    );
 
     eprintln!(
         "{} states ({moving_path} with the path moving, {clamped} clamped), {rates} activation \

@@ -116,39 +116,32 @@ impl Worst {
         samples.len()
     }
 
-    /// OpenSim's activation rates (`points["activation"]`) against `ours(point, u, a)`, relative
-    /// above 1/s; `name(point)` says where.
-    pub fn see_activation_rates(
+    /// OpenSim's activation rates (`points["activation"]`) against `rate(point, u, a)`,
+    /// relative above 1/s, and its equilibrium fibre lengths (`points["equilibrium"]`) against
+    /// `equilibrium(point, a, l_mt)`, to `tolerances` (rates, lengths); `name(point)` says
+    /// where. Returns how many rates and equilibria.
+    pub fn see_activation_rates_and_equilibria(
         &mut self,
         points: &Value,
-        tolerance: f64,
+        tolerances: (f64, f64),
         name: impl Fn(&Value) -> String,
-        ours: impl Fn(&Value, f64, f64) -> f64,
-    ) -> usize {
+        rate: impl Fn(&Value, f64, f64) -> f64,
+        equilibrium: impl Fn(&Value, f64, f64) -> f64,
+    ) -> (usize, usize) {
         let what = "activation rate (relative above 1/s)";
-        self.see_each(points, "activation", what, tolerance, |p| {
+        let rates = self.see_each(points, "activation", what, tolerances.0, |p| {
             let (u, a) = (number(p, "excitation"), number(p, "activation"));
-            let rate = number(p, "rate");
-            let error = (ours(p, u, a) - rate).abs() / rate.abs().max(1.0);
+            let expected = number(p, "rate");
+            let error = (rate(p, u, a) - expected).abs() / expected.abs().max(1.0);
             (error, format!("{} u {u} a {a}", name(p)))
-        })
-    }
-
-    /// OpenSim's equilibrium fibre lengths (`points["equilibrium"]`) against
-    /// `ours(point, a, l_mt)`; `name(point)` says where.
-    pub fn see_equilibria(
-        &mut self,
-        points: &Value,
-        tolerance: f64,
-        name: impl Fn(&Value) -> String,
-        ours: impl Fn(&Value, f64, f64) -> f64,
-    ) -> usize {
+        });
         let what = "equilibrium fibre length [m]";
-        self.see_each(points, "equilibrium", what, tolerance, |p| {
+        let equilibria = self.see_each(points, "equilibrium", what, tolerances.1, |p| {
             let (a, lmt) = (number(p, "activation"), number(p, "muscle_tendon_length"));
-            let error = (ours(p, a, lmt) - number(p, "fiber_length")).abs();
+            let error = (equilibrium(p, a, lmt) - number(p, "fiber_length")).abs();
             (error, format!("{} a {a} l_mt {lmt}", name(p)))
-        })
+        });
+        (rates, equilibria)
     }
 }
 
