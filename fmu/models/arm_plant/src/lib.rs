@@ -35,7 +35,7 @@ A musculoskeletal arm that moves under its muscles and external (exoskeleton) to
   f_T     = F0 f_SE((l_mt(q) - l_m cos(phi)) / l_s - 1)
 
 States: q_<c>, qd_<c> per free coordinate, a_<m>, l_m_<m> per muscle. Every muscle is OpenSim
-4.6's Thelen2003Muscle (plant/src/muscle/thelen.rs, bit-identical to OpenSim on arm26): for
+4.6's Thelen2003Muscle (plant/src/muscle/thelen/, bit-identical to OpenSim on arm26): for
 .osim files with the file's properties; for the project's TOML models with F0 = sigma PCSA, the
 file's optimal fibre length, and the tendon slack length that puts the fibre at that length at
 the middle of the coordinate ranges. Path lengths and moment arms r = -dl_mt/dq come from the
@@ -54,7 +54,7 @@ NaN are refused by name. A failed step returns fmi2Discard and leaves the state 
 the step; fmi2SetFMUstate continues bit-identically (ESDIRK34 restarts every doStep from
 (t, x, f, h)).
 Exported with --path-surrogate, the path lengths and moment arms come from a surrogate fitted
-once at export to the exact geometry (plant/src/models/path_surrogate.rs: tensor-product cubic
+once at export to the exact geometry (plant/src/models/path_surrogate/: tensor-product cubic
 stencils per muscle over the coordinates it spans), kept in resources/path_surrogate.bin.";
 
 impl ArmPlantFmu {

@@ -187,7 +187,7 @@ them). The warm starts are part of the FMU state, so a restored or deserialized 
 continues bit for bit.
 Moment arms r_<coordinate>_<muscle> are outputs too, OpenSim's sign (-dl/dq).
 Exported with --path-surrogate (OpenSim models), the moment arms come from a surrogate fitted once
-at export to the exact paths (plant/src/models/path_surrogate.rs: tensor-product cubic stencils
+at export to the exact paths (plant/src/models/path_surrogate/: tensor-product cubic stencils
 per muscle over the coordinates it spans), kept in resources/path_surrogate.bin with its check
 against the exact moment arms in resources/path_surrogate_check.txt: within 0.05 mm where the
 geometry is smooth, or the export is refused; near wrap transitions (a wrap that engages, flips
