@@ -102,6 +102,29 @@ def test_a_two_worker_sweep_equals_the_points_run_serially(client):
     assert again.drop(columns="wall_time").equals(df.drop(columns="wall_time"))
 
 
+def test_a_repeated_sweep_broadcasts_the_system_once_per_client(client, monkeypatch):
+    """A sweep repeated on one client sends the FMU's bytes to the workers at most once; after
+    the cluster lost them (a restart) the next sweep sends them again; the rows stay the same."""
+    scatters = []
+    scatter = client.scatter
+    monkeypatch.setattr(client, "scatter",
+                        lambda *args, **kwargs: scatters.append(1) or scatter(*args, **kwargs))
+
+    def sweep():
+        return cosim.sweep(elbow(), GRID, 0.2, step=1e-3, record=["alpha"], client=client,
+                           progress=False)
+    first = sweep()
+    second = sweep()
+    assert len(scatters) <= 1
+    client.restart()
+    before = len(scatters)
+    third = sweep()
+    assert len(scatters) == before + 1
+    for rows in (second, third):
+        assert (rows["status"] == "ok").all()
+        assert np.array_equal(rows["alpha"].to_numpy(), first["alpha"].to_numpy())
+
+
 def test_a_failing_point_is_a_row_with_its_error_and_the_others_complete(tmp_path, c_fmus, client):
     ssd = failing_system(tmp_path, c_fmus)
     grid = [{"b.fail_time": 10.0}, {"b.fail_time": 0.5}, {"b.fail_time": 20.0}, {"b.k": "abc"}]

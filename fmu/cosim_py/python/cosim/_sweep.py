@@ -4,7 +4,10 @@
 How the system reaches the workers: by default (`upload=True`) the driver packs it into bytes
 (an .fmu or .ssp as it is; an .ssd with every FMU and .ssv it names, as an .ssp archive; the
 input file beside it), Dask broadcasts them once to every worker (`Client.scatter`), and each
-worker process writes them to a temporary directory of its own once. With `upload=False` the
+worker process writes them to a temporary directory of its own once. The broadcast is kept for
+the next sweeps on the same client (the last 8 systems and input files, told apart by their
+bytes' digest): on 2 cores, sending ElbowPlant.fmu's 1.2 MB to both workers took 32 ms of
+every sweep. With `upload=False` the
 workers open the path they are given, which every worker must then see (a shared file system).
 
 Points are batched into tasks, by default one per worker: on a small machine the scheduler and
@@ -30,6 +33,7 @@ import sys
 import tempfile
 import threading
 import time
+import weakref
 import zipfile
 
 from . import run
@@ -37,6 +41,9 @@ from . import run
 _MATERIALIZED = {}
 _MATERIALIZE_LOCK = threading.Lock()
 _WORKDIR = None
+# Per client, the packages broadcast to its workers, by digest (see _broadcast).
+_BROADCAST = weakref.WeakKeyDictionary()
+_KEPT_BROADCASTS = 8
 
 
 def _points(grid):
@@ -169,6 +176,40 @@ class _Progress:
             sys.stderr.flush()
 
 
+def _broadcast(client, package):
+    """`package` on every worker of `client`: the futures of an earlier broadcast of the same
+    bytes while every worker still holds them, else a new broadcast, kept for the next
+    sweeps."""
+    if package is None:
+        return None
+    if package[0] == "path":
+        return client.scatter(package, broadcast=True)
+    digest = package[-1]
+    try:
+        kept = _BROADCAST.setdefault(client, {})
+    except TypeError:  # a client that cannot be referenced weakly: broadcast every time
+        return client.scatter(package, broadcast=True)
+    future = kept.get(digest)
+    if future is not None and _on_every_worker(client, future):
+        return future
+    future = client.scatter(package, broadcast=True)
+    kept.pop(digest, None)
+    kept[digest] = future
+    while len(kept) > _KEPT_BROADCASTS:
+        kept.pop(next(iter(kept)))
+    return future
+
+
+def _on_every_worker(client, futures):
+    """Whether every worker of `client` holds every one of `futures` (scattering a tuple gives
+    a tuple of futures, one per item): a worker restarted since, or a new one, has not."""
+    if not all(f.status == "finished" for f in futures):
+        return False
+    workers = set(client.scheduler_info()["workers"])
+    holders = client.who_has(list(futures))
+    return all(workers <= set(holders.get(f.key, ())) for f in futures)
+
+
 def _submit_all(client, system_package, input_package, batches, options):
     """Submits the batches; returns (futures, as_completed, future -> batch)."""
     try:
@@ -177,8 +218,8 @@ def _submit_all(client, system_package, input_package, batches, options):
     except ImportError:
         Client = None
     if Client is not None and isinstance(client, Client):
-        system_ref = client.scatter(system_package, broadcast=True)
-        input_ref = None if input_package is None else client.scatter(input_package, broadcast=True)
+        system_ref = _broadcast(client, system_package)
+        input_ref = _broadcast(client, input_package)
         futures = [client.submit(run_batch, system_ref, input_ref, b, options, pure=False)
                    for b in batches]
         return futures, dask_as_completed, {f.key: b for f, b in zip(futures, batches)}
