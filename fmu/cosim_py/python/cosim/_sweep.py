@@ -6,8 +6,8 @@ How the system reaches the workers: by default (`upload=True`) the driver packs 
 input file beside it), Dask broadcasts them once to every worker (`Client.scatter`), and each
 worker process writes them to a temporary directory of its own once. The broadcast is kept for
 the next sweeps on the same client (the last 8 systems and input files, told apart by their
-bytes' digest): on 2 cores, sending ElbowPlant.fmu's 1.2 MB to both workers took 32 ms of
-every sweep. With `upload=False` the
+bytes' digest) while every worker holds it, so that a repeated sweep does not send the bytes
+again. With `upload=False` the
 workers open the path they are given, which every worker must then see (a shared file system).
 
 Points are batched into tasks, by default one per worker: on a small machine the scheduler and
