@@ -478,3 +478,31 @@ fn tendon_force_alone_matches_the_full_evaluation() {
         assert!(compared > 100, "the grid stretches the tendon");
     }
 }
+
+/// ∂ȧ/∂u of `activation_rate_partials` (1/τ of u's branch) against a difference of the rate on
+/// that branch, and its rate and ∂ȧ/∂a equal to `activation_rate`'s, for both muscle classes.
+#[test]
+fn the_activation_rate_s_excitation_partial_is_the_branch_s_inverse_time_constant() {
+    use plant::muscle::millard::{MillardMuscle, MillardParameters};
+    use plant::muscle::thelen::{ThelenMuscle, ThelenParameters};
+    let muscles = [
+        ArmMuscle::Thelen(
+            ThelenMuscle::new(ThelenParameters::with_defaults(600.0, 0.1, 0.2, 0.3)).unwrap(),
+        ),
+        ArmMuscle::Millard(Box::new(
+            MillardMuscle::new(MillardParameters::with_defaults(600.0, 0.1, 0.2, 0.3)).unwrap(),
+        )),
+    ];
+    for muscle in &muscles {
+        for (u, a) in [(0.6, 0.2), (0.1, 0.5), (0.9, 0.95), (0.0, 0.3)] {
+            let r = muscle.activation_rate_partials(u, a);
+            assert_eq!((r.rate, r.d_activation), muscle.activation_rate(u, a));
+            let h = if u > a { 1e-7 } else { -1e-7 };
+            let difference = (muscle.activation_rate(u + h, a).0 - r.rate) / h;
+            assert!(
+                (r.d_excitation - difference).abs() <= 1e-6 * difference.abs(),
+                "{u} {a}"
+            );
+        }
+    }
+}

@@ -172,15 +172,14 @@ impl<'a> ForcePrediction<'a> {
     }
 
     /// One linearly implicit Euler step of the activation from a with u held, and the change of
-    /// its sensitivity ∂a/∂u from `sensitivity`. ∂ȧ/∂u is a one-sided difference on u's side of
-    /// the branch switch at u = a.
+    /// its sensitivity ∂a/∂u from `sensitivity` (∂ȧ/∂u = 1/τ of the branch u is on).
     fn activation_step(&self, excitation: f64, activation: f64, sensitivity: f64) -> (f64, f64) {
-        let (rate, d_rate) = self.muscle.activation_rate(excitation, activation);
-        let step = if excitation > activation { 1e-6 } else { -1e-6 };
-        let d_rate_du =
-            (self.muscle.activation_rate(excitation + step, activation).0 - rate) / step;
-        let scale = self.substep / (1.0 - self.substep * d_rate);
-        (scale * rate, scale * (d_rate_du + d_rate * sensitivity))
+        let r = self.muscle.activation_rate_partials(excitation, activation);
+        let scale = self.substep / (1.0 - self.substep * r.d_activation);
+        (
+            scale * r.rate,
+            scale * (r.d_excitation + r.d_activation * sensitivity),
+        )
     }
 
     /// F(0) and F(1).

@@ -9,6 +9,7 @@ pub mod activation;
 pub mod contractile;
 pub mod millard;
 mod opensim_muscle;
+pub use opensim_muscle::ActivationRate;
 pub mod passive;
 pub mod path;
 pub mod tendon;

@@ -74,6 +74,18 @@ pub(crate) fn compliant_tendon_force(
     )
 }
 
+/// da/dt and its partials with respect to a and u, from
+/// [`first_order_activation_rate_partials`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ActivationRate {
+    /// da/dt [1/s].
+    pub rate: f64,
+    /// ∂(da/dt)/∂a [1/s].
+    pub d_activation: f64,
+    /// ∂(da/dt)/∂u [1/s]: 1/τ of the branch u is on.
+    pub d_excitation: f64,
+}
+
 /// `MuscleFirstOrderActivationDynamicModel::calcDerivative`: da/dt at excitation u and
 /// activation a, and ∂(da/dt)/∂a. â = clamp(a_min, a, 1) (the partial is 0 outside); u is used
 /// as given (OpenSim does not clamp controls); τ = τ_act (0.5 + 1.5 â) when u > â, else
@@ -85,20 +97,46 @@ pub(crate) fn first_order_activation_rate(
     activation_time_constant: f64,
     deactivation_time_constant: f64,
 ) -> (f64, f64) {
+    let r = first_order_activation_rate_partials(
+        excitation,
+        activation,
+        minimum_activation,
+        activation_time_constant,
+        deactivation_time_constant,
+    );
+    (r.rate, r.d_activation)
+}
+
+/// [`first_order_activation_rate`] with ∂(da/dt)/∂u = 1/τ (τ does not depend on u within a
+/// branch).
+pub(crate) fn first_order_activation_rate_partials(
+    excitation: f64,
+    activation: f64,
+    minimum_activation: f64,
+    activation_time_constant: f64,
+    deactivation_time_constant: f64,
+) -> ActivationRate {
     let (a, da) = clamped_activation(minimum_activation, activation);
     let factor = 0.5 + 1.5 * a;
-    if excitation > a {
+    let (rate, d, tau) = if excitation > a {
         let tau = activation_time_constant * factor;
         let rate = (excitation - a) / tau;
         // d/da [(u - a) / (τ_act (0.5 + 1.5 a))]
-        let d = -1.0 / tau - rate * 1.5 / factor;
-        (rate, d * da)
+        (rate, -1.0 / tau - rate * 1.5 / factor, tau)
     } else {
         let tau = deactivation_time_constant / factor;
         let rate = (excitation - a) / tau;
         // d/da [(u - a) (0.5 + 1.5 a) / τ_deact]
-        let d = (-factor + 1.5 * (excitation - a)) / deactivation_time_constant;
-        (rate, d * da)
+        (
+            rate,
+            (-factor + 1.5 * (excitation - a)) / deactivation_time_constant,
+            tau,
+        )
+    };
+    ActivationRate {
+        rate,
+        d_activation: d * da,
+        d_excitation: 1.0 / tau,
     }
 }
 

@@ -13,6 +13,7 @@
 
 use crate::muscle::millard::MillardMuscle;
 use crate::muscle::thelen::{FiberDynamics, ThelenMuscle};
+use crate::muscle::ActivationRate;
 
 /// The partials a rigid tendon adds to [`FiberDynamics`]': its tendon force depends on the
 /// activation and on the path's lengthening speed directly (all zero for a compliant tendon,
@@ -47,6 +48,14 @@ impl ArmMuscle {
         match self {
             ArmMuscle::Thelen(m) => m.activation_rate(excitation, activation),
             ArmMuscle::Millard(m) => m.activation_rate(excitation, activation),
+        }
+    }
+
+    /// ȧ with its partials with respect to a and u.
+    pub fn activation_rate_partials(&self, excitation: f64, activation: f64) -> ActivationRate {
+        match self {
+            ArmMuscle::Thelen(m) => m.activation_rate_partials(excitation, activation),
+            ArmMuscle::Millard(m) => m.activation_rate_partials(excitation, activation),
         }
     }
 

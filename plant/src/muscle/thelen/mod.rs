@@ -102,8 +102,8 @@ mod equilibrium;
 
 use super::opensim_muscle::{
     clamped_activation, clamped_fiber_length, common_checks, compliant_tendon_force,
-    first_order_activation_rate, run_checks, significant_real, Check, CommonProperties,
-    FixedWidthPennation,
+    first_order_activation_rate, first_order_activation_rate_partials, run_checks,
+    significant_real, ActivationRate, Check, CommonProperties, FixedWidthPennation,
 };
 use serde::{Deserialize, Serialize};
 
@@ -362,6 +362,18 @@ impl ThelenMuscle {
     pub fn activation_rate(&self, excitation: f64, activation: f64) -> (f64, f64) {
         let p = &self.parameters;
         first_order_activation_rate(
+            excitation,
+            activation,
+            p.minimum_activation,
+            p.activation_time_constant,
+            p.deactivation_time_constant,
+        )
+    }
+
+    /// [`Self::activation_rate`] with ∂(da/dt)/∂u as well.
+    pub fn activation_rate_partials(&self, excitation: f64, activation: f64) -> ActivationRate {
+        let p = &self.parameters;
+        first_order_activation_rate_partials(
             excitation,
             activation,
             p.minimum_activation,
