@@ -74,8 +74,7 @@ pub(crate) fn compliant_tendon_force(
     )
 }
 
-/// da/dt and its partials with respect to a and u, from
-/// [`first_order_activation_rate_partials`].
+/// da/dt of the first-order activation dynamics and its partials with respect to a and u.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ActivationRate {
     /// da/dt [1/s].
@@ -86,57 +85,45 @@ pub struct ActivationRate {
     pub d_excitation: f64,
 }
 
-/// `MuscleFirstOrderActivationDynamicModel::calcDerivative`: da/dt at excitation u and
-/// activation a, and ∂(da/dt)/∂a. â = clamp(a_min, a, 1) (the partial is 0 outside); u is used
-/// as given (OpenSim does not clamp controls); τ = τ_act (0.5 + 1.5 â) when u > â, else
-/// τ_deact / (0.5 + 1.5 â) (at u = â the deactivation branch), and da/dt = (u - â)/τ.
-pub(crate) fn first_order_activation_rate(
-    excitation: f64,
-    activation: f64,
-    minimum_activation: f64,
-    activation_time_constant: f64,
-    deactivation_time_constant: f64,
-) -> (f64, f64) {
-    let r = first_order_activation_rate_partials(
-        excitation,
-        activation,
-        minimum_activation,
-        activation_time_constant,
-        deactivation_time_constant,
-    );
-    (r.rate, r.d_activation)
+/// `MuscleFirstOrderActivationDynamicModel`: a_min and the two time constants [s].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct FirstOrderActivation {
+    pub minimum_activation: f64,
+    pub activation_time_constant: f64,
+    pub deactivation_time_constant: f64,
 }
 
-/// [`first_order_activation_rate`] with ∂(da/dt)/∂u = 1/τ (τ does not depend on u within a
-/// branch).
-pub(crate) fn first_order_activation_rate_partials(
-    excitation: f64,
-    activation: f64,
-    minimum_activation: f64,
-    activation_time_constant: f64,
-    deactivation_time_constant: f64,
-) -> ActivationRate {
-    let (a, da) = clamped_activation(minimum_activation, activation);
-    let factor = 0.5 + 1.5 * a;
-    let (rate, d, tau) = if excitation > a {
-        let tau = activation_time_constant * factor;
-        let rate = (excitation - a) / tau;
-        // d/da [(u - a) / (τ_act (0.5 + 1.5 a))]
-        (rate, -1.0 / tau - rate * 1.5 / factor, tau)
-    } else {
-        let tau = deactivation_time_constant / factor;
-        let rate = (excitation - a) / tau;
-        // d/da [(u - a) (0.5 + 1.5 a) / τ_deact]
-        (
+impl FirstOrderActivation {
+    /// `calcDerivative`: da/dt at excitation u and activation a, and ∂(da/dt)/∂a.
+    pub(crate) fn rate(&self, excitation: f64, activation: f64) -> (f64, f64) {
+        let r = self.rate_partials(excitation, activation);
+        (r.rate, r.d_activation)
+    }
+
+    /// [`Self::rate`] with ∂(da/dt)/∂u = 1/τ (τ does not depend on u within a branch).
+    /// â = clamp(a_min, a, 1) (the partials in a are 0 outside); u is used as given (OpenSim
+    /// does not clamp controls); τ = τ_act (0.5 + 1.5 â) when u > â, else τ_deact / (0.5 +
+    /// 1.5 â) (at u = â the deactivation branch), and da/dt = (u - â)/τ.
+    pub(crate) fn rate_partials(&self, excitation: f64, activation: f64) -> ActivationRate {
+        let (a, da) = clamped_activation(self.minimum_activation, activation);
+        let factor = 0.5 + 1.5 * a;
+        let (rate, d, tau) = if excitation > a {
+            let tau = self.activation_time_constant * factor;
+            let rate = (excitation - a) / tau;
+            // d/da [(u - a) / (τ_act (0.5 + 1.5 a))]
+            (rate, -1.0 / tau - rate * 1.5 / factor, tau)
+        } else {
+            let tau = self.deactivation_time_constant / factor;
+            let rate = (excitation - a) / tau;
+            // d/da [(u - a) (0.5 + 1.5 a) / τ_deact]
+            let d = (-factor + 1.5 * (excitation - a)) / self.deactivation_time_constant;
+            (rate, d, tau)
+        };
+        ActivationRate {
             rate,
-            (-factor + 1.5 * (excitation - a)) / deactivation_time_constant,
-            tau,
-        )
-    };
-    ActivationRate {
-        rate,
-        d_activation: d * da,
-        d_excitation: 1.0 / tau,
+            d_activation: d * da,
+            d_excitation: 1.0 / tau,
+        }
     }
 }
 

@@ -68,8 +68,8 @@
 
 use super::opensim_muscle::{
     clamp, clamped_activation, clamped_fiber_length, common_checks, compliant_tendon_force,
-    first_order_activation_rate, first_order_activation_rate_partials, run_checks,
-    significant_real, ActivationRate, Check, CommonProperties, FixedWidthPennation,
+    run_checks, significant_real, ActivationRate, Check, CommonProperties, FirstOrderActivation,
+    FixedWidthPennation,
 };
 pub use crate::muscle::thelen::FiberDynamics;
 
@@ -393,26 +393,22 @@ impl MillardMuscle {
     /// (`MuscleFirstOrderActivationDynamicModel::calcDerivative`); a is clamped to [a_min, 1]
     /// (partial 0 outside), u is not. At u = â OpenSim takes the deactivation branch.
     pub fn activation_rate(&self, excitation: f64, activation: f64) -> (f64, f64) {
-        let p = &self.parameters;
-        first_order_activation_rate(
-            excitation,
-            activation,
-            self.minimum_activation,
-            p.activation_time_constant,
-            p.deactivation_time_constant,
-        )
+        self.activation_model().rate(excitation, activation)
     }
 
     /// [`Self::activation_rate`] with ∂(da/dt)/∂u as well.
     pub fn activation_rate_partials(&self, excitation: f64, activation: f64) -> ActivationRate {
+        self.activation_model()
+            .rate_partials(excitation, activation)
+    }
+
+    fn activation_model(&self) -> FirstOrderActivation {
         let p = &self.parameters;
-        first_order_activation_rate_partials(
-            excitation,
-            activation,
-            self.minimum_activation,
-            p.activation_time_constant,
-            p.deactivation_time_constant,
-        )
+        FirstOrderActivation {
+            minimum_activation: self.minimum_activation,
+            activation_time_constant: p.activation_time_constant,
+            deactivation_time_constant: p.deactivation_time_constant,
+        }
     }
 
     /// `MuscleFixedWidthPennationModel::calcPennationAngle` with dα/dl (0 where constant).

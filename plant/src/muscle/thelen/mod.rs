@@ -101,9 +101,9 @@
 mod equilibrium;
 
 use super::opensim_muscle::{
-    clamped_activation, clamped_fiber_length, common_checks, compliant_tendon_force,
-    first_order_activation_rate, first_order_activation_rate_partials, run_checks,
-    significant_real, ActivationRate, Check, CommonProperties, FixedWidthPennation,
+    clamped_activation, clamped_fiber_length, common_checks, compliant_tendon_force, run_checks,
+    significant_real, ActivationRate, Check, CommonProperties, FirstOrderActivation,
+    FixedWidthPennation,
 };
 use serde::{Deserialize, Serialize};
 
@@ -360,26 +360,22 @@ impl ThelenMuscle {
     /// rate is 0 and continuous, but its partial jumps (OpenSim takes the deactivation branch
     /// there).
     pub fn activation_rate(&self, excitation: f64, activation: f64) -> (f64, f64) {
-        let p = &self.parameters;
-        first_order_activation_rate(
-            excitation,
-            activation,
-            p.minimum_activation,
-            p.activation_time_constant,
-            p.deactivation_time_constant,
-        )
+        self.activation_model().rate(excitation, activation)
     }
 
     /// [`Self::activation_rate`] with ∂(da/dt)/∂u as well.
     pub fn activation_rate_partials(&self, excitation: f64, activation: f64) -> ActivationRate {
+        self.activation_model()
+            .rate_partials(excitation, activation)
+    }
+
+    fn activation_model(&self) -> FirstOrderActivation {
         let p = &self.parameters;
-        first_order_activation_rate_partials(
-            excitation,
-            activation,
-            p.minimum_activation,
-            p.activation_time_constant,
-            p.deactivation_time_constant,
-        )
+        FirstOrderActivation {
+            minimum_activation: p.minimum_activation,
+            activation_time_constant: p.activation_time_constant,
+            deactivation_time_constant: p.deactivation_time_constant,
+        }
     }
 
     /// `MuscleFixedWidthPennationModel::calcPennationAngle` at a clamped fibre length, with
