@@ -9,7 +9,7 @@ pub mod activation;
 pub mod contractile;
 pub mod millard;
 mod opensim_muscle;
-pub use opensim_muscle::ActivationRate;
+pub use opensim_muscle::{ActivationRate, FirstOrderActivation};
 pub mod passive;
 pub mod path;
 pub mod tendon;

@@ -87,7 +87,7 @@ pub struct ActivationRate {
 
 /// `MuscleFirstOrderActivationDynamicModel`: a_min and the two time constants [s].
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub(crate) struct FirstOrderActivation {
+pub struct FirstOrderActivation {
     pub minimum_activation: f64,
     pub activation_time_constant: f64,
     pub deactivation_time_constant: f64,
@@ -95,7 +95,7 @@ pub(crate) struct FirstOrderActivation {
 
 impl FirstOrderActivation {
     /// `calcDerivative`: da/dt at excitation u and activation a, and ∂(da/dt)/∂a.
-    pub(crate) fn rate(&self, excitation: f64, activation: f64) -> (f64, f64) {
+    pub fn rate(&self, excitation: f64, activation: f64) -> (f64, f64) {
         let r = self.rate_partials(excitation, activation);
         (r.rate, r.d_activation)
     }
@@ -104,7 +104,7 @@ impl FirstOrderActivation {
     /// â = clamp(a_min, a, 1) (the partials in a are 0 outside); u is used as given (OpenSim
     /// does not clamp controls); τ = τ_act (0.5 + 1.5 â) when u > â, else τ_deact / (0.5 +
     /// 1.5 â) (at u = â the deactivation branch), and da/dt = (u - â)/τ.
-    pub(crate) fn rate_partials(&self, excitation: f64, activation: f64) -> ActivationRate {
+    pub fn rate_partials(&self, excitation: f64, activation: f64) -> ActivationRate {
         let (a, da) = clamped_activation(self.minimum_activation, activation);
         let factor = 0.5 + 1.5 * a;
         let (rate, d, tau) = if excitation > a {

@@ -20,11 +20,6 @@ use variables::Variables;
 
 pub const SETTINGS_FILE: &str = ExportKind::Controller.settings_file();
 
-/// The longest prediction horizon [s]: T_lookahead's maximum. A communication step longer than
-/// it is predicted over it (the reference's and the paths' Taylor extrapolations, and the
-/// muscles' response, mean nothing further ahead).
-const LONGEST_HORIZON: f64 = 1.0;
-
 pub struct MuscleControllerFmu {
     controller: MuscleController,
     vars: Variables,
@@ -125,7 +120,7 @@ impl MuscleControllerFmu {
                 .vars
                 .lookahead(v)
                 .max(self.last_step)
-                .min(LONGEST_HORIZON);
+                .min(variables::LONGEST_LOOKAHEAD);
             self.controller
                 .control(reference, measured, &i.ratios, gains, horizon)
         }

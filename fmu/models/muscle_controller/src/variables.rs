@@ -11,6 +11,11 @@ use fmu::variable::Variability;
 use fmu::{Boolean, Declaration, Handle, Real, Values, VariableId};
 use plant::models::arm_plant::ArmPlant;
 
+/// T_lookahead's largest value [s], and the longest horizon a prediction looks ahead: a
+/// communication step longer than it is predicted over it (the reference's and the paths' Taylor
+/// extrapolations, and the muscles' response, mean nothing further ahead).
+pub(crate) const LONGEST_LOOKAHEAD: f64 = 1.0;
+
 /// The activation the measured-state inputs start at (ArmPlant's start excitation).
 pub(crate) const START_ACTIVATION: f64 = 0.05;
 
@@ -182,11 +187,11 @@ impl Variables {
         let lookahead: Real = d
             .real(
                 "T_lookahead",
-                "Shortest horizon at whose end the muscles deliver the desired forces: max(T_lookahead, step) (CMC's time window)",
+                "Shortest horizon at whose end the muscles deliver the desired forces: min(max(T_lookahead, step), 1 s) (CMC's time window)",
             )
             .parameter()
             .unit("s")
-            .range(1e-4, 1.0)
+            .range(1e-4, LONGEST_LOOKAHEAD)
             .start(0.005)
             .into();
         let assist_measured: Boolean = d

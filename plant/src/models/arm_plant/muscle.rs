@@ -54,8 +54,8 @@ impl ArmMuscle {
     /// ȧ with its partials with respect to a and u.
     pub fn activation_rate_partials(&self, excitation: f64, activation: f64) -> ActivationRate {
         match self {
-            ArmMuscle::Thelen(m) => m.activation_rate_partials(excitation, activation),
-            ArmMuscle::Millard(m) => m.activation_rate_partials(excitation, activation),
+            ArmMuscle::Thelen(m) => m.activation_model().rate_partials(excitation, activation),
+            ArmMuscle::Millard(m) => m.activation_model().rate_partials(excitation, activation),
         }
     }
 

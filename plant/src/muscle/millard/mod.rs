@@ -68,7 +68,7 @@
 
 use super::opensim_muscle::{
     clamp, clamped_activation, clamped_fiber_length, common_checks, compliant_tendon_force,
-    run_checks, significant_real, ActivationRate, Check, CommonProperties, FirstOrderActivation,
+    run_checks, significant_real, Check, CommonProperties, FirstOrderActivation,
     FixedWidthPennation,
 };
 pub use crate::muscle::thelen::FiberDynamics;
@@ -396,13 +396,8 @@ impl MillardMuscle {
         self.activation_model().rate(excitation, activation)
     }
 
-    /// [`Self::activation_rate`] with ∂(da/dt)/∂u as well.
-    pub fn activation_rate_partials(&self, excitation: f64, activation: f64) -> ActivationRate {
-        self.activation_model()
-            .rate_partials(excitation, activation)
-    }
-
-    fn activation_model(&self) -> FirstOrderActivation {
+    /// The activation dynamics with this muscle's a_min and time constants.
+    pub fn activation_model(&self) -> FirstOrderActivation {
         let p = &self.parameters;
         FirstOrderActivation {
             minimum_activation: self.minimum_activation,

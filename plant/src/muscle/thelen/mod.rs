@@ -102,8 +102,7 @@ mod equilibrium;
 
 use super::opensim_muscle::{
     clamped_activation, clamped_fiber_length, common_checks, compliant_tendon_force, run_checks,
-    significant_real, ActivationRate, Check, CommonProperties, FirstOrderActivation,
-    FixedWidthPennation,
+    significant_real, Check, CommonProperties, FirstOrderActivation, FixedWidthPennation,
 };
 use serde::{Deserialize, Serialize};
 
@@ -363,13 +362,8 @@ impl ThelenMuscle {
         self.activation_model().rate(excitation, activation)
     }
 
-    /// [`Self::activation_rate`] with ∂(da/dt)/∂u as well.
-    pub fn activation_rate_partials(&self, excitation: f64, activation: f64) -> ActivationRate {
-        self.activation_model()
-            .rate_partials(excitation, activation)
-    }
-
-    fn activation_model(&self) -> FirstOrderActivation {
+    /// The activation dynamics with this muscle's a_min and time constants.
+    pub fn activation_model(&self) -> FirstOrderActivation {
         let p = &self.parameters;
         FirstOrderActivation {
             minimum_activation: p.minimum_activation,
