@@ -56,17 +56,16 @@ pub(crate) fn compliant_tendon_force(
     max_isometric_force: f64,
     tendon_slack_length: f64,
     min_fiber_length: f64,
-    pennation: impl Fn(f64) -> (f64, f64),
+    pennation: impl Fn(f64) -> Pennation,
     tendon_force_length: impl Fn(f64) -> (f64, f64),
     fiber_length: f64,
     muscle_tendon_length: f64,
 ) -> (f64, f64) {
     let (lce, dlce) = clamped_fiber_length(min_fiber_length, fiber_length);
-    let (phi, dphi) = pennation(lce);
-    let (cos_phi, sin_phi) = (phi.cos(), phi.sin());
-    let tl = muscle_tendon_length - lce * cos_phi;
+    let phi = pennation(lce);
+    let tl = muscle_tendon_length - lce * phi.cos;
     let (fse, dfse) = tendon_force_length(tl / tendon_slack_length);
-    let dtl_dlce = lce * sin_phi * dphi - cos_phi;
+    let dtl_dlce = lce * phi.sin * phi.d_angle - phi.cos;
     let dfse_dtl = dfse / tendon_slack_length;
     (
         fse * max_isometric_force,
@@ -139,21 +138,49 @@ pub(crate) struct FixedWidthPennation {
     pub min_fiber_length: f64,
 }
 
+/// A pennation angle α with dα/dl and its cosine and sine.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct Pennation {
+    pub angle: f64,
+    /// dα/dl [1/m].
+    pub d_angle: f64,
+    pub cos: f64,
+    pub sin: f64,
+}
+
 impl FixedWidthPennation {
     /// `calcPennationAngle` at fibre length l with dα/dl (`calc_DPennationAngle_DfiberLength`;
-    /// 0 where the angle is constant).
-    pub(crate) fn angle(&self, fiber_length: f64) -> (f64, f64) {
+    /// 0 where the angle is constant), and cos α and sin α. Where α follows the fibre,
+    /// sin α = h / l and cos α = √(1 - sin² α) (which dα/dl needs too), not cos and sin of
+    /// asin(h / l) again: the same values to rounding, at a fraction of the cost.
+    pub(crate) fn angle(&self, fiber_length: f64) -> Pennation {
         if !self.pennated {
-            return (0.0, 0.0);
+            return Pennation {
+                angle: 0.0,
+                d_angle: 0.0,
+                cos: 1.0,
+                sin: 0.0,
+            };
         }
         if fiber_length > self.min_fiber_length {
             let sin_phi = self.height / fiber_length;
             if sin_phi < self.max_sin_pennation {
-                let d = (-sin_phi / fiber_length) / (1.0 - sin_phi * sin_phi).sqrt();
-                return (sin_phi.asin(), d);
+                let cos_phi = (1.0 - sin_phi * sin_phi).sqrt();
+                return Pennation {
+                    angle: sin_phi.asin(),
+                    d_angle: (-sin_phi / fiber_length) / cos_phi,
+                    cos: cos_phi,
+                    sin: sin_phi,
+                };
             }
         }
-        (self.max_pennation_angle, 0.0)
+        let phi = self.max_pennation_angle;
+        Pennation {
+            angle: phi,
+            d_angle: 0.0,
+            cos: phi.cos(),
+            sin: phi.sin(),
+        }
     }
 }
 

@@ -87,14 +87,16 @@ impl Multibody {
     pub(super) fn positions(&self, q: &[f64], w: &mut Workspace) {
         w.prepare(self.nodes.len(), self.n_coordinates());
         for (i, node) in self.nodes.iter().enumerate() {
-            let (parent_rotation, parent_position) = match node.parent {
-                Some(p) => (w.rotation[p], w.position[p]),
-                None => (Matrix3::identity(), Vector3::zeros()),
-            };
             let c = node.primitive.drive.coordinate;
             let [theta, slope, curvature] = node.primitive.drive.evaluate(q[c]);
-            let placed = parent_rotation * node.offset.rotation;
-            let origin = parent_position + parent_rotation * node.offset.translation;
+            // A root is placed in ground directly (multiplying by the identity is exact).
+            let (placed, origin) = match node.parent {
+                Some(p) => (
+                    w.rotation[p] * node.offset.rotation,
+                    w.position[p] + w.rotation[p] * node.offset.translation,
+                ),
+                None => (node.offset.rotation, node.offset.translation),
+            };
             let direction = placed * node.primitive.axis;
             let (rotation, position, axis) = match node.primitive.kind {
                 MotionKind::Rotation => (

@@ -69,7 +69,7 @@
 use super::opensim_muscle::{
     clamp, clamped_activation, clamped_fiber_length, common_checks, compliant_tendon_force,
     run_checks, significant_real, Check, CommonProperties, FirstOrderActivation,
-    FixedWidthPennation,
+    FixedWidthPennation, Pennation,
 };
 pub use crate::muscle::thelen::FiberDynamics;
 
@@ -407,7 +407,7 @@ impl MillardMuscle {
     }
 
     /// `MuscleFixedWidthPennationModel::calcPennationAngle` with dα/dl (0 where constant).
-    fn pennation(&self, fiber_length: f64) -> (f64, f64) {
+    fn pennation(&self, fiber_length: f64) -> Pennation {
         FixedWidthPennation {
             pennated: self.pennated,
             height: self.height,
@@ -454,8 +454,12 @@ impl MillardMuscle {
         let (lce, dlce) = clamped_fiber_length(self.min_fiber_length, fiber_length);
         // calcMuscleLengthInfo
         let lce_n = lce / lopt;
-        let (phi, dphi) = self.pennation(lce);
-        let (cos_phi, sin_phi) = (phi.cos(), phi.sin());
+        let Pennation {
+            angle: phi,
+            d_angle: dphi,
+            cos: cos_phi,
+            sin: sin_phi,
+        } = self.pennation(lce);
         let tl = muscle_tendon_length - lce * cos_phi;
         let tl_n = tl / ls;
         let (fpe, dfpe) = self.fiber_force_length.eval(lce_n);
@@ -744,7 +748,7 @@ mod tests {
         for &a in &[0.0, 0.02, 0.1, 0.35, 0.8, 1.0] {
             for &lm_n in &[0.5, 0.8, 1.0, 1.15, 1.4] {
                 let lm = lm_n * p.optimal_fiber_length;
-                let (phi, _) = m.pennation(lm);
+                let phi = m.pennation(lm).angle;
                 for &strain in &[-0.01, 0.003, 0.01, 0.02, 0.03, 0.05] {
                     let lmt = lm * phi.cos() + p.tendon_slack_length * (1.0 + strain);
                     points.push((a, lm, lmt));

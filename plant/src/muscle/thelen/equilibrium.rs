@@ -155,7 +155,7 @@ impl<'a> Equilibrium<'a> {
     /// positionFunc.
     fn position(&mut self) {
         let p = &self.m.parameters;
-        self.phi = self.m.pennation(self.lce).0;
+        self.phi = self.m.pennation(self.lce).angle;
         self.cos_phi = self.phi.cos();
         self.tl = self.ml - self.lce * self.cos_phi;
         self.lce_n = self.lce / p.optimal_fiber_length;
@@ -188,7 +188,9 @@ impl<'a> Equilibrium<'a> {
         let lce = self.lce;
         let vol = self.m.height;
         let lce_n = lce / lopt;
-        let dfal = self.m.d_active_force_length(lce_n);
+        let dfal = self
+            .m
+            .d_active_force_length(lce_n, self.m.active_force_length(lce_n));
         let dfpe = self.m.passive_force_length(lce_n).1;
         let d_fm_dlce = ((self.ma * self.fv) * dfal + dfpe) * f0 * (1.0 / lopt);
         let tmp1 = vol * vol;

@@ -103,6 +103,7 @@ mod equilibrium;
 use super::opensim_muscle::{
     clamped_activation, clamped_fiber_length, common_checks, compliant_tendon_force, run_checks,
     significant_real, Check, CommonProperties, FirstOrderActivation, FixedWidthPennation,
+    Pennation,
 };
 use serde::{Deserialize, Serialize};
 
@@ -374,7 +375,7 @@ impl ThelenMuscle {
 
     /// `MuscleFixedWidthPennationModel::calcPennationAngle` at a clamped fibre length, with
     /// dα/dl (0 where the angle is constant).
-    fn pennation(&self, fiber_length: f64) -> (f64, f64) {
+    fn pennation(&self, fiber_length: f64) -> Pennation {
         FixedWidthPennation {
             pennated: self.pennated,
             height: self.height,
@@ -391,25 +392,24 @@ impl ThelenMuscle {
         (-x / self.parameters.kshape_active).exp()
     }
 
-    /// `Thelen2003Muscle::calcDfalDlceN`.
-    fn d_active_force_length(&self, normalised_length: f64) -> f64 {
+    /// `Thelen2003Muscle::calcDfalDlceN`, -2 (l̃ - 1)/k_shape f_l, from the value
+    /// f_l = [`Self::active_force_length`] at the same l̃ (OpenSim evaluates its exponential
+    /// again).
+    fn d_active_force_length(&self, normalised_length: f64, value: f64) -> f64 {
         let t1 = normalised_length - 1.0;
         let t2 = 1.0 / self.parameters.kshape_active;
-        let t6 = (-(t1 * t1) * t2).exp();
-        -2.0 * t1 * t2 * t6
+        -2.0 * t1 * t2 * value
     }
 
-    /// `Thelen2003Muscle::calcfpe` and `calcDfpeDlceN`.
+    /// `Thelen2003Muscle::calcfpe` and `calcDfpeDlceN` (one exponential for both).
     fn passive_force_length(&self, normalised_length: f64) -> (f64, f64) {
         if normalised_length > 1.0 {
             let p = &self.parameters;
             let e0 = p.fmax_muscle_strain;
             let kpe = p.kshape_passive;
-            let force =
-                ((kpe * (normalised_length - 1.0) / e0).exp() - 1.0) / self.passive_denominator;
-            let t1 = 1.0 / e0;
-            let t6 = (kpe * (normalised_length - 1.0) * t1).exp();
-            let slope = kpe * t1 * t6 / self.passive_denominator;
+            let e = (kpe * (normalised_length - 1.0) / e0).exp();
+            let force = (e - 1.0) / self.passive_denominator;
+            let slope = kpe * (1.0 / e0) * e / self.passive_denominator;
             (force, slope)
         } else {
             (0.0, 0.0)
@@ -507,12 +507,16 @@ impl ThelenMuscle {
         let (lce, dlce) = clamped_fiber_length(self.min_fiber_length, fiber_length);
         // calcMuscleLengthInfo
         let lce_n = lce / lopt;
-        let (phi, dphi) = self.pennation(lce);
-        let (cos_phi, sin_phi) = (phi.cos(), phi.sin());
+        let Pennation {
+            angle: phi,
+            d_angle: dphi,
+            cos: cos_phi,
+            sin: sin_phi,
+        } = self.pennation(lce);
         let tl = muscle_tendon_length - lce * cos_phi;
         let (fpe, dfpe) = self.passive_force_length(lce_n);
         let fal = self.active_force_length(lce_n);
-        let dfal = self.d_active_force_length(lce_n);
+        let dfal = self.d_active_force_length(lce_n, fal);
         // calcFiberVelocityInfo
         let (fse, dfse) = self.tendon_force_length(tl / ls);
         let afalfv = (fse / cos_phi) - fpe;
@@ -727,7 +731,7 @@ mod tests {
         for &a in &[0.01, 0.02, 0.1, 0.35, 0.8, 1.0] {
             for &lm_n in &[0.55, 0.8, 1.0, 1.15, 1.4] {
                 let lm = lm_n * p.optimal_fiber_length;
-                let (phi, _) = m.pennation(lm);
+                let phi = m.pennation(lm).angle;
                 for &strain in &[0.003, 0.01, 0.02, 0.03, 0.04, 0.06] {
                     let lmt = lm * phi.cos() + p.tendon_slack_length * (1.0 + strain);
                     points.push((a, lm, lmt));
@@ -820,7 +824,7 @@ mod tests {
         let m = tri_long();
         let p = m.parameters.clone();
         let lm = p.optimal_fiber_length;
-        let lmt = lm * m.pennation(lm).0.cos() + p.tendon_slack_length * 1.02;
+        let lmt = lm * m.pennation(lm).cos + p.tendon_slack_length * 1.02;
         for a in [0.0, 0.005, 1.2] {
             let d = m.fiber_dynamics(a, lm, lmt);
             assert_eq!(d.d_velocity_d_activation, 0.0);
