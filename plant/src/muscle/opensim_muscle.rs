@@ -138,25 +138,30 @@ pub(crate) struct FixedWidthPennation {
     pub min_fiber_length: f64,
 }
 
-/// A pennation angle α with dα/dl and its cosine and sine.
+/// A pennation angle α by its cosine and sine, with dα/dl.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(crate) struct Pennation {
-    pub angle: f64,
     /// dα/dl [1/m].
     pub d_angle: f64,
     pub cos: f64,
     pub sin: f64,
 }
 
+impl Pennation {
+    /// α [rad].
+    pub fn angle(&self) -> f64 {
+        self.sin.atan2(self.cos)
+    }
+}
+
 impl FixedWidthPennation {
-    /// `calcPennationAngle` at fibre length l with dα/dl (`calc_DPennationAngle_DfiberLength`;
-    /// 0 where the angle is constant), and cos α and sin α. Where α follows the fibre,
-    /// sin α = h / l and cos α = √(1 - sin² α) (which dα/dl needs too), not cos and sin of
-    /// asin(h / l) again: the same values to rounding, at a fraction of the cost.
+    /// `calcPennationAngle` at fibre length l, as cos α and sin α, with dα/dl
+    /// (`calc_DPennationAngle_DfiberLength`; 0 where the angle is constant). Where α follows
+    /// the fibre, sin α = h / l and cos α = √(1 - sin² α) (which dα/dl needs too): the muscle
+    /// equations need only these, not α = asin(h / l) itself.
     pub(crate) fn angle(&self, fiber_length: f64) -> Pennation {
         if !self.pennated {
             return Pennation {
-                angle: 0.0,
                 d_angle: 0.0,
                 cos: 1.0,
                 sin: 0.0,
@@ -167,7 +172,6 @@ impl FixedWidthPennation {
             if sin_phi < self.max_sin_pennation {
                 let cos_phi = (1.0 - sin_phi * sin_phi).sqrt();
                 return Pennation {
-                    angle: sin_phi.asin(),
                     d_angle: (-sin_phi / fiber_length) / cos_phi,
                     cos: cos_phi,
                     sin: sin_phi,
@@ -176,7 +180,6 @@ impl FixedWidthPennation {
         }
         let phi = self.max_pennation_angle;
         Pennation {
-            angle: phi,
             d_angle: 0.0,
             cos: phi.cos(),
             sin: phi.sin(),

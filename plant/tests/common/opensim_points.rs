@@ -87,7 +87,7 @@ impl Worst {
         }
         self.see(
             "pennation angle [rad]",
-            (ours.pennation_angle - number(p, "pennation_angle")).abs(),
+            (ours.pennation_angle() - number(p, "pennation_angle")).abs(),
             geometry_tolerance,
             &at,
         );

@@ -24,12 +24,12 @@ fn accumulate_row(values: &mut [f64], row: &[f32], w: &[f64; 4]) {
     let (c0, rest) = row.split_at(nf);
     let (c1, rest) = rest.split_at(nf);
     let (c2, c3) = rest.split_at(nf);
-    let (c1, c2, c3) = (&c1[..nf], &c2[..nf], &c3[..nf]);
-    for f in 0..nf {
-        values[f] += w[0] * f64::from(c0[f])
-            + w[1] * f64::from(c1[f])
-            + w[2] * f64::from(c2[f])
-            + w[3] * f64::from(c3[f]);
+    let nodes = c0.iter().zip(c1).zip(c2.iter().zip(&c3[..nf]));
+    for (v, ((&s0, &s1), (&s2, &s3))) in values.iter_mut().zip(nodes) {
+        *v += w[0] * f64::from(s0)
+            + w[1] * f64::from(s1)
+            + w[2] * f64::from(s2)
+            + w[3] * f64::from(s3);
     }
 }
 
@@ -46,7 +46,8 @@ impl Grid {
         let hi = self.point(k, self.points[k] - 1);
         let xc = x.clamp(self.lo[k], hi);
         let u = (xc - self.lo[k]) / self.step[k];
-        let cell = u.floor().max(0.0) as usize;
+        // u >= 0 (x is clamped into the grid), so truncation is its floor.
+        let cell = u.max(0.0) as usize;
         let first = cell.saturating_sub(1).min(self.points[k] - 4);
         (xc, u, first)
     }
@@ -67,10 +68,14 @@ impl Grid {
             w[k] = weights(u - first as f64 - 1.0);
             base += first * self.strides[k];
         }
-        let mut out = [0.0f64; 64];
-        let mut heap;
-        let values: &mut [f64] = if nf <= out.len() {
-            &mut out[..nf]
+        // Zeroed storage for the nf sums: a small array for the usual few muscles per grid.
+        let (mut small, mut large, mut heap);
+        let values: &mut [f64] = if nf <= 16 {
+            small = [0.0f64; 16];
+            &mut small[..nf]
+        } else if nf <= 64 {
+            large = [0.0f64; 64];
+            &mut large[..nf]
         } else {
             heap = vec![0.0; nf];
             &mut heap
@@ -108,9 +113,11 @@ impl Grid {
         for (v, b) in values.iter_mut().zip(&self.base) {
             *v += b;
         }
-        for (f, target) in self.targets.iter().enumerate() {
+        let rows = arms.nrows();
+        let arms = arms.as_mut_slice();
+        for (target, &v) in self.targets.iter().zip(values.iter()) {
             if let Target::MomentArm { muscle, coordinate } = *target {
-                arms[(coordinate, muscle)] = values[f];
+                arms[muscle * rows + coordinate] = v;
             }
         }
         for (f, rows) in &self.lengths {

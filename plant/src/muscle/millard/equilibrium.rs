@@ -66,7 +66,7 @@ impl MillardMuscle {
 
         macro_rules! position {
             () => {
-                phi = self.pennation(lce).angle;
+                phi = self.pennation(lce).angle();
                 cosphi = phi.cos();
                 sinphi = phi.sin();
                 tl = ml - lce * cosphi;

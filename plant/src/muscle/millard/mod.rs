@@ -455,7 +455,6 @@ impl MillardMuscle {
         // calcMuscleLengthInfo
         let lce_n = lce / lopt;
         let Pennation {
-            angle: phi,
             d_angle: dphi,
             cos: cos_phi,
             sin: sin_phi,
@@ -523,7 +522,8 @@ impl MillardMuscle {
                 tendon_force: fse * f0,
                 active_fiber_force: 0.0,
                 passive_fiber_force: 0.0,
-                pennation_angle: phi,
+                cos_pennation: cos_phi,
+                sin_pennation: sin_phi,
                 tendon_length: tl,
                 d_velocity_d_activation: 0.0,
                 d_velocity_d_fiber_length: 0.0,
@@ -540,7 +540,8 @@ impl MillardMuscle {
             tendon_force: fse * f0,
             active_fiber_force: a_fm,
             passive_fiber_force: p1_fm + p2_fm,
-            pennation_angle: phi,
+            cos_pennation: cos_phi,
+            sin_pennation: sin_phi,
             tendon_length: tl,
             d_velocity_d_activation: scale * dv[0] * da,
             d_velocity_d_fiber_length: scale * dv[1] * dlce,
@@ -748,7 +749,7 @@ mod tests {
         for &a in &[0.0, 0.02, 0.1, 0.35, 0.8, 1.0] {
             for &lm_n in &[0.5, 0.8, 1.0, 1.15, 1.4] {
                 let lm = lm_n * p.optimal_fiber_length;
-                let phi = m.pennation(lm).angle;
+                let phi = m.pennation(lm).angle();
                 for &strain in &[-0.01, 0.003, 0.01, 0.02, 0.03, 0.05] {
                     let lmt = lm * phi.cos() + p.tendon_slack_length * (1.0 + strain);
                     points.push((a, lm, lmt));

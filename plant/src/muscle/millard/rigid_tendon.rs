@@ -87,7 +87,6 @@ impl MillardMuscle {
         let (lce, dlce_dlmt) = self.rigid_tendon_fiber_length(muscle_tendon_length);
         let lce_n = lce / lopt;
         let Pennation {
-            angle: phi,
             d_angle: dphi,
             cos: cos_phi,
             sin: sin_phi,
@@ -122,7 +121,8 @@ impl MillardMuscle {
             tendon_force,
             active_fiber_force: 0.0,
             passive_fiber_force: 0.0,
-            pennation_angle: phi,
+            cos_pennation: cos_phi,
+            sin_pennation: sin_phi,
             tendon_length: tl,
             d_velocity_d_activation: 0.0,
             d_velocity_d_fiber_length: 0.0,

@@ -155,7 +155,7 @@ impl<'a> Equilibrium<'a> {
     /// positionFunc.
     fn position(&mut self) {
         let p = &self.m.parameters;
-        self.phi = self.m.pennation(self.lce).angle;
+        self.phi = self.m.pennation(self.lce).angle();
         self.cos_phi = self.phi.cos();
         self.tl = self.ml - self.lce * self.cos_phi;
         self.lce_n = self.lce / p.optimal_fiber_length;

@@ -193,8 +193,10 @@ pub struct FiberDynamics {
     pub active_fiber_force: f64,
     /// [N] (`getPassiveFiberForce`, along the fibre).
     pub passive_fiber_force: f64,
-    /// α [rad] (`getPennationAngle`).
-    pub pennation_angle: f64,
+    /// cos α of the pennation angle α.
+    pub cos_pennation: f64,
+    /// sin α.
+    pub sin_pennation: f64,
     /// l_t [m] (`getTendonLength`).
     pub tendon_length: f64,
     /// ∂v_m/∂a [m/s].
@@ -207,6 +209,13 @@ pub struct FiberDynamics {
     pub d_force_d_fiber_length: f64,
     /// ∂F_tendon/∂l_mt [N/m].
     pub d_force_d_mt_length: f64,
+}
+
+impl FiberDynamics {
+    /// α [rad] (`getPennationAngle`).
+    pub fn pennation_angle(&self) -> f64 {
+        self.sin_pennation.atan2(self.cos_pennation)
+    }
 }
 
 /// An OpenSim `Thelen2003Muscle` with its constants evaluated once.
@@ -508,7 +517,6 @@ impl ThelenMuscle {
         // calcMuscleLengthInfo
         let lce_n = lce / lopt;
         let Pennation {
-            angle: phi,
             d_angle: dphi,
             cos: cos_phi,
             sin: sin_phi,
@@ -553,7 +561,8 @@ impl ThelenMuscle {
             tendon_force: fse * f0,
             active_fiber_force,
             passive_fiber_force: fpe * f0,
-            pennation_angle: phi,
+            cos_pennation: cos_phi,
+            sin_pennation: sin_phi,
             tendon_length: tl,
             d_velocity_d_activation: dv_da,
             d_velocity_d_fiber_length: dv_dl,
@@ -731,7 +740,7 @@ mod tests {
         for &a in &[0.01, 0.02, 0.1, 0.35, 0.8, 1.0] {
             for &lm_n in &[0.55, 0.8, 1.0, 1.15, 1.4] {
                 let lm = lm_n * p.optimal_fiber_length;
-                let phi = m.pennation(lm).angle;
+                let phi = m.pennation(lm).angle();
                 for &strain in &[0.003, 0.01, 0.02, 0.03, 0.04, 0.06] {
                     let lmt = lm * phi.cos() + p.tendon_slack_length * (1.0 + strain);
                     points.push((a, lm, lmt));
@@ -747,7 +756,7 @@ mod tests {
             let mut regions = [0usize; 4];
             for (a, lm, lmt) in sample_points(&m) {
                 let d = m.fiber_dynamics(a, lm, lmt);
-                let fm = d.tendon_force / d.pennation_angle.cos() - d.passive_fiber_force;
+                let fm = d.tendon_force / d.cos_pennation - d.passive_fiber_force;
                 let afl = m.parameters.max_isometric_force
                     * a.max(0.01)
                     * m.active_force_length(lm / m.parameters.optimal_fiber_length);
@@ -836,7 +845,10 @@ mod tests {
         let short = m.fiber_dynamics(0.5, 0.9 * lmin, 0.9 * lmin * 0.1 + p.tendon_slack_length);
         assert_eq!(short.fiber_velocity, 0.0);
         assert_eq!(short.active_fiber_force, 0.0);
-        assert_eq!(short.pennation_angle, p.maximum_pennation_angle);
+        let max = p.maximum_pennation_angle;
+        assert_eq!(short.cos_pennation, max.cos());
+        assert_eq!(short.sin_pennation, max.sin());
+        assert!((short.pennation_angle() - max).abs() < 1e-15);
         // Below the minimum with a lengthening fibre (stretched tendon): not clamped, but the
         // fibre-length partials are 0 because the clamped length does not move.
         let long = m.fiber_dynamics(0.01, 0.9 * lmin, lmin * 0.1 + p.tendon_slack_length * 1.05);
@@ -860,7 +872,7 @@ mod tests {
                         * m.active_force_length(lm / p.optimal_fiber_length)
                         + d.passive_fiber_force / p.max_isometric_force)
                         * p.max_isometric_force
-                        * d.pennation_angle.cos();
+                        * d.cos_pennation;
                     assert!(
                         (fm - d.tendon_force).abs() < 1e-8 * p.max_isometric_force,
                         "a {a}, l_mt {lmt}: force error {}",
