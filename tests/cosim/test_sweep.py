@@ -125,6 +125,26 @@ def test_a_repeated_sweep_broadcasts_the_system_once_per_client(client, monkeypa
         assert np.array_equal(rows["alpha"].to_numpy(), first["alpha"].to_numpy())
 
 
+def test_a_packed_system_is_kept_until_one_of_its_files_changes(tmp_path):
+    """The client packs and hashes a system once per version of its files: a repeated sweep
+    reuses the package, a rewritten FMU (or a file an .ssd names) is packed again."""
+    from cosim import _sweep
+
+    fmu = tmp_path / "Plant.fmu"
+    fmu.write_bytes(elbow().read_bytes())
+    first = _sweep._package(fmu, None, True)[0]
+    assert _sweep._package(fmu, None, True)[0] is first
+    fmu.write_bytes(elbow().read_bytes() + b"\0")
+    changed = _sweep._package(fmu, None, True)[0]
+    assert changed[3] != first[3] and changed[2] == fmu.read_bytes()
+    ssd = write_system(tmp_path / "system", [Component("plant", "Plant.fmu", [])], [],
+                       {"Plant.fmu": fmu})
+    packed = _sweep._package(ssd, None, True)[0]
+    assert _sweep._package(ssd, None, True)[0] is packed
+    (ssd.parent / "Plant.fmu").write_bytes(elbow().read_bytes())
+    assert _sweep._package(ssd, None, True)[0][3] != packed[3]
+
+
 def test_a_failing_point_is_a_row_with_its_error_and_the_others_complete(tmp_path, c_fmus, client):
     ssd = failing_system(tmp_path, c_fmus)
     grid = [{"b.fail_time": 10.0}, {"b.fail_time": 0.5}, {"b.fail_time": 20.0}, {"b.k": "abc"}]

@@ -7,7 +7,9 @@ input file beside it), Dask broadcasts them once to every worker (`Client.scatte
 worker process writes them to a temporary directory of its own once. The broadcast is kept for
 the next sweeps on the same client (the last 8 systems and input files, told apart by their
 bytes' digest) while every worker holds it, so that a repeated sweep does not send the bytes
-again. With `upload=False` the
+again; the packed bytes and their digest are kept too, per version (path, size, modification
+time) of every file in them, so that it does not read, pack or hash them again either. With
+`upload=False` the
 workers open the path they are given, which every worker must then see (a shared file system).
 
 Points are batched into tasks, by default one per worker: on a small machine the scheduler and
@@ -44,6 +46,8 @@ _WORKDIR = None
 # Per client, the packages broadcast to its workers, by digest (see _broadcast).
 _BROADCAST = weakref.WeakKeyDictionary()
 _KEPT_BROADCASTS = 8
+# The packed files of the last sweeps, by the versions of the files in them (see _packed).
+_PACKED = {}
 
 
 def _points(grid):
@@ -85,6 +89,37 @@ def _ssd_as_ssp(ssd):
     return buffer.getvalue()
 
 
+def _stamp(path):
+    """What tells a file's version apart: its resolved path, size and modification time."""
+    st = path.stat()
+    return (str(path.resolve()), st.st_size, st.st_mtime_ns)
+
+
+def _ssd_sources(ssd):
+    """The files an .ssd names (its `source` attributes) that exist, resolved."""
+    found = (ssd.parent / s for s in re.findall(r'source="([^"]*)"', ssd.read_text()))
+    return [p.resolve() for p in found if p.is_file()]
+
+
+def _packed(path):
+    """("bytes", name, data, digest) for a file (an .ssd with the files it names as an .ssp),
+    kept for the file's version: a repeated sweep neither reads, packs nor hashes it again."""
+    stamps = (_stamp(path),)
+    if path.suffix.lower() == ".ssd":
+        stamps += tuple(_stamp(p) for p in _ssd_sources(path))
+    package = _PACKED.get(stamps)
+    if package is None:
+        if path.suffix.lower() == ".ssd":
+            data, name = _ssd_as_ssp(path), path.stem + ".ssp"
+        else:
+            data, name = path.read_bytes(), path.name
+        package = ("bytes", name, data, hashlib.sha256(data).hexdigest())
+        _PACKED[stamps] = package
+        while len(_PACKED) > _KEPT_BROADCASTS:
+            _PACKED.pop(next(iter(_PACKED)))
+    return package
+
+
 def _package(system, input_file, upload):
     """What a worker needs to run the system: ("path", ...) or ("bytes", name, data, digest)."""
     def pack(path):
@@ -93,11 +128,7 @@ def _package(system, input_file, upload):
             raise FileNotFoundError(f"{path}: file not found")
         if not upload:
             return ("path", str(path.resolve()))
-        if path.suffix.lower() == ".ssd":
-            data, name = _ssd_as_ssp(path), path.stem + ".ssp"
-        else:
-            data, name = path.read_bytes(), path.name
-        return ("bytes", name, data, hashlib.sha256(data).hexdigest())
+        return _packed(path)
     return pack(system), None if input_file is None else pack(input_file)
 
 
@@ -154,9 +185,12 @@ def run_batch(system_package, input_package, batch, options):
 
 
 def _workers(client):
+    """The addresses of a Dask client's workers (None for an executor), and how many tasks run
+    at once."""
     if hasattr(client, "scheduler_info"):
-        return max(1, len(client.scheduler_info().get("workers", {})))
-    return max(1, getattr(client, "_max_workers", None) or os.cpu_count() or 1)
+        addresses = set(client.scheduler_info().get("workers", {}))
+        return addresses, max(1, len(addresses))
+    return None, max(1, getattr(client, "_max_workers", None) or os.cpu_count() or 1)
 
 
 class _Progress:
@@ -176,10 +210,10 @@ class _Progress:
             sys.stderr.flush()
 
 
-def _broadcast(client, package):
-    """`package` on every worker of `client`: the futures of an earlier broadcast of the same
-    bytes while every worker still holds them, else a new broadcast, kept for the next
-    sweeps."""
+def _broadcast(client, package, workers):
+    """`package` on every worker of `client` (`workers`, their addresses): the futures of an
+    earlier broadcast of the same bytes while every worker still holds them, else a new
+    broadcast, kept for the next sweeps."""
     if package is None:
         return None
     if package[0] == "path":
@@ -190,7 +224,7 @@ def _broadcast(client, package):
     except TypeError:  # a client that cannot be referenced weakly: broadcast every time
         return client.scatter(package, broadcast=True)
     future = kept.get(digest)
-    if future is not None and _on_every_worker(client, future):
+    if future is not None and _on_every_worker(client, future, workers):
         return future
     future = client.scatter(package, broadcast=True)
     kept.pop(digest, None)
@@ -200,17 +234,24 @@ def _broadcast(client, package):
     return future
 
 
-def _on_every_worker(client, futures):
-    """Whether every worker of `client` holds every one of `futures` (scattering a tuple gives
+def _on_every_worker(client, futures, workers):
+    """Whether every one of `workers` holds every one of `futures` (scattering a tuple gives
     a tuple of futures, one per item): a worker restarted since, or a new one, has not."""
     if not all(f.status == "finished" for f in futures):
         return False
-    workers = set(client.scheduler_info()["workers"])
     holders = client.who_has(list(futures))
     return all(workers <= set(holders.get(f.key, ())) for f in futures)
 
 
-def _submit_all(client, system_package, input_package, batches, options):
+def _outcome(future):
+    """A finished future's result, or the exception it raised."""
+    try:
+        return future.result()
+    except Exception as e:
+        return e
+
+
+def _submit_all(client, addresses, system_package, input_package, batches, options):
     """Submits the batches; returns (futures, as_completed, future -> batch)."""
     try:
         from distributed import Client
@@ -218,15 +259,21 @@ def _submit_all(client, system_package, input_package, batches, options):
     except ImportError:
         Client = None
     if Client is not None and isinstance(client, Client):
-        system_ref = _broadcast(client, system_package)
-        input_ref = _broadcast(client, input_package)
+        system_ref = _broadcast(client, system_package, addresses)
+        input_ref = _broadcast(client, input_package, addresses)
         futures = [client.submit(run_batch, system_ref, input_ref, b, options, pure=False)
                    for b in batches]
-        return futures, dask_as_completed, {f.key: b for f, b in zip(futures, batches)}
+        # Each result arrives with its completion, not in a second round trip.
+        def completed(fs):
+            return dask_as_completed(fs, with_results=True, raise_errors=False)
+        return futures, completed, {f.key: b for f, b in zip(futures, batches)}
     if isinstance(client, concurrent.futures.Executor):
         futures = [client.submit(run_batch, system_package, input_package, b, options)
                    for b in batches]
-        return futures, concurrent.futures.as_completed, {id(f): b for f, b in zip(futures, batches)}
+        def completed(fs):
+            for f in concurrent.futures.as_completed(fs):
+                yield f, _outcome(f)
+        return futures, completed, {id(f): b for f, b in zip(futures, batches)}
     raise TypeError(f"client: expected a dask.distributed.Client or a concurrent.futures.Executor, "
                     f"got {type(client).__name__}")
 
@@ -272,23 +319,23 @@ def sweep(system, grid, stop_time=None, *, step=None, algorithm="jacobi", params
                            dashboard_address=":0", silence_logs=logging.ERROR)
         client = Client(own)
     try:
-        workers = _workers(client)
+        addresses, workers = _workers(client)
         size = batch_size or max(1, math.ceil(len(points) / workers))
         indexed = list(enumerate(points))
         batches = [indexed[i:i + size] for i in range(0, len(indexed), size)]
-        futures, completed, batch_of = _submit_all(client, system_package, input_package,
-                                                   batches, options)
+        futures, completed, batch_of = _submit_all(client, addresses, system_package,
+                                                   input_package, batches, options)
         bar = _Progress(len(points), progress)
         rows = {}
-        for future in completed(futures):
+        for future, outcome in completed(futures):
             batch = batch_of[future.key if hasattr(future, "key") else id(future)]
-            try:
-                for index, row in future.result():
-                    rows[index] = row
-            except Exception as e:  # the task itself died (e.g. every worker it ran on)
-                for index, point in batch:
-                    rows[index] = {**point, "status": f"{type(e).__name__}: {e}",
+            if isinstance(outcome, BaseException):  # the task itself died (e.g. every worker
+                for index, point in batch:          # it ran on)
+                    rows[index] = {**point, "status": f"{type(outcome).__name__}: {outcome}",
                                    "wall_time": float("nan")}
+            else:
+                for index, row in outcome:
+                    rows[index] = row
             bar.advance(len(batch))
     finally:
         if own is not None:
