@@ -18,8 +18,9 @@
 //! the next one.
 use crate::error::Result;
 use crate::model_description::{Causality, ScalarVariable, VarType};
-use std::path::Path;
-use std::sync::Arc;
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex};
+use std::time::SystemTime;
 
 /// One column's values, in the type its variable travels as.
 #[derive(Debug, Clone)]
@@ -48,6 +49,30 @@ pub struct InputFile {
     pub columns: Vec<(String, Vec<String>)>,
 }
 
+/// How many parsed files [`InputFile::read_kept`] keeps.
+const KEPT_FILES: usize = 8;
+
+/// What tells a file's version apart: its canonical path, size and modification time.
+#[derive(Debug, Clone, PartialEq, Eq)]
+struct FileStamp {
+    path: PathBuf,
+    len: u64,
+    modified: SystemTime,
+}
+
+impl FileStamp {
+    /// None where the file's metadata cannot be read (reading it then reports why).
+    fn of(path: &Path) -> Option<FileStamp> {
+        let path = path.canonicalize().ok()?;
+        let meta = std::fs::metadata(&path).ok()?;
+        Some(FileStamp {
+            path,
+            len: meta.len(),
+            modified: meta.modified().ok()?,
+        })
+    }
+}
+
 /// Python's `math.isclose(a, b)` with its defaults (rel_tol 1e-9), which fmpy uses.
 fn isclose(a: f64, b: f64) -> bool {
     a == b || (a.is_finite() && b.is_finite() && (a - b).abs() <= 1e-9 * a.abs().max(b.abs()))
@@ -56,15 +81,15 @@ fn isclose(a: f64, b: f64) -> bool {
 impl InputFile {
     pub fn read(path: &Path) -> Result<InputFile> {
         let shown = path.display().to_string();
+        // Fields are trimmed where they are used (csv's own trimming rebuilds every record).
         let mut reader = csv::ReaderBuilder::new()
-            .trim(csv::Trim::All)
             .from_path(path)
             .map_err(|e| crate::err!("--input-file {shown}: cannot read: {e}"))?;
         let header: Vec<String> = reader
             .headers()
             .map_err(|e| crate::err!("--input-file {shown}: cannot read its header: {e}"))?
             .iter()
-            .map(|h| h.trim_matches('"').to_string())
+            .map(|h| h.trim().trim_matches('"').to_string())
             .collect();
         if header.len() < 2 {
             bail!("--input-file {shown}: expected a header `time,<input>,...` with at least one input column");
@@ -74,10 +99,17 @@ impl InputFile {
             .iter()
             .map(|h| (h.clone(), Vec::new()))
             .collect();
-        for (row, record) in reader.records().enumerate() {
+        // One record read into again and again: no allocation per row.
+        let mut record = csv::StringRecord::new();
+        for row in 0.. {
             let line = row + 2;
-            let record = record.map_err(|e| crate::err!("--input-file {shown}:{line}: {e}"))?;
-            let time_text = record.get(0).unwrap_or("");
+            let more = reader
+                .read_record(&mut record)
+                .map_err(|e| crate::err!("--input-file {shown}:{line}: {e}"))?;
+            if !more {
+                break;
+            }
+            let time_text = record.get(0).unwrap_or("").trim();
             let time: f64 = time_text.parse().map_err(|_| {
                 crate::err!("--input-file {shown}:{line}: time '{time_text}' is not a number")
             })?;
@@ -91,7 +123,7 @@ impl InputFile {
             }
             times.push(time);
             for (i, (_, cells)) in columns.iter_mut().enumerate() {
-                cells.push(record.get(i + 1).unwrap_or("").to_string());
+                cells.push(record.get(i + 1).unwrap_or("").trim().to_string());
             }
         }
         if times.is_empty() {
@@ -102,6 +134,30 @@ impl InputFile {
             times,
             columns,
         })
+    }
+
+    /// [`InputFile::read`], kept for the process: the last few files read are returned again
+    /// while their size and modification time are unchanged, so that repeated runs (a sweep's
+    /// points, `cosim.run` in a loop) do not parse the same file each time.
+    pub fn read_kept(path: &Path) -> Result<Arc<InputFile>> {
+        static KEPT: Mutex<Vec<(FileStamp, Arc<InputFile>)>> = Mutex::new(Vec::new());
+        let stamp = FileStamp::of(path);
+        if let Some(stamp) = &stamp {
+            let kept = KEPT.lock().unwrap_or_else(|e| e.into_inner());
+            if let Some((_, file)) = kept.iter().find(|(s, _)| s == stamp) {
+                return Ok(file.clone());
+            }
+        }
+        let file = Arc::new(InputFile::read(path)?);
+        if let Some(stamp) = stamp {
+            let mut kept = KEPT.lock().unwrap_or_else(|e| e.into_inner());
+            kept.retain(|(s, _)| s.path != stamp.path);
+            kept.push((stamp, file.clone()));
+            if kept.len() > KEPT_FILES {
+                kept.remove(0);
+            }
+        }
+        Ok(file)
     }
 
     /// Converts a column to the values of `variable`, refusing what it cannot hold.
@@ -330,5 +386,25 @@ mod tests {
         assert_eq!(f.interpolation(1.0, false), (1, 1.0, 1, 0.0));
         assert_eq!(f.interpolation(1.0, true), (2, 1.0, 2, 0.0));
         assert_eq!(f.interpolation(3.0, true), (3, 1.0, 3, 0.0));
+    }
+
+    #[test]
+    fn a_kept_file_is_read_again_once_it_changes() {
+        let dir = std::env::temp_dir().join(format!("cosim-input-kept-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("inputs.csv");
+        std::fs::write(&path, "\"time\", \"u\"\n0.0, 1.5\n1.0, 2.5\n").unwrap();
+        let first = InputFile::read_kept(&path).unwrap();
+        assert_eq!(first.times, [0.0, 1.0]);
+        assert_eq!(
+            first.columns,
+            [("u".to_string(), vec!["1.5".into(), "2.5".into()])]
+        );
+        assert!(Arc::ptr_eq(&first, &InputFile::read_kept(&path).unwrap()));
+        // A rewrite of another size is a new version of the file.
+        std::fs::write(&path, "time,u\n0.0,3.5\n").unwrap();
+        let second = InputFile::read_kept(&path).unwrap();
+        assert_eq!(second.columns[0].1, ["3.5"]);
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

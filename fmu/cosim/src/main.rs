@@ -10,7 +10,6 @@ use cosim::{ssp, system};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
-use std::sync::Arc;
 
 #[derive(Parser)]
 #[command(
@@ -74,7 +73,7 @@ impl ExperimentArgs {
                 algorithm: self.algorithm,
                 record: self.record.clone(),
                 input_file: match &self.input_file {
-                    Some(p) => Some(Arc::new(InputFile::read(p)?)),
+                    Some(p) => Some(InputFile::read_kept(p)?),
                     None => None,
                 },
                 ..settings

@@ -108,7 +108,7 @@ fn run(
                 algorithm,
                 record,
                 input_file: match input_file {
-                    Some(p) => Some(Arc::new(InputFile::read(&p)?)),
+                    Some(p) => Some(InputFile::read_kept(&p)?),
                     None => None,
                 },
                 keep_results: true,
