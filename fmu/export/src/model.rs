@@ -6,7 +6,7 @@ use std::borrow::Cow;
 use std::path::{Path, PathBuf};
 
 /// Static facts about a model that go into modelDescription.xml and the docs.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct ModelInfo {
     /// `modelIdentifier`: the FMU's file name and its shared library's name.
     pub model_identifier: Cow<'static, str>,
@@ -34,7 +34,7 @@ impl ModelInfo {
 }
 
 /// `DefaultExperiment` of modelDescription.xml.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct DefaultExperiment {
     pub start_time: f64,
     pub stop_time: f64,

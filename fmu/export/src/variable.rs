@@ -33,7 +33,7 @@ pub enum StartValue {
 }
 
 /// One declared variable.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct Variable {
     pub name: String,
     pub value_reference: u32,
@@ -214,7 +214,7 @@ impl IndexMut<Str> for Values {
 }
 
 /// The list of declared variables of a model, built by [`crate::Model::declare`].
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone, Default, PartialEq)]
 pub struct Declaration {
     pub variables: Vec<Variable>,
     counts: [usize; 4],

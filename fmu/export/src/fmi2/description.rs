@@ -7,6 +7,7 @@ use crate::variable::{
 };
 use quick_xml::escape::escape;
 use std::fmt::Write;
+use std::sync::Mutex;
 
 /// The log categories every FMU of this layer understands (fmi2SetDebugLogging).
 pub const LOG_CATEGORIES: [(&str, &str); 5] = [
@@ -256,7 +257,19 @@ pub fn model_description_of(info: &ModelInfo, declaration: &Declaration) -> Resu
 
 /// The GUID of a model (the one in its modelDescription.xml).
 pub fn guid(info: &ModelInfo, declaration: &Declaration) -> Result<String, String> {
-    render(info, declaration).map(|xml| guid_of(&xml))
+    // Every fmi2Instantiate checks the GUID: the last model's is kept, so that a repeated
+    // instantiation compares the declaration instead of rendering and hashing its XML again.
+    type Kept = Option<(ModelInfo, Declaration, String)>;
+    static LAST: Mutex<Kept> = Mutex::new(None);
+    let mut last = LAST.lock().unwrap_or_else(|e| e.into_inner());
+    if let Some((i, d, g)) = last.as_ref() {
+        if i == info && d == declaration {
+            return Ok(g.clone());
+        }
+    }
+    let guid = render(info, declaration).map(|xml| guid_of(&xml))?;
+    *last = Some((info.clone(), declaration.clone(), guid.clone()));
+    Ok(guid)
 }
 
 /// documentation/index.html: the equations and a table of the variables.
