@@ -417,6 +417,73 @@ fn esdirk34_snapshots_continue_bit_identically() {
     );
 }
 
+/// A switching controller's excitations: flexor 0.2/0.4 and extensor 0.1/0.2, alternating
+/// every millisecond.
+fn jumping(k: usize) -> [f64; 2] {
+    if k.is_multiple_of(2) {
+        [0.2, 0.1]
+    } else {
+        [0.4, 0.2]
+    }
+}
+
+/// ESDIRK34 from rest at 0.5 rad under [`jumping`] excitations for `calls` milliseconds.
+fn jumping_run(sim: &mut ElbowSimulation, calls: std::ops::Range<usize>) -> Vec<f64> {
+    calls
+        .map(|k| {
+            sim.advance_to((k + 1) as f64 * 1e-3, jumping(k)).unwrap();
+            sim.state()[ANGLE]
+        })
+        .collect()
+}
+
+#[test]
+fn jumping_excitations_start_each_call_with_the_learned_first_step() {
+    // The carried step overshoots the tendon transient a jump starts, so each call's first
+    // attempt failed about twice; the learned first step passes, and is as accurate.
+    let calls = 400;
+    let mut tight = simulation_at(0.5, 1e-11, 1e-13);
+    tight.set_integrator(Integrator::Esdirk34);
+    let reference = jumping_run(&mut tight, 0..calls);
+    let mut sim = simulation_at(0.5, 1e-5, 3e-7);
+    sim.set_integrator(Integrator::Esdirk34);
+    let angles = jumping_run(&mut sim, 0..calls);
+    let worst = angles
+        .iter()
+        .zip(&reference)
+        .map(|(a, r)| (a - r).abs())
+        .fold(0.0, f64::max);
+    let stats = sim.statistics();
+    assert!(worst < 1.5e-6, "largest angle error {worst} rad");
+    assert!(stats.error_test_failures < calls / 2, "{stats:?}");
+    assert!(stats.newton_iterations < 20 * calls, "{stats:?}");
+    assert!(sim.snapshot().first_step.is_some());
+}
+
+#[test]
+fn a_learned_first_step_is_restored_bit_identically() {
+    let mut sim = simulation_at(0.5, 1e-5, 3e-7);
+    sim.set_integrator(Integrator::Esdirk34);
+    jumping_run(&mut sim, 0..50);
+    let snap = sim.snapshot();
+    assert!(snap.first_step.is_some());
+    let json = serde_json::to_string(&snap).unwrap();
+    let uninterrupted = jumping_run(&mut sim, 50..120);
+    let mut fresh = simulation_at(1.0, 1e-5, 3e-7);
+    fresh.set_integrator(Integrator::Esdirk34);
+    fresh
+        .restore(&serde_json::from_str(&json).unwrap())
+        .unwrap();
+    let restored = jumping_run(&mut fresh, 50..120);
+    assert_eq!(
+        restored.iter().map(|a| a.to_bits()).collect::<Vec<_>>(),
+        uninterrupted
+            .iter()
+            .map(|a| a.to_bits())
+            .collect::<Vec<_>>()
+    );
+}
+
 #[test]
 fn restoring_a_snapshot_is_bit_reproducible() {
     let mut sim = simulation_at(0.5, RTOL, ATOL);

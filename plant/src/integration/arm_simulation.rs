@@ -216,6 +216,8 @@ impl ArmSimulation {
             rtol: self.rtol,
             atol: self.atol,
             step_size: self.step_size,
+            // The arm plant starts every call from the carried step.
+            first_step: None,
         }
     }
 

@@ -281,6 +281,9 @@ pub struct ElbowSnapshot {
     pub atol: f64,
     /// The step size the restart begins with [s] (`None`: estimated).
     pub step_size: Option<f64>,
+    /// The first step ESDIRK34 learned to start a call with [s] (`None`: the step size).
+    #[serde(default)]
+    pub first_step: Option<f64>,
 }
 
 /// The elbow with its integrator, BDF or ESDIRK34 (see [`Integrator`]); `Send`, no global state.
@@ -380,6 +383,7 @@ impl ElbowSimulation {
             rtol,
             atol,
             step_size: self.simulation.snapshot().step_size,
+            first_step: self.simulation.snapshot().first_step,
         }
     }
 
@@ -392,6 +396,7 @@ impl ElbowSimulation {
             rtol: snapshot.rtol,
             atol: snapshot.atol,
             step_size: snapshot.step_size,
+            first_step: snapshot.first_step,
         })
     }
 }
