@@ -50,6 +50,7 @@ use plant::elbow::{
 use plant::joint::RangeLimit;
 use plant::muscle_tendon::{
     JointTrig, MuscleTendonCurves, MuscleTendonEvaluation, MuscleTendonParameters,
+    MuscleTendonState,
 };
 
 use crate::error::{check_finite, ControllerError};
@@ -129,14 +130,13 @@ impl LieDerivativeModel {
         let (sin, cos) = angle.sin_cos();
         let trig = JointTrig { sin, cos };
         let muscles: [MuscleTendonEvaluation; 2] = std::array::from_fn(|i| {
-            self.curves[i].evaluate(
-                &self.units[i],
-                trig,
+            let state = MuscleTendonState {
                 angular_velocity,
-                x[i],
-                x[TENDON_LENGTH + i],
-                x[TENDON_VELOCITY + i],
-            )
+                activation: x[i],
+                tendon_length: x[TENDON_LENGTH + i],
+                tendon_velocity: x[TENDON_VELOCITY + i],
+            };
+            self.curves[i].evaluate(&self.units[i], trig, state)
         });
         let limit = self.limit.torque(angle, angular_velocity);
 

@@ -181,45 +181,15 @@ impl MuscleTendonParameters {
     }
 
     /// F of eq. (3) and the signed moment arm r at joint angle α.
-    pub fn force_and_moment_arm(
-        &self,
-        angle: f64,
-        angular_velocity: f64,
-        activation: f64,
-        tendon_length: f64,
-        tendon_velocity: f64,
-    ) -> (f64, f64) {
-        let trig = JointTrig::of(angle);
-        let curves = self.passive_curve();
-        curves.force_and_moment_arm(
-            self,
-            trig,
-            angular_velocity,
-            activation,
-            tendon_length,
-            tendon_velocity,
-        )
+    pub fn force_and_moment_arm(&self, angle: f64, state: MuscleTendonState) -> (f64, f64) {
+        self.passive_curve()
+            .force_and_moment_arm(self, JointTrig::of(angle), state)
     }
 
     /// Kinematics, force and its partials at joint angle α.
-    pub fn evaluate(
-        &self,
-        angle: f64,
-        angular_velocity: f64,
-        activation: f64,
-        tendon_length: f64,
-        tendon_velocity: f64,
-    ) -> MuscleTendonEvaluation {
-        let trig = JointTrig::of(angle);
-        let curves = self.passive_curve();
-        curves.evaluate(
-            self,
-            trig,
-            angular_velocity,
-            activation,
-            tendon_length,
-            tendon_velocity,
-        )
+    pub fn evaluate(&self, angle: f64, state: MuscleTendonState) -> MuscleTendonEvaluation {
+        self.passive_curve()
+            .evaluate(self, JointTrig::of(angle), state)
     }
 
     /// This unit's passive curve with its constants evaluated.
@@ -228,6 +198,20 @@ impl MuscleTendonParameters {
             passive: self.passive.curve(),
         }
     }
+}
+
+/// What one unit's force depends on besides the joint angle (which enters as [`JointTrig`]):
+/// the joint's angular velocity, the unit's activation and its tendon's length and velocity.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MuscleTendonState {
+    /// ω [rad/s].
+    pub angular_velocity: f64,
+    /// q [1].
+    pub activation: f64,
+    /// l_T [m].
+    pub tendon_length: f64,
+    /// v_T [m/s].
+    pub tendon_velocity: f64,
 }
 
 /// sin α and cos α of the joint angle, shared by every muscle of the joint.
@@ -262,16 +246,10 @@ struct FibreState {
 }
 
 impl FibreState {
-    fn new(
-        unit: &MuscleTendonParameters,
-        trig: JointTrig,
-        angular_velocity: f64,
-        tendon_length: f64,
-        tendon_velocity: f64,
-    ) -> Self {
+    fn new(unit: &MuscleTendonParameters, trig: JointTrig, state: &MuscleTendonState) -> Self {
         let path = unit.path.kinematics_from_trig(trig.sin, trig.cos);
-        let fibre_length = path.length - tendon_length;
-        let shortening_velocity = tendon_velocity + path.moment_arm * angular_velocity;
+        let fibre_length = path.length - state.tendon_length;
+        let shortening_velocity = state.tendon_velocity + path.moment_arm * state.angular_velocity;
         let ce = &unit.contractile;
         Self {
             path,
@@ -298,12 +276,10 @@ impl MuscleTendonCurves {
         &self,
         unit: &MuscleTendonParameters,
         trig: JointTrig,
-        angular_velocity: f64,
-        activation: f64,
-        tendon_length: f64,
-        tendon_velocity: f64,
+        state: MuscleTendonState,
     ) -> (f64, f64) {
-        let fibre = FibreState::new(unit, trig, angular_velocity, tendon_length, tendon_velocity);
+        let fibre = FibreState::new(unit, trig, &state);
+        let activation = state.activation;
         let (fl, fv) = (fibre.force_length, fibre.force_velocity);
         let passive = self.passive.force(fibre.normalised_length);
         let force = unit.contractile.max_isometric_force
@@ -316,10 +292,7 @@ impl MuscleTendonCurves {
         &self,
         unit: &MuscleTendonParameters,
         trig: JointTrig,
-        angular_velocity: f64,
-        activation: f64,
-        tendon_length: f64,
-        tendon_velocity: f64,
+        state: MuscleTendonState,
     ) -> MuscleTendonEvaluation {
         let FibreState {
             path,
@@ -328,7 +301,8 @@ impl MuscleTendonCurves {
             force_length: fl,
             force_velocity: fv,
             normalised_length,
-        } = FibreState::new(unit, trig, angular_velocity, tendon_length, tendon_velocity);
+        } = FibreState::new(unit, trig, &state);
+        let activation = state.activation;
         let ce = &unit.contractile;
         let f_max = ce.max_isometric_force;
         let passive_ratio = unit.passive.max_force_ratio;

@@ -9,7 +9,9 @@
 use nalgebra::DMatrix;
 
 use super::{MechanicalLinearisation, SingleJointPlant};
-use crate::muscle::unit::{JointTrig, MuscleTendonEvaluation, MuscleTendonParameters};
+use crate::muscle::unit::{
+    JointTrig, MuscleTendonEvaluation, MuscleTendonParameters, MuscleTendonState,
+};
 
 impl SingleJointPlant {
     /// dx/dt = f(x) + g(x) u. Slices must have 3N + 2, N and 3N + 2 entries.
@@ -38,8 +40,13 @@ impl SingleJointPlant {
         let trig = JointTrig { sin, cos };
         for (i, (m, curves)) in self.parameters.muscles.iter().zip(&self.curves).enumerate() {
             let (lt, vt) = (y[2 + i], y[n + 2 + i]);
-            let (force, moment_arm) =
-                curves.force_and_moment_arm(m, trig, angular_velocity, activation(i), lt, vt);
+            let state = MuscleTendonState {
+                angular_velocity,
+                activation: activation(i),
+                tendon_length: lt,
+                tendon_velocity: vt,
+            };
+            let (force, moment_arm) = curves.force_and_moment_arm(m, trig, state);
             dy[2 + i] = vt;
             dy[n + 2 + i] = m.tendon.acceleration(lt, vt, force);
             torque += force * moment_arm;
@@ -100,14 +107,13 @@ impl SingleJointPlant {
                 .zip(&self.curves)
                 .enumerate()
                 .map(|(i, (m, curves))| {
-                    curves.evaluate(
-                        m,
-                        trig,
+                    let state = MuscleTendonState {
                         angular_velocity,
-                        activation(i),
-                        y[2 + i],
-                        y[n + 2 + i],
-                    )
+                        activation: activation(i),
+                        tendon_length: y[2 + i],
+                        tendon_velocity: y[n + 2 + i],
+                    };
+                    curves.evaluate(m, trig, state)
                 }),
         );
         let limit = joint.limit.torque(angle, angular_velocity);

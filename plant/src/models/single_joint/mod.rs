@@ -25,7 +25,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::PlantError;
 use crate::muscle::path::JointSide;
-use crate::muscle::unit::{MuscleTendonCurves, MuscleTendonEvaluation, MuscleTendonParameters};
+use crate::muscle::unit::{
+    MuscleTendonCurves, MuscleTendonEvaluation, MuscleTendonParameters, MuscleTendonState,
+};
 use joint::{validate_joint, HingeJoint};
 
 /// Tolerance on activation states handed in from outside: the integrator may overshoot [0, 1]
@@ -247,10 +249,12 @@ impl SingleJointPlant {
         let n = self.muscle_count();
         self.parameters.muscles[muscle].evaluate(
             x[n],
-            x[n + 1],
-            x[muscle],
-            x[n + 2 + muscle],
-            x[2 * n + 2 + muscle],
+            MuscleTendonState {
+                angular_velocity: x[n + 1],
+                activation: x[muscle],
+                tendon_length: x[n + 2 + muscle],
+                tendon_velocity: x[2 * n + 2 + muscle],
+            },
         )
     }
 

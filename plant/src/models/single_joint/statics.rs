@@ -3,6 +3,7 @@
 
 use super::{check_len, SingleJointPlant};
 use crate::error::PlantError;
+use crate::muscle::unit::MuscleTendonState;
 
 impl SingleJointPlant {
     /// The tendon length l_T at which muscle `muscle` is in static balance at joint angle
@@ -18,7 +19,15 @@ impl SingleJointPlant {
         let tendon = &m.tendon;
         let mut length = tendon.slack_length;
         for _ in 0..100 {
-            let e = m.evaluate(angle, 0.0, activation, length, 0.0);
+            let e = m.evaluate(
+                angle,
+                MuscleTendonState {
+                    angular_velocity: 0.0,
+                    activation,
+                    tendon_length: length,
+                    tendon_velocity: 0.0,
+                },
+            );
             let residual = tendon.force(length, 0.0) - e.force;
             let slope = tendon.stiffness + e.d_force_d_fibre_length;
             if slope.is_nan() || slope <= 0.0 || !residual.is_finite() {
