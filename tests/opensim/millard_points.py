@@ -90,6 +90,17 @@ def invalidate(state):
     state.invalidateAll(osim.Stage(osim.Stage.Position))
 
 
+def realized(model, state):
+    """Invalidates the caches after new states and realizes Dynamics; False where OpenSim throws
+    (the sample is then counted as a failure and skipped)."""
+    invalidate(state)
+    try:
+        model.realizeDynamics(state)
+    except Exception:
+        return False
+    return True
+
+
 def observe(state, m, a):
     return {
         "muscle": m.getName(),
@@ -147,10 +158,7 @@ def sample_rigid(model, state, muscles, coordinate, q, slack=None):
                 for other in muscles:
                     other.setStateVariableValue(state, "activation", a)
                 coordinate.setSpeedValue(state, speed)
-                invalidate(state)
-                try:
-                    model.realizeDynamics(state)
-                except Exception:
+                if not realized(model, state):
                     failures += 1
                     continue
                 point = observe_rigid(state, m, a)
@@ -242,10 +250,7 @@ def main():
             for k in range(len(lengths[0])):
                 for i, m in enumerate(muscles):
                     m.setStateVariableValue(state, "fiber_length", lengths[i][k])
-                invalidate(state)
-                try:
-                    model.realizeDynamics(state)
-                except Exception:
+                if not realized(model, state):
                     failures += 1
                     continue
                 for m in muscles:
@@ -297,10 +302,7 @@ def main():
                     lm = [0.9 * lmin, lmin, lmin + 1e-6, lmin * 1.05 + 1e-4][k]
                     m.setStateVariableValue(state, "activation", a)
                     m.setStateVariableValue(state, "fiber_length", lm)
-                invalidate(state)
-                try:
-                    model.realizeDynamics(state)
-                except Exception:
+                if not realized(model, state):
                     failures += 1
                     continue
                 for m, s in zip(muscles, slack):
