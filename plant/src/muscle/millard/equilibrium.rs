@@ -22,7 +22,6 @@ impl MillardMuscle {
         activation: f64,
         muscle_tendon_length: f64,
     ) -> Result<f64, String> {
-        let p = &self.parameters;
         if !activation.is_finite() || !muscle_tendon_length.is_finite() {
             return Err(format!(
                 "cannot equilibrate at activation {activation}, muscle-tendon length \
@@ -34,11 +33,7 @@ impl MillardMuscle {
         }
         let ma = clamp(self.minimum_activation, activation, 1.0);
         let ml = muscle_tendon_length;
-        let (tsl, ofl, fiso) = (
-            p.tendon_slack_length,
-            p.optimal_fiber_length,
-            p.max_isometric_force,
-        );
+        let (ofl, tsl, fiso, _) = self.scales();
         let beta = self.damping;
         let significant = significant_real();
         let tolerance = (1e-8 * fiso).max(significant * 10.0);

@@ -406,6 +406,18 @@ impl MillardMuscle {
         }
     }
 
+    /// (l_opt, l_s, F0, v_max): the scales of the normalised fibre length, tendon length, force
+    /// and fibre velocity.
+    fn scales(&self) -> (f64, f64, f64, f64) {
+        let p = &self.parameters;
+        (
+            p.optimal_fiber_length,
+            p.tendon_slack_length,
+            p.max_isometric_force,
+            p.max_contraction_velocity,
+        )
+    }
+
     /// `MuscleFixedWidthPennationModel::calcPennationAngle` with dα/dl (0 where constant).
     fn pennation(&self, fiber_length: f64) -> Pennation {
         FixedWidthPennation {
@@ -443,13 +455,7 @@ impl MillardMuscle {
                 .rigid_tendon_dynamics(activation, muscle_tendon_length, 0.0)
                 .dynamics;
         }
-        let p = &self.parameters;
-        let (lopt, ls, f0, vmax) = (
-            p.optimal_fiber_length,
-            p.tendon_slack_length,
-            p.max_isometric_force,
-            p.max_contraction_velocity,
-        );
+        let (lopt, ls, f0, vmax) = self.scales();
         let (a, da) = clamped_activation(self.minimum_activation, activation);
         let (lce, dlce) = clamped_fiber_length(self.min_fiber_length, fiber_length);
         // calcMuscleLengthInfo
@@ -518,18 +524,9 @@ impl MillardMuscle {
         let scale = lopt * vmax;
         if clamped {
             return FiberDynamics {
-                fiber_velocity: 0.0,
-                tendon_force: fse * f0,
-                active_fiber_force: 0.0,
-                passive_fiber_force: 0.0,
-                cos_pennation: cos_phi,
-                sin_pennation: sin_phi,
-                tendon_length: tl,
-                d_velocity_d_activation: 0.0,
-                d_velocity_d_fiber_length: 0.0,
-                d_velocity_d_mt_length: 0.0,
                 d_force_d_fiber_length,
                 d_force_d_mt_length,
+                ..FiberDynamics::at_rest((cos_phi, sin_phi), tl, fse * f0)
             };
         }
         let a_fm = f0 * (a * fal * fv);

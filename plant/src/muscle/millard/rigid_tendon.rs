@@ -75,13 +75,7 @@ impl MillardMuscle {
         muscle_tendon_length: f64,
         lengthening_speed: f64,
     ) -> RigidTendonDynamics {
-        let p = &self.parameters;
-        let (lopt, ls, f0, vmax) = (
-            p.optimal_fiber_length,
-            p.tendon_slack_length,
-            p.max_isometric_force,
-            p.max_contraction_velocity,
-        );
+        let (lopt, ls, f0, vmax) = self.scales();
         let (a, da) = clamped_activation(self.minimum_activation, activation);
         // calcMuscleLengthInfo
         let (lce, dlce_dlmt) = self.rigid_tendon_fiber_length(muscle_tendon_length);
@@ -116,20 +110,8 @@ impl MillardMuscle {
         };
         let clamped =
             (lce <= self.min_fiber_length && velocity <= 0.0) || lce < self.min_fiber_length;
-        let still = |tendon_force: f64| FiberDynamics {
-            fiber_velocity: 0.0,
-            tendon_force,
-            active_fiber_force: 0.0,
-            passive_fiber_force: 0.0,
-            cos_pennation: cos_phi,
-            sin_pennation: sin_phi,
-            tendon_length: tl,
-            d_velocity_d_activation: 0.0,
-            d_velocity_d_fiber_length: 0.0,
-            d_velocity_d_mt_length: 0.0,
-            d_force_d_fiber_length: 0.0,
-            d_force_d_mt_length: 0.0,
-        };
+        let still =
+            |tendon_force: f64| FiberDynamics::at_rest((cos_phi, sin_phi), tl, tendon_force);
         if clamped {
             return RigidTendonDynamics {
                 fiber_length: lce,

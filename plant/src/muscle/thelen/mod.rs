@@ -216,6 +216,30 @@ impl FiberDynamics {
     pub fn pennation_angle(&self) -> f64 {
         self.sin_pennation.atan2(self.cos_pennation)
     }
+
+    /// A fibre that does not move (clamped at its minimum length, or behind a buckled rigid
+    /// tendon): no velocity, no fibre force and no velocity partials; the pennation (cos α,
+    /// sin α), the tendon's length and force as given, and the force partials 0 until set.
+    pub(crate) fn at_rest(
+        (cos_pennation, sin_pennation): (f64, f64),
+        tendon_length: f64,
+        tendon_force: f64,
+    ) -> Self {
+        Self {
+            fiber_velocity: 0.0,
+            tendon_force,
+            active_fiber_force: 0.0,
+            passive_fiber_force: 0.0,
+            cos_pennation,
+            sin_pennation,
+            tendon_length,
+            d_velocity_d_activation: 0.0,
+            d_velocity_d_fiber_length: 0.0,
+            d_velocity_d_mt_length: 0.0,
+            d_force_d_fiber_length: 0.0,
+            d_force_d_mt_length: 0.0,
+        }
+    }
 }
 
 /// An OpenSim `Thelen2003Muscle` with its constants evaluated once.
