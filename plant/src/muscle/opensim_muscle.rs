@@ -195,68 +195,65 @@ pub(crate) fn significant_real() -> f64 {
 /// One property check: (field, value, whether it is admissible, the range it must be in).
 pub(crate) type Check = (&'static str, f64, bool, &'static str);
 
-/// The properties every OpenSim muscle has.
-pub(crate) struct CommonProperties {
-    pub max_isometric_force: f64,
-    pub optimal_fiber_length: f64,
-    pub tendon_slack_length: f64,
-    pub pennation_angle_at_optimal: f64,
-    pub max_contraction_velocity: f64,
-    pub activation_time_constant: f64,
-    pub deactivation_time_constant: f64,
+/// The checks of the properties every OpenSim muscle has, on a parameter struct `$p` that
+/// names them as OpenSim does ([`ThelenParameters`](super::thelen::ThelenParameters),
+/// [`MillardParameters`](super::millard::MillardParameters)): F0, l_opt, l_s and v_max positive,
+/// the pennation at optimal in [0, π/2), the time constants at least SimTK's SignificantReal.
+/// A macro because the two structs share these fields by name, not by a type.
+macro_rules! common_checks {
+    ($p:expr) => {{
+        let p = $p;
+        let significant = $crate::muscle::opensim_muscle::significant_real();
+        let half_pi = std::f64::consts::FRAC_PI_2;
+        let checks: [$crate::muscle::opensim_muscle::Check; 7] = [
+            (
+                "max_isometric_force",
+                p.max_isometric_force,
+                p.max_isometric_force > 0.0,
+                "> 0 N",
+            ),
+            (
+                "optimal_fiber_length",
+                p.optimal_fiber_length,
+                p.optimal_fiber_length > 0.0,
+                "> 0 m",
+            ),
+            (
+                "tendon_slack_length",
+                p.tendon_slack_length,
+                p.tendon_slack_length > 0.0,
+                "> 0 m",
+            ),
+            (
+                "pennation_angle_at_optimal",
+                p.pennation_angle_at_optimal,
+                p.pennation_angle_at_optimal >= 0.0
+                    && p.pennation_angle_at_optimal <= half_pi - significant,
+                "in [0, π/2) rad",
+            ),
+            (
+                "max_contraction_velocity",
+                p.max_contraction_velocity,
+                p.max_contraction_velocity > 0.0,
+                "> 0 l_opt/s",
+            ),
+            (
+                "activation_time_constant",
+                p.activation_time_constant,
+                p.activation_time_constant >= significant,
+                "> 0 s",
+            ),
+            (
+                "deactivation_time_constant",
+                p.deactivation_time_constant,
+                p.deactivation_time_constant >= significant,
+                "> 0 s",
+            ),
+        ];
+        checks
+    }};
 }
-
-/// The checks of the common properties: F0, l_opt, l_s and v_max positive, the pennation at
-/// optimal in [0, π/2), the time constants at least SimTK's SignificantReal.
-pub(crate) fn common_checks(p: &CommonProperties) -> [Check; 7] {
-    let significant = significant_real();
-    let half_pi = std::f64::consts::FRAC_PI_2;
-    [
-        (
-            "max_isometric_force",
-            p.max_isometric_force,
-            p.max_isometric_force > 0.0,
-            "> 0 N",
-        ),
-        (
-            "optimal_fiber_length",
-            p.optimal_fiber_length,
-            p.optimal_fiber_length > 0.0,
-            "> 0 m",
-        ),
-        (
-            "tendon_slack_length",
-            p.tendon_slack_length,
-            p.tendon_slack_length > 0.0,
-            "> 0 m",
-        ),
-        (
-            "pennation_angle_at_optimal",
-            p.pennation_angle_at_optimal,
-            p.pennation_angle_at_optimal >= 0.0
-                && p.pennation_angle_at_optimal <= half_pi - significant,
-            "in [0, π/2) rad",
-        ),
-        (
-            "max_contraction_velocity",
-            p.max_contraction_velocity,
-            p.max_contraction_velocity > 0.0,
-            "> 0 l_opt/s",
-        ),
-        (
-            "activation_time_constant",
-            p.activation_time_constant,
-            p.activation_time_constant >= significant,
-            "> 0 s",
-        ),
-        (
-            "deactivation_time_constant",
-            p.deactivation_time_constant,
-            p.deactivation_time_constant >= significant,
-            "> 0 s",
-        ),
-    ]
-}
+pub(crate) use common_checks;
 
 /// The first check that fails, as "<class> muscle parameter <field> = <value> is invalid: it must
 /// be finite and <range>".

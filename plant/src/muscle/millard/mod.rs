@@ -68,8 +68,7 @@
 
 use super::opensim_muscle::{
     clamp, clamped_activation, clamped_fiber_length, common_checks, compliant_tendon_force,
-    run_checks, significant_real, Check, CommonProperties, FirstOrderActivation,
-    FixedWidthPennation, Pennation,
+    run_checks, significant_real, Check, FirstOrderActivation, FixedWidthPennation, Pennation,
 };
 pub use crate::muscle::thelen::FiberDynamics;
 
@@ -110,15 +109,7 @@ fn check_properties(p: &MillardParameters) -> Result<(), String> {
             "≥ 0",
         ),
     ];
-    let common = common_checks(&CommonProperties {
-        max_isometric_force: p.max_isometric_force,
-        optimal_fiber_length: p.optimal_fiber_length,
-        tendon_slack_length: p.tendon_slack_length,
-        pennation_angle_at_optimal: p.pennation_angle_at_optimal,
-        max_contraction_velocity: p.max_contraction_velocity,
-        activation_time_constant: p.activation_time_constant,
-        deactivation_time_constant: p.deactivation_time_constant,
-    });
+    let common = common_checks!(p);
     run_checks("Millard", common.into_iter().chain(specific))
 }
 

@@ -102,8 +102,7 @@ mod equilibrium;
 
 use super::opensim_muscle::{
     clamped_activation, clamped_fiber_length, common_checks, compliant_tendon_force, run_checks,
-    significant_real, Check, CommonProperties, FirstOrderActivation, FixedWidthPennation,
-    Pennation,
+    significant_real, Check, FirstOrderActivation, FixedWidthPennation, Pennation,
 };
 use serde::{Deserialize, Serialize};
 
@@ -334,15 +333,7 @@ impl ThelenMuscle {
                 "in [0, π/2] rad",
             ),
         ];
-        let common = common_checks(&CommonProperties {
-            max_isometric_force: p.max_isometric_force,
-            optimal_fiber_length: p.optimal_fiber_length,
-            tendon_slack_length: p.tendon_slack_length,
-            pennation_angle_at_optimal: p.pennation_angle_at_optimal,
-            max_contraction_velocity: p.max_contraction_velocity,
-            activation_time_constant: p.activation_time_constant,
-            deactivation_time_constant: p.deactivation_time_constant,
-        });
+        let common = common_checks!(p);
         run_checks("Thelen", common.into_iter().chain(specific))?;
         // MuscleFixedWidthPennationModel::extendFinalizeFromProperties.
         let height = p.optimal_fiber_length * p.pennation_angle_at_optimal.sin();
