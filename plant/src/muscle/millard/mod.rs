@@ -770,32 +770,34 @@ mod tests {
                         &format!("dv/da at {a} {lm} {lmt}"),
                     );
                 }
-                let (x, y) = (at(a, lm + h_l, lmt), at(a, lm - h_l, lmt));
-                close(
-                    d.d_velocity_d_fiber_length,
-                    (x.fiber_velocity - y.fiber_velocity) / (2.0 * h_l),
-                    v_scale / p.optimal_fiber_length,
-                    &format!("dv/dl_m at {a} {lm} {lmt}"),
-                );
-                close(
-                    d.d_force_d_fiber_length,
-                    (x.tendon_force - y.tendon_force) / (2.0 * h_l),
-                    f0 / p.tendon_slack_length,
-                    &format!("dF/dl_m at {a} {lm} {lmt}"),
-                );
-                let (x, y) = (at(a, lm, lmt + h_l), at(a, lm, lmt - h_l));
-                close(
-                    d.d_velocity_d_mt_length,
-                    (x.fiber_velocity - y.fiber_velocity) / (2.0 * h_l),
-                    v_scale / p.optimal_fiber_length,
-                    &format!("dv/dl_mt at {a} {lm} {lmt}"),
-                );
-                close(
-                    d.d_force_d_mt_length,
-                    (x.tendon_force - y.tendon_force) / (2.0 * h_l),
-                    f0 / p.tendon_slack_length,
-                    &format!("dF/dl_mt at {a} {lm} {lmt}"),
-                );
+                // The partials in l_m and in l_mt, each against central differences in it.
+                for (length, (x, y), d_velocity, d_force) in [
+                    (
+                        "l_m",
+                        (at(a, lm + h_l, lmt), at(a, lm - h_l, lmt)),
+                        d.d_velocity_d_fiber_length,
+                        d.d_force_d_fiber_length,
+                    ),
+                    (
+                        "l_mt",
+                        (at(a, lm, lmt + h_l), at(a, lm, lmt - h_l)),
+                        d.d_velocity_d_mt_length,
+                        d.d_force_d_mt_length,
+                    ),
+                ] {
+                    close(
+                        d_velocity,
+                        (x.fiber_velocity - y.fiber_velocity) / (2.0 * h_l),
+                        v_scale / p.optimal_fiber_length,
+                        &format!("dv/d{length} at {a} {lm} {lmt}"),
+                    );
+                    close(
+                        d_force,
+                        (x.tendon_force - y.tendon_force) / (2.0 * h_l),
+                        f0 / p.tendon_slack_length,
+                        &format!("dF/d{length} at {a} {lm} {lmt}"),
+                    );
+                }
             }
         }
     }
@@ -823,21 +825,13 @@ mod tests {
                         }
                         let f = |a: f64, l: f64, s: f64| m.rigid_tendon_dynamics(a, l, s).dynamics;
                         let (ha, hl, hs) = (1e-6, 1e-7, 1e-6);
-                        let d_a = (f(a + ha, lmt, speed).tendon_force
-                            - f(a - ha, lmt, speed).tendon_force)
-                            / (2.0 * ha);
-                        let d_l = (f(a, lmt + hl, speed).tendon_force
-                            - f(a, lmt - hl, speed).tendon_force)
-                            / (2.0 * hl);
-                        let d_s = (f(a, lmt, speed + hs).tendon_force
-                            - f(a, lmt, speed - hs).tendon_force)
-                            / (2.0 * hs);
-                        let dv_l = (f(a, lmt + hl, speed).fiber_velocity
-                            - f(a, lmt - hl, speed).fiber_velocity)
-                            / (2.0 * hl);
-                        let dv_s = (f(a, lmt, speed + hs).fiber_velocity
-                            - f(a, lmt, speed - hs).fiber_velocity)
-                            / (2.0 * hs);
+                        // (g(h) - g(-h)) / 2h of g(e), the dynamics with one argument moved by e.
+                        let central = |h: f64, g: &dyn Fn(f64) -> f64| (g(h) - g(-h)) / (2.0 * h);
+                        let d_a = central(ha, &|e| f(a + e, lmt, speed).tendon_force);
+                        let d_l = central(hl, &|e| f(a, lmt + e, speed).tendon_force);
+                        let d_s = central(hs, &|e| f(a, lmt, speed + e).tendon_force);
+                        let dv_l = central(hl, &|e| f(a, lmt + e, speed).fiber_velocity);
+                        let dv_s = central(hs, &|e| f(a, lmt, speed + e).fiber_velocity);
                         let f0 = m.parameters().max_isometric_force;
                         close(r.d_force_d_activation, d_a, f0, "dF/da");
                         close(r.dynamics.d_force_d_mt_length, d_l, f0 / lopt, "dF/dl_mt");
