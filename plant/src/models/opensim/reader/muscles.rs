@@ -19,6 +19,25 @@ use crate::models::opensim::wrap::EllipsoidMethod;
 use crate::muscle::millard::MillardParameters;
 use crate::muscle::thelen::ThelenParameters;
 
+/// `(tag, &mut field)` of the properties of OpenSim's `Muscle` base class beyond the four every
+/// muscle here reads (v_max, the two time constants, a_min and α_max), on a parameter struct `$p`
+/// that holds them under OpenSim's names: Thelen's and Millard's read them alike. A macro
+/// because the two structs share these fields by name, not by a type.
+macro_rules! muscle_base_properties {
+    ($p:expr) => {
+        [
+            ("max_contraction_velocity", &mut $p.max_contraction_velocity),
+            ("activation_time_constant", &mut $p.activation_time_constant),
+            (
+                "deactivation_time_constant",
+                &mut $p.deactivation_time_constant,
+            ),
+            ("minimum_activation", &mut $p.minimum_activation),
+            ("maximum_pennation_angle", &mut $p.maximum_pennation_angle),
+        ]
+    };
+}
+
 impl Reader<'_> {
     /// The muscles in ForceSet order, with their paths in the same order.
     pub(super) fn muscles(
@@ -115,15 +134,10 @@ impl Reader<'_> {
         defaults: ThelenParameters,
     ) -> Result<ThelenParameters, OsimError> {
         let mut p = defaults;
+        self.numbers_or(f, &mut muscle_base_properties!(p))?;
         self.numbers_or(
             f,
             &mut [
-                ("max_contraction_velocity", &mut p.max_contraction_velocity),
-                ("activation_time_constant", &mut p.activation_time_constant),
-                (
-                    "deactivation_time_constant",
-                    &mut p.deactivation_time_constant,
-                ),
                 ("FmaxTendonStrain", &mut p.fmax_tendon_strain),
                 ("FmaxMuscleStrain", &mut p.fmax_muscle_strain),
                 ("KshapeActive", &mut p.kshape_active),
@@ -134,8 +148,6 @@ impl Reader<'_> {
                     "fv_linear_extrap_threshold",
                     &mut p.fv_linear_extrap_threshold,
                 ),
-                ("minimum_activation", &mut p.minimum_activation),
-                ("maximum_pennation_angle", &mut p.maximum_pennation_angle),
             ],
         )?;
         Ok(p)
@@ -151,20 +163,8 @@ impl Reader<'_> {
         defaults: MillardParameters,
     ) -> Result<MillardParameters, OsimError> {
         let mut p = defaults;
-        self.numbers_or(
-            f,
-            &mut [
-                ("max_contraction_velocity", &mut p.max_contraction_velocity),
-                ("activation_time_constant", &mut p.activation_time_constant),
-                (
-                    "deactivation_time_constant",
-                    &mut p.deactivation_time_constant,
-                ),
-                ("minimum_activation", &mut p.minimum_activation),
-                ("maximum_pennation_angle", &mut p.maximum_pennation_angle),
-                ("fiber_damping", &mut p.fiber_damping),
-            ],
-        )?;
+        self.numbers_or(f, &mut muscle_base_properties!(p))?;
+        p.fiber_damping = self.number_or(f, "fiber_damping", p.fiber_damping)?;
         if let Some(t) = f.child_text("ignore_tendon_compliance") {
             p.ignore_tendon_compliance = match t.trim() {
                 "true" => true,
@@ -184,91 +184,99 @@ impl Reader<'_> {
     /// The four curves' properties of a `Millard2012EquilibriumMuscle` into `p`, from each
     /// curve's sub-object where the file has one.
     fn millard_curves(&self, f: &Element, p: &mut MillardParameters) -> Result<(), OsimError> {
-        if let Some(c) = f.child("ActiveForceLengthCurve") {
-            let q = &mut p.active_force_length;
-            self.numbers_or(
-                c,
-                &mut [
-                    (
-                        "min_norm_active_fiber_length",
-                        &mut q.min_norm_active_fiber_length,
-                    ),
-                    (
-                        "transition_norm_fiber_length",
-                        &mut q.transition_norm_fiber_length,
-                    ),
-                    (
-                        "max_norm_active_fiber_length",
-                        &mut q.max_norm_active_fiber_length,
-                    ),
-                    ("shallow_ascending_slope", &mut q.shallow_ascending_slope),
-                    ("minimum_value", &mut q.minimum_value),
-                ],
-            )?;
-        }
-        if let Some(c) = f.child("ForceVelocityCurve") {
-            let q = &mut p.force_velocity;
-            self.numbers_or(
-                c,
-                &mut [
-                    ("concentric_slope_at_vmax", &mut q.concentric_slope_at_vmax),
-                    (
-                        "concentric_slope_near_vmax",
-                        &mut q.concentric_slope_near_vmax,
-                    ),
-                    ("isometric_slope", &mut q.isometric_slope),
-                    ("eccentric_slope_at_vmax", &mut q.eccentric_slope_at_vmax),
-                    (
-                        "eccentric_slope_near_vmax",
-                        &mut q.eccentric_slope_near_vmax,
-                    ),
-                    (
-                        "max_eccentric_velocity_force_multiplier",
-                        &mut q.max_eccentric_velocity_force_multiplier,
-                    ),
-                    ("concentric_curviness", &mut q.concentric_curviness),
-                    ("eccentric_curviness", &mut q.eccentric_curviness),
-                ],
-            )?;
-        }
-        if let Some(c) = f.child("FiberForceLengthCurve") {
-            let q = &mut p.fiber_force_length;
-            self.numbers_or(
-                c,
-                &mut [
-                    ("strain_at_zero_force", &mut q.strain_at_zero_force),
-                    ("strain_at_one_norm_force", &mut q.strain_at_one_norm_force),
-                ],
-            )?;
-            self.optional_numbers(
-                c,
-                &mut [
-                    ("stiffness_at_low_force", &mut q.stiffness_at_low_force),
-                    (
-                        "stiffness_at_one_norm_force",
-                        &mut q.stiffness_at_one_norm_force,
-                    ),
-                    ("curviness", &mut q.curviness),
-                ],
-            )?;
-        }
-        if let Some(c) = f.child("TendonForceLengthCurve") {
-            let q = &mut p.tendon_force_length;
-            self.numbers_or(
-                c,
-                &mut [("strain_at_one_norm_force", &mut q.strain_at_one_norm_force)],
-            )?;
-            self.optional_numbers(
-                c,
-                &mut [
-                    (
-                        "stiffness_at_one_norm_force",
-                        &mut q.stiffness_at_one_norm_force,
-                    ),
-                    ("norm_force_at_toe_end", &mut q.norm_force_at_toe_end),
-                    ("curviness", &mut q.curviness),
-                ],
-            )?;
+        let q = &mut p.active_force_length;
+        self.curve_numbers(
+            f,
+            "ActiveForceLengthCurve",
+            &mut [
+                (
+                    "min_norm_active_fiber_length",
+                    &mut q.min_norm_active_fiber_length,
+                ),
+                (
+                    "transition_norm_fiber_length",
+                    &mut q.transition_norm_fiber_length,
+                ),
+                (
+                    "max_norm_active_fiber_length",
+                    &mut q.max_norm_active_fiber_length,
+                ),
+                ("shallow_ascending_slope", &mut q.shallow_ascending_slope),
+                ("minimum_value", &mut q.minimum_value),
+            ],
+            &mut [],
+        )?;
+        let q = &mut p.force_velocity;
+        self.curve_numbers(
+            f,
+            "ForceVelocityCurve",
+            &mut [
+                ("concentric_slope_at_vmax", &mut q.concentric_slope_at_vmax),
+                (
+                    "concentric_slope_near_vmax",
+                    &mut q.concentric_slope_near_vmax,
+                ),
+                ("isometric_slope", &mut q.isometric_slope),
+                ("eccentric_slope_at_vmax", &mut q.eccentric_slope_at_vmax),
+                (
+                    "eccentric_slope_near_vmax",
+                    &mut q.eccentric_slope_near_vmax,
+                ),
+                (
+                    "max_eccentric_velocity_force_multiplier",
+                    &mut q.max_eccentric_velocity_force_multiplier,
+                ),
+                ("concentric_curviness", &mut q.concentric_curviness),
+                ("eccentric_curviness", &mut q.eccentric_curviness),
+            ],
+            &mut [],
+        )?;
+        let q = &mut p.fiber_force_length;
+        self.curve_numbers(
+            f,
+            "FiberForceLengthCurve",
+            &mut [
+                ("strain_at_zero_force", &mut q.strain_at_zero_force),
+                ("strain_at_one_norm_force", &mut q.strain_at_one_norm_force),
+            ],
+            &mut [
+                ("stiffness_at_low_force", &mut q.stiffness_at_low_force),
+                (
+                    "stiffness_at_one_norm_force",
+                    &mut q.stiffness_at_one_norm_force,
+                ),
+                ("curviness", &mut q.curviness),
+            ],
+        )?;
+        let q = &mut p.tendon_force_length;
+        self.curve_numbers(
+            f,
+            "TendonForceLengthCurve",
+            &mut [("strain_at_one_norm_force", &mut q.strain_at_one_norm_force)],
+            &mut [
+                (
+                    "stiffness_at_one_norm_force",
+                    &mut q.stiffness_at_one_norm_force,
+                ),
+                ("norm_force_at_toe_end", &mut q.norm_force_at_toe_end),
+                ("curviness", &mut q.curviness),
+            ],
+        )
+    }
+
+    /// One curve's properties from its sub-object `<curve>` of `f` where the file has one (else
+    /// all are kept): `numbers` as [`Self::numbers_or`] reads them, then `optional` as
+    /// [`Self::optional_numbers`] does.
+    fn curve_numbers(
+        &self,
+        f: &Element,
+        curve: &str,
+        numbers: &mut [(&str, &mut f64)],
+        optional: &mut [(&str, &mut Option<f64>)],
+    ) -> Result<(), OsimError> {
+        if let Some(c) = f.child(curve) {
+            self.numbers_or(c, numbers)?;
+            self.optional_numbers(c, optional)?;
         }
         Ok(())
     }
