@@ -282,6 +282,43 @@ impl Declaration {
         self.push(name, VarType::String, description)
     }
 
+    /// Declares a Real input for a pulling force [N] (an actuator's): at least 0, and 0 until a
+    /// master sets it.
+    pub fn pulling_force_input(&mut self, name: &str, description: &str) -> Real {
+        self.real(name, description)
+            .input()
+            .unit("N")
+            .min(0.0)
+            .start(0.0)
+            .into()
+    }
+
+    /// Declares a Real output in `unit` that `inputs` reach without a doStep: what a model that
+    /// computes its outputs from its inputs in the same step declares for each of them.
+    pub fn real_output(
+        &mut self,
+        name: &str,
+        description: &str,
+        unit: &str,
+        inputs: &[VariableId],
+    ) -> Real {
+        self.real(name, description)
+            .output()
+            .unit(unit)
+            .feedthrough(inputs)
+            .into()
+    }
+
+    /// Declares a discrete Boolean output that `inputs` reach without a doStep: a status flag
+    /// of what the step computed from them (feasible, saturated).
+    pub fn flag_output(&mut self, name: &str, description: &str, inputs: &[VariableId]) -> Boolean {
+        self.boolean(name, description)
+            .output()
+            .variability(Variability::Discrete)
+            .feedthrough(inputs)
+            .into()
+    }
+
     /// Declares an integrator's tolerance parameters `rtol` (in [1e-12, 0.1]) and `atol` (in
     /// [1e-14, 0.1], described as `atol_applies_to`) with their start values.
     pub fn integrator_tolerances(

@@ -107,12 +107,7 @@ impl Model for Exoskeleton {
         let forces: Vec<Real> = actuators
             .iter()
             .map(|a| {
-                d.real(&format!("F_{a}"), &format!("Pulling force of actuator {a}"))
-                    .input()
-                    .unit("N")
-                    .min(0.0)
-                    .start(0.0)
-                    .into()
+                d.pulling_force_input(&format!("F_{a}"), &format!("Pulling force of actuator {a}"))
             })
             .collect();
         let angle_inputs: Vec<VariableId> = angles.iter().map(Handle::id).collect();

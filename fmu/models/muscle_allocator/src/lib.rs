@@ -336,13 +336,8 @@ impl MuscleAllocator {
                 r
             })
             .collect();
-        let mut out = |name: String, unit: &str, what: String| -> Real {
-            d.real(&name, &what)
-                .output()
-                .unit(unit)
-                .feedthrough(&inputs)
-                .into()
-        };
+        let mut out =
+            |name: String, unit: &str, what: String| d.real_output(&name, &what, unit, &inputs);
         let muscles = muscle_names
             .iter()
             .zip(ratios)
@@ -392,15 +387,11 @@ impl MuscleAllocator {
             "N.m",
             "Torque residual of the least-violating forces; 0 when feasible".into(),
         );
-        let feasible: Boolean = d
-            .boolean(
-                "feasible",
-                "Whether every step met its torque balance within the bounds",
-            )
-            .output()
-            .variability(fmu::variable::Variability::Discrete)
-            .feedthrough(&inputs)
-            .into();
+        let feasible = d.flag_output(
+            "feasible",
+            "Whether every step met its torque balance within the bounds",
+            &inputs,
+        );
         let (n, n_muscles) = (model.n_coordinates(), model.muscle_names().len());
         let paths = match surrogate {
             None => Paths::Exact,

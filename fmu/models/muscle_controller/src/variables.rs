@@ -7,7 +7,6 @@
 
 use controllers::muscle_control::{ControlOutput, TrackingGains};
 use export_settings::arm::coordinate_units;
-use fmu::variable::Variability;
 use fmu::{Boolean, Declaration, Handle, Real, Values, VariableId};
 use plant::models::arm_plant::ArmPlant;
 
@@ -207,15 +206,10 @@ impl Variables {
         let delivered: Vec<Real> = actuator_names
             .iter()
             .map(|a| {
-                d.real(
+                d.pulling_force_input(
                     &format!("F_{a}"),
                     &format!("Force actuator {a} delivers (PneumaticActuators' F_{a}; used with assist_measured)"),
                 )
-                .input()
-                .unit("N")
-                .min(0.0)
-                .start(0.0)
-                .into()
             })
             .collect();
         let inputs: Vec<VariableId> = coordinate_inputs
@@ -225,13 +219,8 @@ impl Variables {
             .chain(&delivered)
             .map(|h| h.id())
             .collect();
-        let mut out = |name: String, unit: &str, what: String| -> Real {
-            d.real(&name, &what)
-                .output()
-                .unit(unit)
-                .feedthrough(&inputs)
-                .into()
-        };
+        let mut out =
+            |name: String, unit: &str, what: String| d.real_output(&name, &what, unit, &inputs);
         let names = plant.coordinate_names();
         let coordinates = coordinate_inputs
             .into_iter()
@@ -291,15 +280,11 @@ impl Variables {
             "N.m",
             "Torque residual of the allocation's nearest admissible forces; 0 when feasible".into(),
         );
-        let feasible: Boolean = d
-            .boolean(
-                "feasible",
-                "Whether the allocation met its torque balance and every muscle can deliver its force",
-            )
-            .output()
-            .variability(Variability::Discrete)
-            .feedthrough(&inputs)
-            .into();
+        let feasible = d.flag_output(
+            "feasible",
+            "Whether the allocation met its torque balance and every muscle can deliver its force",
+            &inputs,
+        );
         Self {
             coordinates,
             muscles,

@@ -168,16 +168,10 @@ impl Model for PneumaticActuators {
         let mut actuators = Vec::new();
         for (j, name) in model.actuator_names().iter().enumerate() {
             let mck = model.mckibben(j);
-            let desired_force: Real = d
-                .real(
-                    &format!("pd_{name}"),
-                    &format!("Desired driving force p_d of {name} (Step 2)"),
-                )
-                .input()
-                .unit("N")
-                .min(0.0)
-                .start(0.0)
-                .into();
+            let desired_force = d.pulling_force_input(
+                &format!("pd_{name}"),
+                &format!("Desired driving force p_d of {name} (Step 2)"),
+            );
             let length: Real = d
                 .real(&format!("l_{name}"), &format!("Length of {name}"))
                 .input()
@@ -232,15 +226,11 @@ impl Model for PneumaticActuators {
                 .unit("Pa")
                 .feedthrough(&inputs)
                 .into();
-            let saturated: Boolean = d
-                .boolean(
-                    &format!("saturated_{name}"),
-                    &format!("{name} cannot pull p_d at its length within P_max: commanded P_max"),
-                )
-                .output()
-                .variability(fmu::variable::Variability::Discrete)
-                .feedthrough(&inputs)
-                .into();
+            let saturated = d.flag_output(
+                &format!("saturated_{name}"),
+                &format!("{name} cannot pull p_d at its length within P_max: commanded P_max"),
+                &inputs,
+            );
             let pressure: Real = d
                 .real(
                     &format!("P_{name}"),
@@ -276,15 +266,11 @@ impl Model for PneumaticActuators {
             .iter()
             .flat_map(|a| [a.desired_force.id(), a.length.id()])
             .collect();
-        let all_feasible: Boolean = d
-            .boolean(
-                "feasible",
-                "No actuator saturated: every pressure command meets its p_d",
-            )
-            .output()
-            .variability(fmu::variable::Variability::Discrete)
-            .feedthrough(&all_inputs)
-            .into();
+        let all_feasible = d.flag_output(
+            "feasible",
+            "No actuator saturated: every pressure command meets its p_d",
+            &all_inputs,
+        );
         Self {
             actuators,
             time_constant,
