@@ -12,6 +12,9 @@ use plant::simulation::{
 };
 use plant::single_joint::{SingleJointParameters, SingleJointPlant};
 
+#[path = "common/excitations.rs"]
+mod inputs;
+
 const STEP: f64 = 1e-3;
 const STEPS: usize = 2000;
 fn env_or(name: &str, default: f64) -> f64 {
@@ -28,26 +31,9 @@ fn atol() -> f64 {
 }
 const REPEATS: usize = 5;
 
-/// A reaching movement: alternating flexor and extensor bursts at 1 Hz plus a deterministic
-/// per-step jitter, so the inputs change at every communication point.
+/// The benchmark's 2 s movement for `muscles` muscles (`inputs::excitations`).
 fn excitations(muscles: usize) -> Vec<Vec<f64>> {
-    let mut seed: u64 = 0x2545_f491_4f6c_dd1d;
-    (0..STEPS)
-        .map(|k| {
-            let t = k as f64 * STEP;
-            let wave = (2.0 * std::f64::consts::PI * t).sin();
-            (0..muscles)
-                .map(|i| {
-                    seed = seed
-                        .wrapping_mul(6_364_136_223_846_793_005)
-                        .wrapping_add(1_442_695_040_888_963_407);
-                    let jitter = ((seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 0.04;
-                    let sign = if i % 2 == 0 { 1.0 } else { -1.0 };
-                    (0.06 + 0.04 * sign * wave + jitter * 0.25).clamp(0.0, 1.0)
-                })
-                .collect()
-        })
-        .collect()
+    inputs::excitations(STEPS, STEP, muscles)
 }
 
 fn median(mut v: Vec<f64>) -> f64 {

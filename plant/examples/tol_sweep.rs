@@ -11,27 +11,18 @@ use std::time::Instant;
 use plant::elbow::{ElbowParameters, ElbowPlant, ElbowSimulation, ANGLE};
 use plant::simulation::{Integrator, IntegratorStatistics};
 
+#[path = "../benches/common/excitations.rs"]
+mod inputs;
+
 const STEP: f64 = 1e-3;
 const STEPS: usize = 2000;
 const REPEATS: usize = 3;
 
-/// The inputs of `benches/elbow.rs`: alternating bursts at 1 Hz plus a per-step jitter.
+/// The inputs of `benches/elbow.rs` (`inputs::excitations` of the flexor and the extensor).
 fn excitations() -> Vec<[f64; 2]> {
-    let mut seed: u64 = 0x2545_f491_4f6c_dd1d;
-    (0..STEPS)
-        .map(|k| {
-            let wave = (2.0 * std::f64::consts::PI * k as f64 * STEP).sin();
-            let mut u = [0.0; 2];
-            for (i, value) in u.iter_mut().enumerate() {
-                seed = seed
-                    .wrapping_mul(6_364_136_223_846_793_005)
-                    .wrapping_add(1_442_695_040_888_963_407);
-                let jitter = ((seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 0.04;
-                let sign = if i % 2 == 0 { 1.0 } else { -1.0 };
-                *value = (0.06 + 0.04 * sign * wave + jitter * 0.25).clamp(0.0, 1.0);
-            }
-            u
-        })
+    inputs::excitations(STEPS, STEP, 2)
+        .iter()
+        .map(|u| [u[0], u[1]])
         .collect()
 }
 

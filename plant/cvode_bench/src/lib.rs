@@ -29,25 +29,16 @@ pub const STEPS: usize = 2000;
 /// The initial state: the elbow at rest at this angle with zero activation [rad].
 pub const START_ANGLE: f64 = 0.5;
 
-/// The excitations of `plant/benches/elbow.rs` (same generator and seed): alternating flexor
-/// and extensor bursts at 1 Hz plus a per-step jitter, so the inputs change at every step.
+#[path = "../../benches/common/excitations.rs"]
+mod inputs;
+
+/// The excitations of `plant/benches/elbow.rs` (its generator, `inputs::excitations`, for the
+/// flexor and the extensor): alternating bursts at 1 Hz plus a per-step jitter, so the inputs
+/// change at every step.
 pub fn excitations(steps: usize) -> Vec<[f64; 2]> {
-    let mut seed: u64 = 0x2545_f491_4f6c_dd1d;
-    (0..steps)
-        .map(|k| {
-            let t = k as f64 * STEP;
-            let wave = (2.0 * std::f64::consts::PI * t).sin();
-            let mut u = [0.0; 2];
-            for (i, ui) in u.iter_mut().enumerate() {
-                seed = seed
-                    .wrapping_mul(6_364_136_223_846_793_005)
-                    .wrapping_add(1_442_695_040_888_963_407);
-                let jitter = ((seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 0.04;
-                let sign = if i % 2 == 0 { 1.0 } else { -1.0 };
-                *ui = (0.06 + 0.04 * sign * wave + jitter * 0.25).clamp(0.0, 1.0);
-            }
-            u
-        })
+    inputs::excitations(steps, STEP, 2)
+        .iter()
+        .map(|u| [u[0], u[1]])
         .collect()
 }
 
