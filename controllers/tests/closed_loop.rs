@@ -13,6 +13,10 @@ use controllers::servo::PolePlacementServo;
 use controllers::switching::ActiveMuscle;
 use plant::elbow::{ElbowParameters, ElbowPlant, ElbowSimulation, ANGLE, ANGULAR_VELOCITY};
 
+#[path = "../../plant/tests/common/lcg.rs"]
+mod lcg;
+use lcg::Lcg;
+
 const STEP: f64 = 1e-3;
 
 fn plant() -> ElbowPlant {
@@ -464,13 +468,8 @@ fn no_admissible_excitation_tracks_a_4_rad_per_s_ramp_within_0_05_rad() {
         "4 rad/s ramp from rest, its first radian: the fastest excitation lags by {fastest:.4} \
          rad, output tracking by {lag:.4} rad"
     );
-    let mut seed = 12345u64;
-    let mut random = || {
-        seed = seed
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        (seed >> 11) as f64 / (1u64 << 53) as f64
-    };
+    let mut lcg = Lcg(12345);
+    let mut random = || lcg.next_f64();
     for _ in 0..40 {
         let levels: Vec<[f64; 2]> = (0..250).map(|_| [random(), 0.2 * random()]).collect();
         let lag = ramp_lag(|k| levels[k]);

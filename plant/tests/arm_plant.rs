@@ -16,6 +16,11 @@ use plant::models::arm_plant::{ArmMuscle, ArmPlant};
 use plant::models::musculoskeletal::Musculoskeletal;
 use plant::models::path_surrogate::{PathSurrogate, SurrogateSettings};
 
+mod common {
+    pub mod lcg;
+}
+use common::lcg::Lcg;
+
 fn forearm() -> Arc<ArmPlant> {
     Arc::new(ArmPlant::new(Musculoskeletal::forearm()).unwrap())
 }
@@ -215,13 +220,8 @@ fn excitations_jumping_every_step_never_fail_the_plant() {
         .equilibrium_state(&q0, &vec![0.0; n], &vec![0.05; m])
         .unwrap();
     let mut sim = ArmSimulation::new(plant.clone(), &x0, 0.0, 1e-6, 1e-6).unwrap();
-    let mut seed = 12345u64;
-    let mut next = || {
-        seed = seed
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        (seed >> 11) as f64 / (1u64 << 53) as f64
-    };
+    let mut random = Lcg(12345);
+    let mut next = || random.next_f64();
     for k in 1..=1000 {
         let u: Vec<f64> = (0..m)
             .map(|_| if next() < 0.5 { 0.0 } else { next() })
