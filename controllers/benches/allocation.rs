@@ -17,7 +17,6 @@
 //!
 //! Run: `cargo bench -p controllers --bench allocation`.
 
-use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -27,6 +26,9 @@ use controllers::allocation::{
 };
 use nalgebra::{DMatrix, DVector};
 use plant::arm::ArmModel;
+
+#[path = "../../plant/tests/common/csv.rs"]
+mod csv;
 
 /// One frame: A (l x m), E (l x n), τ0 (l).
 type FrameData = (DMatrix<f64>, DMatrix<f64>, DVector<f64>);
@@ -60,12 +62,7 @@ fn exoskeleton(l: usize) -> DMatrix<f64> {
 type Csv = (Vec<String>, Vec<Vec<f64>>, Vec<Vec<String>>);
 
 fn read_csv(path: &Path) -> Option<Csv> {
-    let text = std::fs::read_to_string(path).ok()?;
-    let mut lines = text.lines().filter(|l| !l.trim().is_empty());
-    let header: Vec<String> = lines.next()?.split(',').map(|s| s.trim().into()).collect();
-    let raw: Vec<Vec<String>> = lines
-        .map(|l| l.split(',').map(|s| s.trim().into()).collect())
-        .collect();
+    let (header, raw) = csv::read_csv(path).ok()?;
     let numbers = raw
         .iter()
         .map(|r| r.iter().map(|s| s.parse().unwrap_or(f64::NAN)).collect())
@@ -90,11 +87,7 @@ fn reference_case(
         mrows.iter().map(|r| r[f0_col].parse().unwrap()),
     );
     let (header, rows, _) = read_csv(&dir.join(format!("{prefix}_static_optimization.csv")))?;
-    let col: HashMap<&str, usize> = header
-        .iter()
-        .enumerate()
-        .map(|(i, h)| (h.as_str(), i))
-        .collect();
+    let col = csv::columns(&header);
     let coords: Vec<String> = header
         .iter()
         .filter_map(|h| h.strip_prefix("tau_").map(str::to_string))

@@ -3,8 +3,9 @@
 //! when ../shared is absent).
 
 mod common;
+#[path = "../../plant/tests/common/csv.rs"]
+mod csv;
 
-use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
 use common::{allocator_for, check_kkt};
@@ -30,18 +31,7 @@ fn reference_dir() -> Option<PathBuf> {
 
 /// A CSV file as a header and rows of strings.
 fn read_csv(path: &Path) -> (Vec<String>, Vec<Vec<String>>) {
-    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    let mut lines = text.lines().filter(|l| !l.trim().is_empty());
-    let header = lines
-        .next()
-        .unwrap()
-        .split(',')
-        .map(|s| s.trim().to_string())
-        .collect();
-    let rows = lines
-        .map(|l| l.split(',').map(|s| s.trim().to_string()).collect())
-        .collect();
-    (header, rows)
+    csv::read_csv(path).unwrap_or_else(|e| panic!("{e}"))
 }
 
 /// One reference model: muscles (bounds 0.01 F0..F0), coordinates and per-frame A, τ, f.
@@ -63,11 +53,7 @@ fn load_reference(dir: &Path, prefix: &str) -> Reference {
     let muscles = Muscles::from_max_isometric_force(muscle_names.clone(), f0, 0.01).unwrap();
 
     let (header, rows) = read_csv(&dir.join(format!("{prefix}_static_optimization.csv")));
-    let col: HashMap<&str, usize> = header
-        .iter()
-        .enumerate()
-        .map(|(i, h)| (h.as_str(), i))
-        .collect();
+    let col = csv::columns(&header);
     let coordinates: Vec<String> = header
         .iter()
         .filter_map(|h| h.strip_prefix("tau_").map(str::to_string))

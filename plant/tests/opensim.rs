@@ -4,32 +4,23 @@
 //! and wrist.osim's import. Each test prints a skip message and returns
 //! when the reference data is absent.
 use std::collections::HashMap;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use plant::opensim::OsimModel;
 
 mod common {
+    pub mod csv;
     pub mod opensim_files;
 }
+use common::csv;
 use common::opensim_files::shared;
 
 /// Header and rows of a CSV file of numbers.
-fn read_csv(path: &PathBuf) -> (Vec<String>, Vec<Vec<f64>>) {
-    let text = std::fs::read_to_string(path).unwrap();
-    let mut lines = text.lines();
-    let header: Vec<String> = lines
-        .next()
-        .unwrap()
-        .split(',')
-        .map(|s| s.trim().to_string())
-        .collect();
-    let rows = lines
-        .filter(|l| !l.trim().is_empty())
-        .map(|l| {
-            l.split(',')
-                .map(|v| v.trim().parse::<f64>().unwrap())
-                .collect()
-        })
+fn read_csv(path: &Path) -> (Vec<String>, Vec<Vec<f64>>) {
+    let (header, rows) = csv::read_csv(path).unwrap();
+    let rows = rows
+        .iter()
+        .map(|r| r.iter().map(|v| v.parse::<f64>().unwrap()).collect())
         .collect();
     (header, rows)
 }
@@ -38,15 +29,11 @@ fn read_csv(path: &PathBuf) -> (Vec<String>, Vec<Vec<f64>>) {
 /// for a model whose posture columns are `q_<coordinate>`.
 fn compare(
     model: &OsimModel,
-    csv: &PathBuf,
+    csv: &Path,
     coordinates: &[&str],
 ) -> Vec<(String, String, f64, usize)> {
     let (header, rows) = read_csv(csv);
-    let column: HashMap<&str, usize> = header
-        .iter()
-        .enumerate()
-        .map(|(i, h)| (h.as_str(), i))
-        .collect();
+    let column = csv::columns(&header);
     let independent: Vec<String> = model
         .independent_coordinates()
         .iter()
