@@ -28,6 +28,9 @@ typedef struct {
     int fail_status, steps, n_in, b_in;
     char label[64];
     int initialized;
+    /* The computed outputs y and positive as last read (see variable()). */
+    double y;
+    int positive;
 } Instance;
 
 static void log_message(Instance *c, fmi2Status status, const char *category, const char *fmt,
@@ -101,105 +104,109 @@ FMI2_EXPORT fmi2Status fmi2Reset(fmi2Component comp) {
     return fmi2OK;
 }
 
-FMI2_EXPORT fmi2Status fmi2GetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t n,
-                                   fmi2Real value[]) {
-    Instance *c = comp;
+/* Variable vr of the modelDescription: its type ('R', 'I', 'B' or 'S'; 0 for an unknown
+ * reference), where it is stored, and whether fmi2Set may change it (the outputs and the step
+ * count it may not). The computed outputs are evaluated into the instance first. */
+typedef struct {
+    char type;
+    void *at;
+    int settable;
+} Variable;
+
+static Variable variable(Instance *c, fmi2ValueReference vr) {
+    switch (vr) {
+    case VR_U: return (Variable){'R', &c->u, 1};
+    case VR_Y:
+        c->y = c->initialized ? output_y(c) : c->x0 + c->d * c->u;
+        return (Variable){'R', &c->y, 0};
+    case VR_K: return (Variable){'R', &c->k, 1};
+    case VR_X0: return (Variable){'R', &c->x0, 1};
+    case VR_D: return (Variable){'R', &c->d, 1};
+    case VR_FAIL_TIME: return (Variable){'R', &c->fail_time, 1};
+    case VR_FAIL_STATUS: return (Variable){'I', &c->fail_status, 1};
+    case VR_STEPS: return (Variable){'I', &c->steps, 0};
+    case VR_N_IN: return (Variable){'I', &c->n_in, 1};
+    case VR_POSITIVE:
+        c->positive = output_y(c) > 0.0;
+        return (Variable){'B', &c->positive, 0};
+    case VR_B_IN: return (Variable){'B', &c->b_in, 1};
+    case VR_LABEL: return (Variable){'S', c->label, 1};
+    default: return (Variable){0, NULL, 0};
+    }
+}
+
+/* What fmi2GetReal, fmi2GetInteger and fmi2GetBoolean do: each variable of `type` copied into
+ * value[] (`size` bytes each); fmi2Error at the first reference that is not one. */
+static fmi2Status get(fmi2Component comp, const fmi2ValueReference vr[], size_t n, void *value,
+                      char type, size_t size) {
     for (size_t i = 0; i < n; i++) {
-        switch (vr[i]) {
-        case VR_U: value[i] = c->u; break;
-        case VR_Y: value[i] = c->initialized ? output_y(c) : c->x0 + c->d * c->u; break;
-        case VR_K: value[i] = c->k; break;
-        case VR_X0: value[i] = c->x0; break;
-        case VR_D: value[i] = c->d; break;
-        case VR_FAIL_TIME: value[i] = c->fail_time; break;
-        default: return fmi2Error;
-        }
+        Variable v = variable(comp, vr[i]);
+        if (v.type != type) return fmi2Error;
+        memcpy((char *)value + i * size, v.at, size);
     }
     return fmi2OK;
+}
+
+/* What fmi2SetReal, fmi2SetInteger and fmi2SetBoolean do: value[] copied into each variable of
+ * `type`; fmi2Error at the first reference that is not one or cannot be set. */
+static fmi2Status set(fmi2Component comp, const fmi2ValueReference vr[], size_t n,
+                      const void *value, char type, size_t size) {
+    for (size_t i = 0; i < n; i++) {
+        Variable v = variable(comp, vr[i]);
+        if (v.type != type || !v.settable) return fmi2Error;
+        memcpy(v.at, (const char *)value + i * size, size);
+    }
+    return fmi2OK;
+}
+
+FMI2_EXPORT fmi2Status fmi2GetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t n,
+                                   fmi2Real value[]) {
+    return get(comp, vr, n, value, 'R', sizeof *value);
 }
 
 FMI2_EXPORT fmi2Status fmi2GetInteger(fmi2Component comp, const fmi2ValueReference vr[], size_t n,
                                       fmi2Integer value[]) {
-    Instance *c = comp;
-    for (size_t i = 0; i < n; i++) {
-        switch (vr[i]) {
-        case VR_FAIL_STATUS: value[i] = c->fail_status; break;
-        case VR_STEPS: value[i] = c->steps; break;
-        case VR_N_IN: value[i] = c->n_in; break;
-        default: return fmi2Error;
-        }
-    }
-    return fmi2OK;
+    return get(comp, vr, n, value, 'I', sizeof *value);
 }
 
 FMI2_EXPORT fmi2Status fmi2GetBoolean(fmi2Component comp, const fmi2ValueReference vr[], size_t n,
                                       fmi2Boolean value[]) {
-    Instance *c = comp;
-    for (size_t i = 0; i < n; i++) {
-        switch (vr[i]) {
-        case VR_POSITIVE: value[i] = output_y(c) > 0.0; break;
-        case VR_B_IN: value[i] = c->b_in; break;
-        default: return fmi2Error;
-        }
-    }
-    return fmi2OK;
+    return get(comp, vr, n, value, 'B', sizeof *value);
 }
 
+/* Strings are the one type not copied by value: the label is read in place and set by copy. */
 FMI2_EXPORT fmi2Status fmi2GetString(fmi2Component comp, const fmi2ValueReference vr[], size_t n,
                                      fmi2String value[]) {
-    Instance *c = comp;
     for (size_t i = 0; i < n; i++) {
-        if (vr[i] != VR_LABEL) return fmi2Error;
-        value[i] = c->label;
+        Variable v = variable(comp, vr[i]);
+        if (v.type != 'S') return fmi2Error;
+        value[i] = v.at;
     }
     return fmi2OK;
 }
 
 FMI2_EXPORT fmi2Status fmi2SetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t n,
                                    const fmi2Real value[]) {
-    Instance *c = comp;
-    for (size_t i = 0; i < n; i++) {
-        switch (vr[i]) {
-        case VR_U: c->u = value[i]; break;
-        case VR_K: c->k = value[i]; break;
-        case VR_X0: c->x0 = value[i]; break;
-        case VR_D: c->d = value[i]; break;
-        case VR_FAIL_TIME: c->fail_time = value[i]; break;
-        default: return fmi2Error;
-        }
-    }
-    return fmi2OK;
+    return set(comp, vr, n, value, 'R', sizeof *value);
 }
 
 FMI2_EXPORT fmi2Status fmi2SetInteger(fmi2Component comp, const fmi2ValueReference vr[], size_t n,
                                       const fmi2Integer value[]) {
-    Instance *c = comp;
-    for (size_t i = 0; i < n; i++) {
-        switch (vr[i]) {
-        case VR_FAIL_STATUS: c->fail_status = value[i]; break;
-        case VR_N_IN: c->n_in = value[i]; break;
-        default: return fmi2Error;
-        }
-    }
-    return fmi2OK;
+    return set(comp, vr, n, value, 'I', sizeof *value);
 }
 
 FMI2_EXPORT fmi2Status fmi2SetBoolean(fmi2Component comp, const fmi2ValueReference vr[], size_t n,
                                       const fmi2Boolean value[]) {
-    Instance *c = comp;
-    for (size_t i = 0; i < n; i++) {
-        if (vr[i] != VR_B_IN) return fmi2Error;
-        c->b_in = value[i];
-    }
-    return fmi2OK;
+    return set(comp, vr, n, value, 'B', sizeof *value);
 }
 
 FMI2_EXPORT fmi2Status fmi2SetString(fmi2Component comp, const fmi2ValueReference vr[], size_t n,
                                      const fmi2String value[]) {
     Instance *c = comp;
     for (size_t i = 0; i < n; i++) {
-        if (vr[i] != VR_LABEL) return fmi2Error;
-        strncpy(c->label, value[i], sizeof c->label - 1);
+        Variable v = variable(c, vr[i]);
+        if (v.type != 'S' || !v.settable) return fmi2Error;
+        strncpy(v.at, value[i], sizeof c->label - 1);
     }
     return fmi2OK;
 }
