@@ -271,3 +271,54 @@ pub(crate) fn run_checks(
     }
     Ok(())
 }
+
+/// What the Thelen and Millard tests share.
+#[cfg(test)]
+pub(crate) mod test_support {
+    use crate::muscle::thelen::FiberDynamics;
+
+    /// The fibre velocity's and the tendon force's partials in l_m and in l_mt of `d`, the
+    /// dynamics `at` gives at `(a, l_m, l_mt)`, each checked by `close(analytic, numeric,
+    /// scale, what)` against central differences of step `h` in that length, on the scales
+    /// `(velocity, force)` per metre; pairs of evaluations that `usable` rejects (straddling a
+    /// branch point) are skipped.
+    pub(crate) fn check_length_partials(
+        d: &FiberDynamics,
+        at: &dyn Fn(f64, f64, f64) -> FiberDynamics,
+        (a, lm, lmt): (f64, f64, f64),
+        h: f64,
+        (velocity_scale, force_scale): (f64, f64),
+        close: &dyn Fn(f64, f64, f64, &str),
+        usable: &dyn Fn(&FiberDynamics, &FiberDynamics) -> bool,
+    ) {
+        for (length, (x, y), d_velocity, d_force) in [
+            (
+                "l_m",
+                (at(a, lm + h, lmt), at(a, lm - h, lmt)),
+                d.d_velocity_d_fiber_length,
+                d.d_force_d_fiber_length,
+            ),
+            (
+                "l_mt",
+                (at(a, lm, lmt + h), at(a, lm, lmt - h)),
+                d.d_velocity_d_mt_length,
+                d.d_force_d_mt_length,
+            ),
+        ] {
+            if usable(&x, &y) {
+                close(
+                    d_velocity,
+                    (x.fiber_velocity - y.fiber_velocity) / (2.0 * h),
+                    velocity_scale,
+                    &format!("dv/d{length} at {a} {lm} {lmt}"),
+                );
+                close(
+                    d_force,
+                    (x.tendon_force - y.tendon_force) / (2.0 * h),
+                    force_scale,
+                    &format!("dF/d{length} at {a} {lm} {lmt}"),
+                );
+            }
+        }
+    }
+}

@@ -602,6 +602,7 @@ impl MillardMuscle {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::muscle::opensim_muscle::test_support::check_length_partials;
 
     /// Tug_of_War_Millard's muscle (non-pennate; fitted passive and tendon curves, ε_T 0.049).
     fn tug() -> MillardMuscle {
@@ -770,34 +771,15 @@ mod tests {
                         &format!("dv/da at {a} {lm} {lmt}"),
                     );
                 }
-                // The partials in l_m and in l_mt, each against central differences in it.
-                for (length, (x, y), d_velocity, d_force) in [
-                    (
-                        "l_m",
-                        (at(a, lm + h_l, lmt), at(a, lm - h_l, lmt)),
-                        d.d_velocity_d_fiber_length,
-                        d.d_force_d_fiber_length,
-                    ),
-                    (
-                        "l_mt",
-                        (at(a, lm, lmt + h_l), at(a, lm, lmt - h_l)),
-                        d.d_velocity_d_mt_length,
-                        d.d_force_d_mt_length,
-                    ),
-                ] {
-                    close(
-                        d_velocity,
-                        (x.fiber_velocity - y.fiber_velocity) / (2.0 * h_l),
-                        v_scale / p.optimal_fiber_length,
-                        &format!("dv/d{length} at {a} {lm} {lmt}"),
-                    );
-                    close(
-                        d_force,
-                        (x.tendon_force - y.tendon_force) / (2.0 * h_l),
-                        f0 / p.tendon_slack_length,
-                        &format!("dF/d{length} at {a} {lm} {lmt}"),
-                    );
-                }
+                check_length_partials(
+                    &d,
+                    &at,
+                    (a, lm, lmt),
+                    h_l,
+                    (v_scale / p.optimal_fiber_length, f0 / p.tendon_slack_length),
+                    &close,
+                    &|_, _| true,
+                );
             }
         }
     }

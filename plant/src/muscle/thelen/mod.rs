@@ -638,6 +638,7 @@ impl ThelenMuscle {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::muscle::opensim_muscle::test_support::check_length_partials;
 
     /// arm26's TRIlong (pennate, the file's non-default curve constants).
     fn tri_long() -> ThelenMuscle {
@@ -807,36 +808,18 @@ mod tests {
                         &format!("dv/da at {a} {lm} {lmt}"),
                     );
                 }
-                // The partials in l_m and in l_mt, each against central differences in it.
-                for (length, (p, q), d_velocity, d_force) in [
+                check_length_partials(
+                    &d,
+                    &at,
+                    (a, lm, lmt),
+                    h_l,
                     (
-                        "l_m",
-                        (at(a, lm + h_l, lmt), at(a, lm - h_l, lmt)),
-                        d.d_velocity_d_fiber_length,
-                        d.d_force_d_fiber_length,
+                        v_scale / m.parameters.optimal_fiber_length,
+                        f0 / m.parameters.tendon_slack_length,
                     ),
-                    (
-                        "l_mt",
-                        (at(a, lm, lmt + h_l), at(a, lm, lmt - h_l)),
-                        d.d_velocity_d_mt_length,
-                        d.d_force_d_mt_length,
-                    ),
-                ] {
-                    if same(&p, &q) {
-                        close(
-                            d_velocity,
-                            (p.fiber_velocity - q.fiber_velocity) / (2.0 * h_l),
-                            v_scale / m.parameters.optimal_fiber_length,
-                            &format!("dv/d{length} at {a} {lm} {lmt}"),
-                        );
-                        close(
-                            d_force,
-                            (p.tendon_force - q.tendon_force) / (2.0 * h_l),
-                            f0 / m.parameters.tendon_slack_length,
-                            &format!("dF/d{length} at {a} {lm} {lmt}"),
-                        );
-                    }
-                }
+                    &close,
+                    &same,
+                );
             }
             // Every branch of the force-velocity inverse was visited.
             assert!(regions.iter().all(|&n| n > 0), "regions {regions:?}");
