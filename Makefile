@@ -71,6 +71,7 @@ bench: venv fmus python-package bench-deps
 	$(PY) tests/bench/elbow_scipy.py --no-cargo
 	$(PY) tests/bench/bench_chain.py
 	$(PY) tests/bench/elbow_loop.py --no-cargo
+	$(PY) tests/bench/elbow_jumping.py
 	$(PY) tests/bench/allocation_vs_opensim.py --no-cargo
 	$(PY) tests/bench/sweep_vs_fmpy.py
 	$(PY) tests/bench/allocator_dostep.py
