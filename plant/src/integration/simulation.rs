@@ -666,16 +666,7 @@ where
     Eqn: OdeEquations<T = f64, V = Vect> + 'a,
     S: OdeSolverMethod<'a, Eqn>,
 {
-    solver
-        .set_stop_time(t_end)
-        .map_err(|e| solver_error(time, e))?;
-    loop {
-        match solver.step() {
-            Ok(OdeSolverStopReason::TstopReached) => return Ok(()),
-            Ok(_) => {}
-            Err(e) => return Err(solver_error(time, e)),
-        }
-    }
+    run_to_stop_noting_first(solver, t_end, time).map(|_| ())
 }
 
 /// The first step of a call: its size, and whether an attempt failed before it (the error

@@ -152,6 +152,11 @@ impl Pennation {
     pub fn angle(&self) -> f64 {
         self.sin.atan2(self.cos)
     }
+
+    /// (cos α, sin α, dα/dl).
+    pub fn cos_sin_slope(&self) -> (f64, f64, f64) {
+        (self.cos, self.sin, self.d_angle)
+    }
 }
 
 impl FixedWidthPennation {

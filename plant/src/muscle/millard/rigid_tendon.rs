@@ -10,7 +10,7 @@
 //! model's: f_L's minimum 0, f_V's end slopes at most 0, a_min may be 0).
 
 use super::{FiberDynamics, MillardMuscle};
-use crate::muscle::opensim_muscle::{clamped_activation, significant_real, Pennation};
+use crate::muscle::opensim_muscle::{clamped_activation, significant_real};
 
 /// A rigid-tendon Millard muscle at one (a, l_mt, dl_mt/dt)
 /// ([`MillardMuscle::rigid_tendon_dynamics`]).
@@ -80,11 +80,7 @@ impl MillardMuscle {
         // calcMuscleLengthInfo
         let (lce, dlce_dlmt) = self.rigid_tendon_fiber_length(muscle_tendon_length);
         let lce_n = lce / lopt;
-        let Pennation {
-            d_angle: dphi,
-            cos: cos_phi,
-            sin: sin_phi,
-        } = self.pennation(lce);
+        let (cos_phi, sin_phi, dphi) = self.pennation(lce).cos_sin_slope();
         let dcos_dlmt = -sin_phi * dphi * dlce_dlmt;
         let tl = muscle_tendon_length - lce * cos_phi;
         let (fpe, dfpe) = self.fiber_force_length.eval(lce_n);

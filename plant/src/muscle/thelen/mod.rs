@@ -531,11 +531,7 @@ impl ThelenMuscle {
         let (lce, dlce) = clamped_fiber_length(self.min_fiber_length, fiber_length);
         // calcMuscleLengthInfo
         let lce_n = lce / lopt;
-        let Pennation {
-            d_angle: dphi,
-            cos: cos_phi,
-            sin: sin_phi,
-        } = self.pennation(lce);
+        let (cos_phi, sin_phi, dphi) = self.pennation(lce).cos_sin_slope();
         let tl = muscle_tendon_length - lce * cos_phi;
         let (fpe, dfpe) = self.passive_force_length(lce_n);
         let fal = self.active_force_length(lce_n);
