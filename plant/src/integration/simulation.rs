@@ -27,9 +27,9 @@
 //! teaches the next calls its accepted first step ([`SingleJointSnapshot::first_step`]); they
 //! start with it, shortened to divide the call into whole steps (no sliver of a last step), and
 //! grow it by 5 % while it passes, so that it gives way to the carried step again once the
-//! inputs change gently. With excitations jumping every 1 ms (0.2/0.4, 0.1/0.2) this took the
-//! Newton iterations per call from 29 to 16 and the rejections per call from 2.1 to 0.2, and
-//! halved the angle error; smooth inputs take the steps they took.
+//! inputs change gently: smooth inputs seldom fail a first attempt, and a step learned from one
+//! grows past the call's length within a few calls (the README's benchmark table has the
+//! measured costs).
 //!
 //! **Exact activations.** Eq. (4) depends only on q and u, so with u held over a call it has
 //! the closed-form solution q(t) = q∞ + (q(t0) - q∞) exp(-k (t - t0))
