@@ -675,6 +675,8 @@ where
 pub(crate) struct FirstStep {
     size: f64,
     after_failure: bool,
+    /// The step size the controller chose after it (shortened to reach the call's end).
+    next: f64,
 }
 
 /// [`run_to_stop`] for a one-step solver, noting its first step (None for a call that ended
@@ -707,6 +709,7 @@ where
             first = Some(FirstStep {
                 size: solver.state().t - time,
                 after_failure: failures(solver) > before,
+                next: solver.state().h,
             });
         }
     }
@@ -718,11 +721,12 @@ const FIRST_STEP_GROWTH: f64 = 1.05;
 
 /// The first step the next call starts with: the accepted one of a call whose first attempt
 /// failed (a large input change starts a fast tendon transient that the carried step, sized for
-/// the slow motion before it, overshoots), grown while it passes, forgotten once it spans a
-/// call.
+/// the slow motion before it, overshoots), grown while it passes; forgotten once the controller
+/// would at least double it (the inputs changed gently) or it spans a call.
 fn next_first_step(first: Option<FirstStep>, learned: Option<f64>) -> Option<f64> {
     match (first, learned) {
         (Some(f), _) if f.after_failure => Some(f.size),
+        (Some(f), Some(_)) if f.next >= 2.0 * f.size => None,
         (Some(_), Some(h)) => Some(h * FIRST_STEP_GROWTH),
         _ => None,
     }
