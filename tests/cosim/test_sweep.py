@@ -126,8 +126,9 @@ def test_a_repeated_sweep_broadcasts_the_system_once_per_client(client, monkeypa
 
 
 def test_a_packed_system_is_kept_until_one_of_its_files_changes(tmp_path):
-    """The client packs and hashes a system once per version of its files: a repeated sweep
-    reuses the package, a rewritten FMU (or a file an .ssd names) is packed again."""
+    """The client packs and hashes a system once while its files' bytes stay the same: a
+    repeated sweep reuses the package, a rewritten FMU (or a file an .ssd names) is packed
+    again."""
     from cosim import _sweep
 
     fmu = tmp_path / "Plant.fmu"
@@ -137,12 +138,36 @@ def test_a_packed_system_is_kept_until_one_of_its_files_changes(tmp_path):
     fmu.write_bytes(elbow().read_bytes() + b"\0")
     changed = _sweep._package(fmu, None, True)[0]
     assert changed[3] != first[3] and changed[2] == fmu.read_bytes()
+    # A rewrite of the same size at once (within one tick of the file system's clock) too.
+    fmu.write_bytes(elbow().read_bytes() + b"\1")
+    assert _sweep._package(fmu, None, True)[0][2] == fmu.read_bytes()
     ssd = write_system(tmp_path / "system", [Component("plant", "Plant.fmu", [])], [],
                        {"Plant.fmu": fmu})
     packed = _sweep._package(ssd, None, True)[0]
     assert _sweep._package(ssd, None, True)[0] is packed
     (ssd.parent / "Plant.fmu").write_bytes(elbow().read_bytes())
     assert _sweep._package(ssd, None, True)[0][3] != packed[3]
+
+
+def test_a_task_that_raises_gives_its_points_rows_with_the_error(monkeypatch):
+    """A task that fails as a whole (not one of its points) gives each of its points a row whose
+    status is the error, on a Dask client and on an executor; the sweep is not lost."""
+    from cosim import _sweep
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("the task broke")
+    monkeypatch.setattr(_sweep, "run_batch", broken)
+    grid = {"u_f": [0.1, 0.2, 0.3]}
+    with distributed.Client(processes=False, n_workers=1, threads_per_worker=1,
+                            dashboard_address=":0") as dask_client:
+        on_dask = cosim.sweep(elbow(), grid, 0.01, step=1e-3, record=["alpha"],
+                              client=dask_client, progress=False)
+    with concurrent.futures.ThreadPoolExecutor(2) as pool:
+        on_pool = cosim.sweep(elbow(), grid, 0.01, step=1e-3, record=["alpha"], client=pool,
+                              progress=False)
+    for rows in (on_dask, on_pool):
+        assert list(rows["u_f"]) == grid["u_f"]
+        assert list(rows["status"]) == ["RuntimeError: the task broke"] * 3
 
 
 def test_a_failing_point_is_a_row_with_its_error_and_the_others_complete(tmp_path, c_fmus, client):

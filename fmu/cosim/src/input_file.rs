@@ -20,7 +20,6 @@ use crate::error::Result;
 use crate::model_description::{Causality, ScalarVariable, VarType};
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
-use std::time::SystemTime;
 
 /// One column's values, in the type its variable travels as.
 #[derive(Debug, Clone)]
@@ -52,27 +51,6 @@ pub struct InputFile {
 /// How many parsed files [`InputFile::read_kept`] keeps.
 const KEPT_FILES: usize = 8;
 
-/// What tells a file's version apart: its canonical path, size and modification time.
-#[derive(Debug, Clone, PartialEq, Eq)]
-struct FileStamp {
-    path: PathBuf,
-    len: u64,
-    modified: SystemTime,
-}
-
-impl FileStamp {
-    /// None where the file's metadata cannot be read (reading it then reports why).
-    fn of(path: &Path) -> Option<FileStamp> {
-        let path = path.canonicalize().ok()?;
-        let meta = std::fs::metadata(&path).ok()?;
-        Some(FileStamp {
-            path,
-            len: meta.len(),
-            modified: meta.modified().ok()?,
-        })
-    }
-}
-
 /// Python's `math.isclose(a, b)` with its defaults (rel_tol 1e-9), which fmpy uses.
 fn isclose(a: f64, b: f64) -> bool {
     a == b || (a.is_finite() && b.is_finite() && (a - b).abs() <= 1e-9 * a.abs().max(b.abs()))
@@ -81,10 +59,15 @@ fn isclose(a: f64, b: f64) -> bool {
 impl InputFile {
     pub fn read(path: &Path) -> Result<InputFile> {
         let shown = path.display().to_string();
-        // Fields are trimmed where they are used (csv's own trimming rebuilds every record).
-        let mut reader = csv::ReaderBuilder::new()
-            .from_path(path)
+        let bytes = std::fs::read(path)
             .map_err(|e| crate::err!("--input-file {shown}: cannot read: {e}"))?;
+        InputFile::parse(shown, &bytes)
+    }
+
+    /// The file's text `bytes`, `shown` as its name in errors.
+    fn parse(shown: String, bytes: &[u8]) -> Result<InputFile> {
+        // Fields are trimmed where they are used (csv's own trimming rebuilds every record).
+        let mut reader = csv::ReaderBuilder::new().from_reader(bytes);
         let header: Vec<String> = reader
             .headers()
             .map_err(|e| crate::err!("--input-file {shown}: cannot read its header: {e}"))?
@@ -136,26 +119,29 @@ impl InputFile {
         })
     }
 
-    /// [`InputFile::read`], kept for the process: the last few files read are returned again
-    /// while their size and modification time are unchanged, so that repeated runs (a sweep's
-    /// points, `cosim.run` in a loop) do not parse the same file each time.
+    /// [`InputFile::read`], kept for the process: the last few files parsed are returned again
+    /// while their bytes are the same (reading and comparing them costs a fraction of parsing),
+    /// so that repeated runs (a sweep's points, `cosim.run` in a loop) do not parse the same
+    /// file each time.
     pub fn read_kept(path: &Path) -> Result<Arc<InputFile>> {
-        static KEPT: Mutex<Vec<(FileStamp, Arc<InputFile>)>> = Mutex::new(Vec::new());
-        let stamp = FileStamp::of(path);
-        if let Some(stamp) = &stamp {
+        type Kept = Vec<(PathBuf, Vec<u8>, Arc<InputFile>)>;
+        static KEPT: Mutex<Kept> = Mutex::new(Vec::new());
+        let shown = path.display().to_string();
+        let bytes = std::fs::read(path)
+            .map_err(|e| crate::err!("--input-file {shown}: cannot read: {e}"))?;
+        let key = path.canonicalize().unwrap_or_else(|_| path.to_path_buf());
+        {
             let kept = KEPT.lock().unwrap_or_else(|e| e.into_inner());
-            if let Some((_, file)) = kept.iter().find(|(s, _)| s == stamp) {
+            if let Some((_, _, file)) = kept.iter().find(|(k, b, _)| *k == key && *b == bytes) {
                 return Ok(file.clone());
             }
         }
-        let file = Arc::new(InputFile::read(path)?);
-        if let Some(stamp) = stamp {
-            let mut kept = KEPT.lock().unwrap_or_else(|e| e.into_inner());
-            kept.retain(|(s, _)| s.path != stamp.path);
-            kept.push((stamp, file.clone()));
-            if kept.len() > KEPT_FILES {
-                kept.remove(0);
-            }
+        let file = Arc::new(InputFile::parse(shown, &bytes)?);
+        let mut kept = KEPT.lock().unwrap_or_else(|e| e.into_inner());
+        kept.retain(|(k, _, _)| *k != key);
+        kept.push((key, bytes, file.clone()));
+        if kept.len() > KEPT_FILES {
+            kept.remove(0);
         }
         Ok(file)
     }
@@ -401,10 +387,13 @@ mod tests {
             [("u".to_string(), vec!["1.5".into(), "2.5".into()])]
         );
         assert!(Arc::ptr_eq(&first, &InputFile::read_kept(&path).unwrap()));
-        // A rewrite of another size is a new version of the file.
+        // A rewrite of another size is a new version of the file, and so is one of the same
+        // size at once (within one tick of the file system's clock).
         std::fs::write(&path, "time,u\n0.0,3.5\n").unwrap();
         let second = InputFile::read_kept(&path).unwrap();
         assert_eq!(second.columns[0].1, ["3.5"]);
+        std::fs::write(&path, "time,u\n0.0,4.5\n").unwrap();
+        assert_eq!(InputFile::read_kept(&path).unwrap().columns[0].1, ["4.5"]);
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -187,20 +187,20 @@ impl SingleJointSnapshot {
     pub(crate) fn check(&self) -> Result<(), PlantError> {
         check_tolerances(self.rtol, self.atol)?;
         check_time("snapshot time", self.time)?;
-        for (name, h) in [
-            ("snapshot step_size", self.step_size),
-            ("snapshot first_step", self.first_step),
-        ] {
-            if let Some(h) = h {
-                if !(h.is_finite() && h > 0.0) {
-                    return Err(PlantError::InvalidState {
-                        name: name.into(),
-                        value: h,
-                        expected: "a step size > 0 s".into(),
-                    });
-                }
-            }
-        }
+        let valid = |name: &str, h: Option<f64>, least: f64| match h {
+            Some(h) if !(h.is_finite() && h > 0.0 && h >= least) => Err(PlantError::InvalidState {
+                name: name.into(),
+                value: h,
+                expected: if least > 0.0 {
+                    format!("a step size of at least {least:e} s")
+                } else {
+                    "a step size > 0 s".into()
+                },
+            }),
+            _ => Ok(()),
+        };
+        valid("snapshot step_size", self.step_size, 0.0)?;
+        valid("snapshot first_step", self.first_step, MIN_STEP)?;
         Ok(())
     }
 }
@@ -487,7 +487,9 @@ impl SingleJointSimulation {
         let tableau = self.esdirk34;
         let time = self.time;
         let call = t_end - time;
-        let learned = self.first_step.filter(|&h| h < call);
+        let learned = self
+            .first_step
+            .filter(|&h| h < call && whole_steps(call, h) >= MIN_STEP);
         let restart = RestartPoint {
             plant: &self.plant,
             time,
@@ -517,8 +519,9 @@ impl SingleJointSimulation {
         });
         let (h, after, before, first) = result?;
         self.count(&after, &before);
+        self.finish_call(t_end, h)?;
         self.first_step = next_first_step(first, learned);
-        self.finish_call(t_end, h)
+        Ok(())
     }
 
     /// The point a restart writes into an integrator state.
@@ -669,8 +672,8 @@ where
     run_to_stop_noting_first(solver, t_end, time).map(|_| ())
 }
 
-/// The first step of a call: its size, and whether an attempt failed before it (the error
-/// test or Newton's method).
+/// The first step of a call: its size, and whether a failed attempt cut it (the error test or
+/// Newton's method).
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct FirstStep {
     size: f64,
@@ -693,11 +696,9 @@ where
     solver
         .set_stop_time(t_end)
         .map_err(|e| solver_error(time, e))?;
-    let failures = |s: &S| {
-        let st = s.get_statistics();
-        st.number_of_error_test_failures + st.number_of_nonlinear_solver_fails
-    };
-    let before = failures(solver);
+    // The size of the first attempt: a first step shorter than it was cut by a failure (the
+    // error test, or Newton's method after its Jacobian refresh).
+    let attempted = solver.state().h.min(t_end - time);
     let mut first = None;
     loop {
         match solver.step() {
@@ -706,9 +707,11 @@ where
             Err(e) => return Err(solver_error(time, e)),
         }
         if first.is_none() {
+            let size = solver.state().t - time;
             first = Some(FirstStep {
-                size: solver.state().t - time,
-                after_failure: failures(solver) > before,
+                size,
+                // (relative to rounding: t + h - t need not be h exactly)
+                after_failure: size < attempted * (1.0 - 1e-9),
                 next: solver.state().h,
             });
         }
@@ -725,7 +728,7 @@ const FIRST_STEP_GROWTH: f64 = 1.05;
 /// would at least double it (the inputs changed gently) or it spans a call.
 fn next_first_step(first: Option<FirstStep>, learned: Option<f64>) -> Option<f64> {
     match (first, learned) {
-        (Some(f), _) if f.after_failure => Some(f.size),
+        (Some(f), _) if f.after_failure && f.size >= MIN_STEP => Some(f.size),
         (Some(f), Some(_)) if f.next >= 2.0 * f.size => None,
         (Some(_), Some(h)) => Some(h * FIRST_STEP_GROWTH),
         _ => None,

@@ -7,8 +7,8 @@ input file beside it), Dask broadcasts them once to every worker (`Client.scatte
 worker process writes them to a temporary directory of its own once. The broadcast is kept for
 the next sweeps on the same client (the last 8 systems and input files, told apart by their
 bytes' digest) while every worker holds it, so that a repeated sweep does not send the bytes
-again; the packed bytes and their digest are kept too, per version (path, size, modification
-time) of every file in them, so that it does not read, pack or hash them again either. With
+again; the packed bytes and their digest are kept too, while the bytes of every file in them
+are the same, so that it does not pack or hash them again either. With
 `upload=False` the
 workers open the path they are given, which every worker must then see (a shared file system).
 
@@ -46,7 +46,7 @@ _WORKDIR = None
 # Per client, the packages broadcast to its workers, by digest (see _broadcast).
 _BROADCAST = weakref.WeakKeyDictionary()
 _KEPT_BROADCASTS = 8
-# The packed files of the last sweeps, by the versions of the files in them (see _packed).
+# The packed files of the last sweeps, by their files' paths, with those files' bytes (_packed).
 _PACKED = {}
 
 
@@ -89,12 +89,6 @@ def _ssd_as_ssp(ssd):
     return buffer.getvalue()
 
 
-def _stamp(path):
-    """What tells a file's version apart: its resolved path, size and modification time."""
-    st = path.stat()
-    return (str(path.resolve()), st.st_size, st.st_mtime_ns)
-
-
 def _ssd_sources(ssd):
     """The files an .ssd names (its `source` attributes) that exist, resolved."""
     found = (ssd.parent / s for s in re.findall(r'source="([^"]*)"', ssd.read_text()))
@@ -103,20 +97,26 @@ def _ssd_sources(ssd):
 
 def _packed(path):
     """("bytes", name, data, digest) for a file (an .ssd with the files it names as an .ssp),
-    kept for the file's version: a repeated sweep neither reads, packs nor hashes it again."""
-    stamps = (_stamp(path),)
+    kept while the bytes of every file in it are the same: a repeated sweep reads them again
+    (far cheaper than zipping and hashing) but neither packs nor hashes them again."""
+    files = [path.resolve()]
     if path.suffix.lower() == ".ssd":
-        stamps += tuple(_stamp(p) for p in _ssd_sources(path))
-    package = _PACKED.get(stamps)
-    if package is None:
-        if path.suffix.lower() == ".ssd":
-            data, name = _ssd_as_ssp(path), path.stem + ".ssp"
-        else:
-            data, name = path.read_bytes(), path.name
-        package = ("bytes", name, data, hashlib.sha256(data).hexdigest())
-        _PACKED[stamps] = package
+        files += _ssd_sources(path)
+    key = tuple(str(f) for f in files)
+    contents = [f.read_bytes() for f in files]
+    kept = _PACKED.get(key)
+    if kept is not None and kept[0] == contents:
+        return kept[1]
+    if path.suffix.lower() == ".ssd":
+        data, name = _ssd_as_ssp(path), path.stem + ".ssp"
+    else:
+        data, name = contents[0], path.name
+    package = ("bytes", name, data, hashlib.sha256(data).hexdigest())
+    with _MATERIALIZE_LOCK:
+        _PACKED.pop(key, None)
+        _PACKED[key] = (contents, package)
         while len(_PACKED) > _KEPT_BROADCASTS:
-            _PACKED.pop(next(iter(_PACKED)))
+            _PACKED.pop(next(iter(_PACKED)), None)
     return package
 
 
@@ -263,9 +263,11 @@ def _submit_all(client, addresses, system_package, input_package, batches, optio
         input_ref = _broadcast(client, input_package, addresses)
         futures = [client.submit(run_batch, system_ref, input_ref, b, options, pure=False)
                    for b in batches]
-        # Each result arrives with its completion, not in a second round trip.
+        # The result is fetched in this thread, where a failed fetch raises (with_results=True
+        # would log it and never yield the future).
         def completed(fs):
-            return dask_as_completed(fs, with_results=True, raise_errors=False)
+            for f in dask_as_completed(fs):
+                yield f, _outcome(f)
         return futures, completed, {f.key: b for f, b in zip(futures, batches)}
     if isinstance(client, concurrent.futures.Executor):
         futures = [client.submit(run_batch, system_package, input_package, b, options)
