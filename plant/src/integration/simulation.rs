@@ -231,8 +231,10 @@ pub struct SingleJointSimulation {
     /// The step size a restart starts from, if known.
     step_size: Option<f64>,
     /// The first step of the next ESDIRK34 call, learned from the calls before (see
-    /// [`next_first_step`]); `None`: the carried step size.
-    first_step: Option<f64>,
+    /// [`next_first_step`]) [s]; 0: the carried step size. (Not an `Option`: a `None`'s
+    /// undefined payload made the optimised comparisons read undefined bits, which memcheck
+    /// reports.)
+    first_step: f64,
     policy: HistoryPolicy,
     statistics: IntegratorStatistics,
 }
@@ -321,7 +323,7 @@ impl SingleJointSimulation {
             inputs_set: false,
             reached: vec![0.0; 2 * n + 2],
             step_size: None,
-            first_step: None,
+            first_step: 0.0,
             policy: HistoryPolicy::KeepAcrossCalls,
             statistics: IntegratorStatistics::default(),
         })
@@ -385,7 +387,7 @@ impl SingleJointSimulation {
         self.state.copy_from_slice(x);
         self.forget_history();
         self.step_size = None;
-        self.first_step = None;
+        self.first_step = 0.0;
         Ok(())
     }
 
@@ -410,7 +412,7 @@ impl SingleJointSimulation {
             rtol: self.rtol,
             atol: self.atol,
             step_size: self.step_size,
-            first_step: self.first_step,
+            first_step: (self.first_step > 0.0).then_some(self.first_step),
         }
     }
 
@@ -422,7 +424,7 @@ impl SingleJointSimulation {
         self.set_tolerances(snapshot.rtol, snapshot.atol)?;
         self.set_state(snapshot.time, &snapshot.state)?;
         self.step_size = snapshot.step_size;
-        self.first_step = snapshot.first_step;
+        self.first_step = snapshot.first_step.unwrap_or(0.0);
         Ok(())
     }
 
@@ -487,14 +489,21 @@ impl SingleJointSimulation {
         let tableau = self.esdirk34;
         let time = self.time;
         let call = t_end - time;
-        let learned = self
-            .first_step
-            .filter(|&h| h < call && whole_steps(call, h) >= MIN_STEP);
+        let h = self.first_step;
+        let learned = if h > 0.0 && h < call && whole_steps(call, h) >= MIN_STEP {
+            h
+        } else {
+            0.0
+        };
         let restart = RestartPoint {
             plant: &self.plant,
             time,
             state: &self.state,
-            step_size: learned.map(|h| whole_steps(call, h)).or(self.step_size),
+            step_size: if learned > 0.0 {
+                Some(whole_steps(call, learned))
+            } else {
+                self.step_size
+            },
         };
         let reached = &mut self.reached;
         let solvers = self
@@ -672,9 +681,9 @@ where
     run_to_stop_noting_first(solver, t_end, time).map(|_| ())
 }
 
-/// The first step of a call: its size, and whether a failed attempt cut it (the error test or
-/// Newton's method).
-#[derive(Debug, Clone, Copy)]
+/// The first step of a call: its size (0 for a call that ended in one step), and whether a
+/// failed attempt cut it (the error test or Newton's method).
+#[derive(Debug, Clone, Copy, Default)]
 pub(crate) struct FirstStep {
     size: f64,
     after_failure: bool,
@@ -682,13 +691,12 @@ pub(crate) struct FirstStep {
     next: f64,
 }
 
-/// [`run_to_stop`] for a one-step solver, noting its first step (None for a call that ended
-/// in one step).
+/// [`run_to_stop`] for a one-step solver, noting its first step.
 fn run_to_stop_noting_first<'a, Eqn, S>(
     solver: &mut S,
     t_end: f64,
     time: f64,
-) -> Result<Option<FirstStep>, PlantError>
+) -> Result<FirstStep, PlantError>
 where
     Eqn: OdeEquations<T = f64, V = Vect> + 'a,
     S: OdeSolverMethod<'a, Eqn>,
@@ -699,21 +707,21 @@ where
     // The size of the first attempt: a first step shorter than it was cut by a failure (the
     // error test, or Newton's method after its Jacobian refresh).
     let attempted = solver.state().h.min(t_end - time);
-    let mut first = None;
+    let mut first = FirstStep::default();
     loop {
         match solver.step() {
             Ok(OdeSolverStopReason::TstopReached) => return Ok(first),
             Ok(_) => {}
             Err(e) => return Err(solver_error(time, e)),
         }
-        if first.is_none() {
+        if first.size == 0.0 {
             let size = solver.state().t - time;
-            first = Some(FirstStep {
+            first = FirstStep {
                 size,
                 // (relative to rounding: t + h - t need not be h exactly)
                 after_failure: size < attempted * (1.0 - 1e-9),
                 next: solver.state().h,
-            });
+            };
         }
     }
 }
@@ -726,12 +734,14 @@ const FIRST_STEP_GROWTH: f64 = 1.05;
 /// failed (a large input change starts a fast tendon transient that the carried step, sized for
 /// the slow motion before it, overshoots), grown while it passes; forgotten once the controller
 /// would at least double it (the inputs changed gently) or it spans a call.
-fn next_first_step(first: Option<FirstStep>, learned: Option<f64>) -> Option<f64> {
-    match (first, learned) {
-        (Some(f), _) if f.after_failure && f.size >= MIN_STEP => Some(f.size),
-        (Some(f), Some(_)) if f.next >= 2.0 * f.size => None,
-        (Some(_), Some(h)) => Some(h * FIRST_STEP_GROWTH),
-        _ => None,
+fn next_first_step(first: FirstStep, learned: f64) -> f64 {
+    let ended_in_one = first.size == 0.0;
+    if !ended_in_one && first.after_failure && first.size >= MIN_STEP {
+        first.size
+    } else if ended_in_one || learned == 0.0 || first.next >= 2.0 * first.size {
+        0.0
+    } else {
+        learned * FIRST_STEP_GROWTH
     }
 }
 
