@@ -43,10 +43,11 @@ def write_events(path, u_f, u_e):
     so that the value after the event holds over the step."""
     with open(path, "w") as out:
         out.write("time,u_f,u_e\n")
-        for k, (f, e) in enumerate(zip(u_f.tolist(), u_e.tolist())):
+        rows = list(zip(u_f.tolist(), u_e.tolist()))
+        for k, (f, e) in enumerate(rows):
             t = k * STEP
             if k > 0:
-                out.write(f"{t!r},{float(u_f[k - 1])!r},{float(u_e[k - 1])!r}\n")
+                out.write(f"{t!r},{rows[k - 1][0]!r},{rows[k - 1][1]!r}\n")
             out.write(f"{t!r},{f!r},{e!r}\n")
 
 

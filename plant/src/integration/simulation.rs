@@ -490,7 +490,8 @@ impl SingleJointSimulation {
         let time = self.time;
         let call = t_end - time;
         let h = self.first_step;
-        let learned = if h > 0.0 && h < call && whole_steps(call, h) >= MIN_STEP {
+        let start = whole_steps(call, h);
+        let learned = if h > 0.0 && h < call && start >= MIN_STEP {
             h
         } else {
             0.0
@@ -500,7 +501,7 @@ impl SingleJointSimulation {
             time,
             state: &self.state,
             step_size: if learned > 0.0 {
-                Some(whole_steps(call, learned))
+                Some(start)
             } else {
                 self.step_size
             },
@@ -684,7 +685,7 @@ where
 /// The first step of a call: its size (0 for a call that ended in one step), and whether a
 /// failed attempt cut it (the error test or Newton's method).
 #[derive(Debug, Clone, Copy, Default)]
-pub(crate) struct FirstStep {
+struct FirstStep {
     size: f64,
     after_failure: bool,
     /// The step size the controller chose after it (shortened to reach the call's end).

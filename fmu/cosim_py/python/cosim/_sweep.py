@@ -48,6 +48,7 @@ _BROADCAST = weakref.WeakKeyDictionary()
 _KEPT_BROADCASTS = 8
 # The packed files of the last sweeps, by their files' paths, with those files' bytes (_packed).
 _PACKED = {}
+_PACKED_LOCK = threading.Lock()
 
 
 def _points(grid):
@@ -65,6 +66,15 @@ def _points(grid):
     return [dict(p) for p in points]
 
 
+_SOURCE = re.compile(r'source="([^"]*)"')
+
+
+def _source_file(ssd, source):
+    """The file an .ssd's `source` attribute names, resolved, or None where there is none."""
+    path = (ssd.parent / source).resolve()
+    return path if path.is_file() else None
+
+
 def _ssd_as_ssp(ssd):
     """An .ssd and the files it names (FMUs, .ssv) as the bytes of an .ssp archive."""
     ssd = pathlib.Path(ssd)
@@ -72,15 +82,14 @@ def _ssd_as_ssp(ssd):
     files = {}
 
     def relocate(match):
-        source = match.group(1)
-        path = (ssd.parent / source).resolve()
-        if not path.is_file():
+        path = _source_file(ssd, match.group(1))
+        if path is None:
             return match.group(0)  # cosim reports the missing file by name
         if path not in files:
             files[path] = f"resources/{len(files)}_{path.name}"
         return f'source="{files[path]}"'
 
-    text = re.sub(r'source="([^"]*)"', relocate, text)
+    text = _SOURCE.sub(relocate, text)
     buffer = io.BytesIO()
     with zipfile.ZipFile(buffer, "w", zipfile.ZIP_DEFLATED) as z:
         z.writestr("SystemStructure.ssd", text)
@@ -91,8 +100,8 @@ def _ssd_as_ssp(ssd):
 
 def _ssd_sources(ssd):
     """The files an .ssd names (its `source` attributes) that exist, resolved."""
-    found = (ssd.parent / s for s in re.findall(r'source="([^"]*)"', ssd.read_text()))
-    return [p.resolve() for p in found if p.is_file()]
+    found = (_source_file(ssd, s) for s in _SOURCE.findall(ssd.read_text()))
+    return [p for p in found if p is not None]
 
 
 def _packed(path):
@@ -112,7 +121,7 @@ def _packed(path):
     else:
         data, name = contents[0], path.name
     package = ("bytes", name, data, hashlib.sha256(data).hexdigest())
-    with _MATERIALIZE_LOCK:
+    with _PACKED_LOCK:
         _PACKED.pop(key, None)
         _PACKED[key] = (contents, package)
         while len(_PACKED) > _KEPT_BROADCASTS:
