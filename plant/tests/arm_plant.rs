@@ -104,6 +104,63 @@ fn check_jacobian(plant: &ArmPlant) {
     }
 }
 
+/// A Jacobian from the posture part of another state: the muscles' own partials exactly as
+/// the whole Jacobian's (bit for bit); where only the muscle states differ (the same
+/// posture), the rest within 5 % (the forces' moment about the moving posture is the other
+/// state's).
+#[test]
+fn a_jacobian_from_another_state_s_posture_part_keeps_the_muscles_partials_exact() {
+    use plant::models::arm_plant::JacobianPosture;
+    let plant = forearm();
+    let (n, m, size) = (plant.n_coordinates(), plant.n_muscles(), plant.n_states());
+    let (x, u) = test_state(&plant);
+    let tau = vec![0.0; n];
+    let jacobian_at = |state: &[f64], posture: Option<&[f64]>| -> Vec<f64> {
+        let point = plant.evaluate(state, &u, &tau).unwrap();
+        let mut out = vec![0.0; size * size];
+        let mut set = |r: usize, c: usize, v: f64| out[r * size + c] = v;
+        match posture {
+            None => plant.jacobian(&point, state, &tau, set).unwrap(),
+            Some(other) => {
+                let mut part = JacobianPosture::default();
+                let earlier = plant.evaluate(other, &u, &tau).unwrap();
+                plant
+                    .jacobian_posture_into(&earlier, other, &tau, &mut part)
+                    .unwrap();
+                plant.jacobian_from_posture(&point, &part, &mut set);
+            }
+        }
+        out
+    };
+    let muscle = |i: usize| i >= 2 * n;
+    // The muscle states changed as over a few milliseconds.
+    let mut tensed = x.clone();
+    for j in 0..m {
+        tensed[2 * n + j] *= 1.05;
+        tensed[2 * n + m + j] *= 1.001;
+    }
+    let mut moved = tensed.clone();
+    for c in 0..n {
+        moved[c] += 0.005;
+        moved[n + c] += 0.2;
+    }
+    for (state, same_posture) in [(&tensed, true), (&moved, false)] {
+        let (whole, reused) = (jacobian_at(state, None), jacobian_at(state, Some(&x)));
+        for r in 0..size {
+            for c in 0..size {
+                let (a, b) = (whole[r * size + c], reused[r * size + c]);
+                let name = || format!("d {}/d {}", plant.state_name(r), plant.state_name(c));
+                if muscle(r) && muscle(c) {
+                    assert_eq!(a.to_bits(), b.to_bits(), "{}: {a} vs {b}", name());
+                } else if same_posture {
+                    let scale = a.abs().max(b.abs()).max(1.0);
+                    assert!((a - b).abs() <= 5e-2 * scale, "{}: {a} vs {b}", name());
+                }
+            }
+        }
+    }
+}
+
 #[test]
 fn the_jacobian_matches_differences_of_the_right_hand_side() {
     check_jacobian(&forearm());

@@ -1,6 +1,17 @@
 //! The arm plant's ODE as diffsol equations: the right-hand side of x = [q, q̇, a, l_m] and its
-//! Jacobian, assembled once per linearisation point ([`ArmPlant::jacobian`]) and cached, so the
-//! products diffsol asks for at that point are matrix-vector products. The evaluations reuse
+//! Jacobian, assembled once per linearisation point and cached, so the products diffsol asks
+//! for at that point are matrix-vector products.
+//!
+//! A call's Jacobian reuses the posture part ([`JacobianPosture`]: the forward differences of
+//! the rigid dynamics and of the paths, about four fifths of a whole Jacobian's cost) of an
+//! earlier call while the posture stays within [`POSTURE_SHIFT`] (and
+//! [`TRANSLATION_SHIFT`]) of where it was taken, the speeds within [`SPEED_SHIFT`] (and
+//! [`TRANSLATION_SPEED_SHIFT`]), for at most [`POSTURE_REUSES`] calls; the muscles' partials,
+//! which carry the stiff fibre and activation dynamics, are always the call's own
+//! ([`ArmPlant::jacobian_from_posture`]). Newton's iterations converge to the same tolerance
+//! with either; a second Jacobian in one call (an iteration that failed to converge) is made
+//! whole. Where the posture part was taken ([`JacobianOrigin`]) is part of a snapshot, so a
+//! restored simulation takes the same one again. The evaluations reuse
 //! their storage ([`ArmPlant::evaluate_into`]); the Newton systems are solved by
 //! eliminating the muscles (`arm_lu`).
 //!
@@ -14,6 +25,8 @@ use std::cell::{Cell, RefCell};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 
+use serde::{Deserialize, Serialize};
+
 use diffsol::op::OpStatistics;
 use diffsol::{
     ConstantOp, Matrix, NalgebraContext, NonLinearOp, NonLinearOpJacobian, OdeEquations,
@@ -22,7 +35,7 @@ use diffsol::{
 
 use super::{Mat, Vect};
 use crate::error::PlantError;
-use crate::models::arm_plant::{ArmOutputs, ArmPlant};
+use crate::models::arm_plant::{ArmOutputs, ArmPlant, JacobianPosture};
 
 /// [u_1 .. u_m, τ_ext,1 .. τ_ext,n] of the current call. Relaxed atomics make them `Sync`.
 pub(crate) struct HeldInputs {
@@ -62,6 +75,27 @@ impl HeldInputs {
     }
 }
 
+/// How far a rotational coordinate may move from where the posture part of the Jacobian was
+/// taken before a call takes it anew [rad].
+pub(crate) const POSTURE_SHIFT: f64 = 0.01;
+/// The same for a translational coordinate [m].
+pub(crate) const TRANSLATION_SHIFT: f64 = 1e-3;
+/// How far a rotational coordinate's speed may change [rad/s].
+pub(crate) const SPEED_SHIFT: f64 = 1.0;
+/// The same for a translational coordinate's speed [m/s].
+pub(crate) const TRANSLATION_SPEED_SHIFT: f64 = 0.1;
+/// The most calls that reuse one posture part.
+pub(crate) const POSTURE_REUSES: u32 = 20;
+
+/// Where the posture part of the Jacobian was taken (the state and the external torques: it
+/// does not depend on the excitations), and the calls that have reused it since.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct JacobianOrigin {
+    pub state: Vec<f64>,
+    pub tau_ext: Vec<f64>,
+    pub reuses: u32,
+}
+
 /// The Jacobian at the last point it was asked for.
 #[derive(Default)]
 struct JacobianCache {
@@ -70,6 +104,9 @@ struct JacobianCache {
     valid: bool,
     /// Column-major n_states x n_states (nalgebra's order).
     matrix: Vec<f64>,
+    /// The posture part of the last Jacobian made whole, where it was taken.
+    posture: JacobianPosture,
+    origin: Option<JacobianOrigin>,
 }
 
 fn same_bits(a: &[f64], b: &[f64]) -> bool {
@@ -110,6 +147,8 @@ pub(crate) struct ArmRhs {
     plant: Arc<ArmPlant>,
     inputs: Arc<HeldInputs>,
     cache: RefCell<JacobianCache>,
+    /// Per coordinate: how far it and its speed may move while the posture part is reused.
+    posture_shifts: Vec<(f64, f64)>,
     last: RefCell<EvaluationCache>,
     /// The first error of an evaluation since the last `take_error`.
     error: RefCell<Option<PlantError>>,
@@ -136,12 +175,28 @@ impl ArmRhs {
         self.error.borrow_mut().get_or_insert(e);
     }
 
+    /// Whether the posture part taken at `origin` may serve the Jacobian at `y`.
+    fn posture_holds(&self, origin: &JacobianOrigin, y: &[f64]) -> bool {
+        let n = self.posture_shifts.len();
+        let moved = |i: usize, limit: f64| (y[i] - origin.state[i]).abs() > limit;
+        origin.reuses < POSTURE_REUSES
+            && self
+                .posture_shifts
+                .iter()
+                .enumerate()
+                .all(|(c, &(position, speed))| !moved(c, position) && !moved(n + c, speed))
+    }
+
     fn update_jacobian(&self, y: &[f64]) {
         let generation = self.inputs.generation.load(Ordering::Relaxed);
         let mut cache = self.cache.borrow_mut();
+        let cache = &mut *cache;
         if cache.valid && cache.generation == generation && same_bits(&cache.y, y) {
             return;
         }
+        // A call's first Jacobian may reuse the posture part; a second one in the same call
+        // (a Newton iteration that failed to converge) is made whole.
+        let first_of_call = cache.generation != generation;
         let n = self.plant.n_states();
         cache.y.clear();
         cache.y.extend_from_slice(y);
@@ -149,7 +204,6 @@ impl ArmRhs {
         cache.valid = true;
         cache.matrix.clear();
         cache.matrix.resize(n * n, 0.0);
-        let matrix = &mut cache.matrix;
         let mut last = self.last.borrow_mut();
         let last = &mut *last;
         let split = self.inputs.read_into(&mut last.inputs);
@@ -166,11 +220,36 @@ impl ArmRhs {
             }
         }
         let result = result.and_then(|()| {
+            match cache.origin.as_mut() {
+                Some(origin) if first_of_call && self.posture_holds(origin, y) => {
+                    origin.reuses += 1;
+                }
+                _ => {
+                    // The old origin's storage, dropped if the posture part fails.
+                    let mut origin = cache.origin.take().unwrap_or(JacobianOrigin {
+                        state: Vec::new(),
+                        tau_ext: Vec::new(),
+                        reuses: 0,
+                    });
+                    self.plant
+                        .jacobian_posture_into(&last.point, y, tau, &mut cache.posture)?;
+                    origin.state.clear();
+                    origin.state.extend_from_slice(y);
+                    origin.tau_ext.clear();
+                    origin.tau_ext.extend_from_slice(tau);
+                    origin.reuses = 0;
+                    cache.origin = Some(origin);
+                }
+            }
+            let matrix = &mut cache.matrix;
             self.plant
-                .jacobian(&last.point, y, tau, |r, c, v| matrix[c * n + r] = v)
+                .jacobian_from_posture(&last.point, &cache.posture, |r, c, v| {
+                    matrix[c * n + r] = v
+                });
+            Ok(())
         });
         if let Err(e) = result {
-            matrix.fill(f64::NAN);
+            cache.matrix.fill(f64::NAN);
             self.keep_error(e);
         }
     }
@@ -248,12 +327,22 @@ pub(crate) struct ArmEquations {
 impl ArmEquations {
     pub(crate) fn new(plant: Arc<ArmPlant>, inputs: Arc<HeldInputs>, start: Vec<f64>) -> Self {
         let context = NalgebraContext::default();
+        let posture_shifts = (0..plant.n_coordinates())
+            .map(|c| {
+                if plant.dynamics().is_translation(c) {
+                    (TRANSLATION_SHIFT, TRANSLATION_SPEED_SHIFT)
+                } else {
+                    (POSTURE_SHIFT, SPEED_SHIFT)
+                }
+            })
+            .collect();
         Self {
             rhs: ArmRhs {
                 last: RefCell::new(EvaluationCache::new(&plant)),
                 plant,
                 inputs,
                 cache: RefCell::new(JacobianCache::default()),
+                posture_shifts,
                 error: RefCell::new(None),
                 calls: Cell::new(0),
                 jacobian_products: Cell::new(0),
@@ -275,6 +364,34 @@ impl ArmEquations {
         last.y.extend_from_slice(x);
         last.generation = self.rhs.inputs.generation.load(Ordering::Relaxed);
         last.valid = true;
+    }
+
+    /// Where the posture part of the Jacobian the next call may reuse was taken.
+    pub(crate) fn jacobian_origin(&self) -> Option<JacobianOrigin> {
+        self.rhs.cache.borrow().origin.clone()
+    }
+
+    /// Takes the posture part at `origin` again (or none), as the run that saved it had it.
+    pub(crate) fn restore_jacobian_origin(
+        &self,
+        origin: Option<&JacobianOrigin>,
+    ) -> Result<(), PlantError> {
+        let rhs = &self.rhs;
+        let mut cache = rhs.cache.borrow_mut();
+        cache.valid = false;
+        cache.origin = None;
+        let Some(origin) = origin else {
+            return Ok(());
+        };
+        let plant = &rhs.plant;
+        let excitations = vec![0.0; plant.n_muscles()];
+        plant.check_sizes(&origin.state, &excitations, &origin.tau_ext)?;
+        // Only the activation rates depend on the excitations, and the posture part does
+        // not read them.
+        let point = plant.evaluate(&origin.state, &excitations, &origin.tau_ext)?;
+        plant.jacobian_posture_into(&point, &origin.state, &origin.tau_ext, &mut cache.posture)?;
+        cache.origin = Some(origin.clone());
+        Ok(())
     }
 
     /// The first evaluation error since the last call, if any.

@@ -22,8 +22,13 @@ use diffsol::{
     VectorCommon,
 };
 
+use serde::{Deserialize, Serialize};
+
+pub use super::arm_equations::JacobianOrigin;
 use super::arm_equations::{ArmEquations, HeldInputs};
-use super::simulation::{check_tolerances, end_before_now, run_to_stop, IntegratorStatistics};
+use super::simulation::{
+    check_tolerances, end_before_now, run_to_stop, IntegratorStatistics, SingleJointSnapshot,
+};
 use super::Mat;
 use crate::error::PlantError;
 use crate::models::arm_plant::{ArmOutputs, ArmPlant};
@@ -41,9 +46,14 @@ mod arm_lu;
 type Lu = arm_lu::ArmLu;
 kept_esdirk_solver!(ArmEquations, Lu);
 
-/// What an arm simulation's state is saved as: time, state, tolerances and the step size, as
-/// for the single-joint plants.
-pub type ArmSnapshot = super::simulation::SingleJointSnapshot;
+/// What an arm simulation's state is saved as: the integrator's time, state, tolerances and
+/// step size (as for the single-joint plants), and where the posture part of the Jacobian the
+/// next call may reuse was taken (see [`super::arm_equations`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ArmSnapshot {
+    pub integrator: SingleJointSnapshot,
+    pub jacobian_origin: Option<JacobianOrigin>,
+}
 
 /// An arm plant's state over time.
 pub struct ArmSimulation {
@@ -211,35 +221,53 @@ impl ArmSimulation {
 
     pub fn snapshot(&self) -> ArmSnapshot {
         ArmSnapshot {
-            time: self.time,
-            state: self.state.clone(),
-            rtol: self.rtol,
-            atol: self.atol,
-            step_size: self.step_size,
-            // The arm plant starts every call from the carried step.
-            first_step: None,
+            integrator: SingleJointSnapshot {
+                time: self.time,
+                state: self.state.clone(),
+                rtol: self.rtol,
+                atol: self.atol,
+                step_size: self.step_size,
+                // The arm plant starts every call from the carried step.
+                first_step: None,
+            },
+            jacobian_origin: self.equations().jacobian_origin(),
         }
+    }
+
+    fn equations(&self) -> &ArmEquations {
+        &self
+            .solvers
+            .as_ref()
+            .expect("the solvers are kept")
+            .borrow_owner()
+            .eqn
     }
 
     /// Returns to `snapshot`; the next call starts from it as from any other point.
     pub fn restore(&mut self, snapshot: &ArmSnapshot) -> Result<(), PlantError> {
-        Self::check_state(&self.plant, &snapshot.state)?;
-        snapshot.check()?;
-        if (snapshot.rtol, snapshot.atol) != (self.rtol, self.atol) {
+        let saved = &snapshot.integrator;
+        Self::check_state(&self.plant, &saved.state)?;
+        saved.check()?;
+        if let Some(origin) = &snapshot.jacobian_origin {
+            Self::check_state(&self.plant, &origin.state)?;
+        }
+        if (saved.rtol, saved.atol) != (self.rtol, self.atol) {
             let problem = build_problem(
                 &self.plant,
                 &self.inputs,
-                &snapshot.state,
-                snapshot.time,
-                snapshot.rtol,
-                snapshot.atol,
+                &saved.state,
+                saved.time,
+                saved.rtol,
+                saved.atol,
             )?;
             self.solvers = Some(Solvers::new(problem, |_| None));
-            (self.rtol, self.atol) = (snapshot.rtol, snapshot.atol);
+            (self.rtol, self.atol) = (saved.rtol, saved.atol);
         }
-        self.time = snapshot.time;
-        self.state.clone_from(&snapshot.state);
-        self.step_size = snapshot.step_size;
+        self.equations()
+            .restore_jacobian_origin(snapshot.jacobian_origin.as_ref())?;
+        self.time = saved.time;
+        self.state.clone_from(&saved.state);
+        self.step_size = saved.step_size;
         self.kept.get_mut().valid = false;
         Ok(())
     }
@@ -421,6 +449,81 @@ mod tests {
         assert_eq!(run(true, false), plain);
         assert_eq!(run(true, true), plain);
         assert_eq!(run(false, true), plain);
+    }
+
+    /// A snapshot taken while calls reuse a posture part of the Jacobian carries where it was
+    /// taken: a simulation restored from it (in place, or a new one through serde) reuses the
+    /// same one, calls the same posture parts after it and continues bit for bit; one restored
+    /// without it takes a posture part of its own.
+    #[test]
+    fn a_restored_simulation_reuses_the_saved_posture_part() {
+        use crate::models::musculoskeletal::Musculoskeletal;
+        let plant = Arc::new(ArmPlant::new(Musculoskeletal::forearm()).unwrap());
+        let (n, m) = (plant.n_coordinates(), plant.n_muscles());
+        let q0 = plant.dynamics().default_coordinates();
+        let x0 = plant
+            .equilibrium_state(&q0, &vec![0.0; n], &vec![0.2; m])
+            .unwrap();
+        let u_at = |k: usize| -> Vec<f64> {
+            (0..m)
+                .map(|j| 0.2 + 0.05 * (0.01 * k as f64 + j as f64).sin())
+                .collect()
+        };
+        let tau = vec![0.0; n];
+        let start = || ArmSimulation::new(plant.clone(), &x0, 0.0, 1e-6, 1e-6).unwrap();
+        let reuses = |sim: &ArmSimulation| sim.snapshot().jacobian_origin.map(|o| o.reuses);
+        // A call after which the next one reuses the posture part once more.
+        let mut sim = start();
+        let mut counts = Vec::new();
+        for i in 1..=60 {
+            sim.advance_to(i as f64 * 1e-3, &u_at(i), &tau).unwrap();
+            counts.push(reuses(&sim));
+        }
+        let k = 1
+            + (0..59)
+                .find(|&i| {
+                    counts[i].is_some_and(|r| r >= 1) && counts[i + 1] == counts[i].map(|r| r + 1)
+                })
+                .expect("no call reused a posture part twice");
+        let mut sim = start();
+        for i in 1..=k {
+            sim.advance_to(i as f64 * 1e-3, &u_at(i), &tau).unwrap();
+        }
+        let saved = sim.snapshot();
+        // Each call's state and the posture part it leaves for the next.
+        let run = |sim: &mut ArmSimulation| -> Vec<(Vec<u64>, Option<JacobianOrigin>)> {
+            (k + 1..=k + 40)
+                .map(|i| {
+                    sim.advance_to(i as f64 * 1e-3, &u_at(i), &tau).unwrap();
+                    let bits = sim.state().iter().map(|v| v.to_bits()).collect();
+                    (bits, sim.snapshot().jacobian_origin)
+                })
+                .collect()
+        };
+        let first = run(&mut sim);
+        // The first call after the snapshot reuses the saved posture part, later ones take
+        // new ones.
+        assert_eq!(first[0].1.as_ref().map(|o| o.reuses), counts[k]);
+        assert!(counts[k].is_some_and(|r| r >= 2));
+        assert!(first
+            .iter()
+            .any(|(_, o)| o.as_ref().is_some_and(|o| o.reuses == 0)));
+        sim.restore(&saved).unwrap();
+        assert_eq!(run(&mut sim), first, "restored in place");
+        let text = serde_json::to_string(&saved).unwrap();
+        let mut other = ArmSimulation::new(plant.clone(), &x0, 0.0, 1e-4, 1e-4).unwrap();
+        other
+            .restore(&serde_json::from_str(&text).unwrap())
+            .unwrap();
+        assert_eq!(run(&mut other), first, "restored through serde");
+        let forgotten = ArmSnapshot {
+            jacobian_origin: None,
+            ..saved
+        };
+        other.restore(&forgotten).unwrap();
+        let own = run(&mut other);
+        assert_eq!(own[0].1.as_ref().map(|o| o.reuses), Some(0));
+        assert_ne!(own[0].1, first[0].1);
     }
 
     #[test]

@@ -160,7 +160,8 @@ impl Model for ArmPlantFmu {
         self.simulation = match snapshot {
             None => None,
             Some(s) => {
-                let mut simulation = self.new_simulation(v, Some(&s.state), s.time)?;
+                let saved = &s.integrator;
+                let mut simulation = self.new_simulation(v, Some(&saved.state), saved.time)?;
                 simulation
                     .restore(s)
                     .map_err(|e| ModelError::Error(e.to_string()))?;

@@ -6,7 +6,6 @@ use nalgebra::{DMatrix, DVector};
 use super::muscle::DirectPartials;
 use super::ArmPlant;
 use crate::error::PlantError;
-use crate::models::multibody::Posture;
 use crate::muscle::thelen::FiberDynamics;
 
 /// The muscles' path lengths l_mt(q) [m] and moment arms A(q) (coordinates x muscles) [m].
@@ -51,9 +50,9 @@ fn muscle_torques(geometry: &MuscleGeometry, fibers: &[FiberDynamics], torques: 
 /// moment arms through wrapping carry round-off of about 1e-7 relative (their own derivatives
 /// are central differences over 1e-6, the wrap solutions iterative), so a smaller step measures
 /// that noise; at 1e-5 the quotient is within about 5e-4 of the derivative.
-const POSITION_STEP: f64 = 1e-5;
+pub(super) const POSITION_STEP: f64 = 1e-5;
 /// The smallest forward-difference step of a ∂q̈/∂q̇ column [rad/s or m/s] (no paths involved).
-const VELOCITY_STEP: f64 = 1e-7;
+pub(super) const VELOCITY_STEP: f64 = 1e-7;
 
 impl ArmPlant {
     /// Checks the lengths of x, u and τ_ext.
@@ -208,7 +207,7 @@ impl ArmPlant {
     /// tendons only: for a forward-difference column the difference from the forces themselves
     /// is of the order of the quotient's own truncation error, and it saves every muscle's fibre
     /// velocity).
-    fn accelerations_at(
+    pub(super) fn accelerations_at(
         &self,
         x: &[f64],
         q: &[f64],
@@ -241,152 +240,16 @@ impl ArmPlant {
         }
         self.rigid_accelerations(q, qd, torques, tau_ext, qdd)
     }
-
-    /// The Jacobian ∂f/∂x at the evaluation `point` of x, entry by entry through `set(row,
-    /// column, value)` (entries not set are zero).
-    pub fn jacobian(
-        &self,
-        point: &ArmOutputs,
-        x: &[f64],
-        tau_ext: &[f64],
-        mut set: impl FnMut(usize, usize, f64),
-    ) -> Result<(), PlantError> {
-        let (n, m) = (self.n_coordinates(), self.n_muscles());
-        let (q, qd) = (&x[..n], &x[n..2 * n]);
-        for c in 0..n {
-            set(c, n + c, 1.0);
-        }
-        // ∂q̈/∂q and ∂q̈/∂q̇ by forward differences of the rigid part, and with them
-        // ∂l̇_m,j/∂q_c = ∂v_j/∂l_mt ∂l_mt,j/∂q_c from the same path lengths (the length's
-        // derivative, which OpenSim's virtual-work moment arm need not equal across a wrap),
-        // plus ∂v_j/∂l̇_mt ∂l̇_mt,j/∂q_c for a rigid tendon (through the shifted moment arms).
-        let mut shifted = vec![0.0; n];
-        let mut qdd = vec![0.0; n];
-        let mut geometry = point.geometry.clone();
-        for c in 0..n {
-            let h = POSITION_STEP * q[c].abs().max(1.0);
-            shifted.copy_from_slice(q);
-            shifted[c] += h;
-            self.accelerations_at(x, &shifted, point, tau_ext, &mut geometry, &mut qdd)?;
-            let lengths = &geometry.lengths;
-            for (r, (a, a0)) in qdd.iter().zip(&point.accelerations).enumerate() {
-                set(n + r, c, (a - a0) / h);
-            }
-            for (j, fiber) in point.fibers.iter().enumerate() {
-                let slope = (lengths[j] - point.geometry.lengths[j]) / h;
-                let mut value = fiber.d_velocity_d_mt_length * slope;
-                let k = point.direct_partials[j].d_velocity_d_lengthening_speed;
-                if k != 0.0 {
-                    value += k * speed_change(&geometry, point, qd, j) / h;
-                }
-                set(2 * n + m + j, c, value);
-            }
-        }
-        // The rest at q's posture, evaluated once: M⁻¹ A, for ∂q̈/∂l_m,j = M⁻¹ A_j ∂f_T,j/∂l_m,j
-        // and a rigid tendon's direct terms, and ∂q̈/∂q̇.
-        let arms = &point.geometry.moment_arms;
-        let inverse_times_arms = self
-            .dynamics
-            .with_posture(q, |posture| {
-                let mut inverse_times_arms = arms.clone();
-                for mut column in inverse_times_arms.column_iter_mut() {
-                    posture.solve_mass_matrix(column.as_mut_slice());
-                }
-                self.velocity_columns(posture, point, x, tau_ext, &inverse_times_arms, &mut set);
-                inverse_times_arms
-            })
-            .map_err(|e| PlantError::InvalidState {
-                name: "q".into(),
-                value: f64::NAN,
-                expected: e.message,
-            })?;
-        for j in 0..m {
-            let fiber = &point.fibers[j];
-            let direct = &point.direct_partials[j];
-            let column = 2 * n + m + j;
-            for r in 0..n {
-                set(
-                    n + r,
-                    column,
-                    inverse_times_arms[(r, j)] * fiber.d_force_d_fiber_length,
-                );
-                if direct.d_force_d_activation != 0.0 {
-                    set(
-                        n + r,
-                        2 * n + j,
-                        inverse_times_arms[(r, j)] * direct.d_force_d_activation,
-                    );
-                }
-            }
-            set(2 * n + j, 2 * n + j, point.activation_rates[j].1);
-            set(column, 2 * n + j, fiber.d_velocity_d_activation);
-            set(column, column, fiber.d_velocity_d_fiber_length);
-        }
-        Ok(())
-    }
-
-    /// ∂q̈/∂q̇ and a rigid tendon's ∂l̇_m/∂q̇ at `point` (see [`ArmPlant::jacobian`]): the rigid
-    /// part differenced at q's `posture`, plus, exactly, the rigid tendons' forces through
-    /// l̇_mt = -Aᵀ q̇: Σ_j M⁻¹ A_j (∂f_T,j/∂l̇_mt) (-A_cj).
-    fn velocity_columns(
-        &self,
-        posture: &mut Posture<'_>,
-        point: &ArmOutputs,
-        x: &[f64],
-        tau_ext: &[f64],
-        inverse_times_arms: &DMatrix<f64>,
-        set: &mut impl FnMut(usize, usize, f64),
-    ) {
-        let (n, m) = (self.n_coordinates(), self.n_muscles());
-        let (q, qd) = (&x[..n], &x[n..2 * n]);
-        let arms = &point.geometry.moment_arms;
-        let mut buffers = [0.0; 48];
-        let mut heap;
-        let buffers: &mut [f64] = if 3 * n <= buffers.len() {
-            &mut buffers[..3 * n]
-        } else {
-            heap = vec![0.0; 3 * n];
-            &mut heap
-        };
-        let (shifted, rest) = buffers.split_at_mut(n);
-        let (tau, qdd) = rest.split_at_mut(n);
-        for c in 0..n {
-            let h = VELOCITY_STEP * qd[c].abs().max(1.0);
-            shifted.copy_from_slice(qd);
-            shifted[c] += h;
-            for (t, (a, b)) in tau.iter_mut().zip(point.muscle_torques.iter().zip(tau_ext)) {
-                *t = a + b;
-            }
-            self.limits.add_torques(q, shifted, tau);
-            posture.accelerations(shifted, tau, qdd);
-            for (r, (a, a0)) in qdd.iter().zip(&point.accelerations).enumerate() {
-                let direct: f64 = point
-                    .direct_partials
-                    .iter()
-                    .enumerate()
-                    .filter(|(_, d)| d.d_force_d_lengthening_speed != 0.0)
-                    .map(|(j, d)| {
-                        -inverse_times_arms[(r, j)] * d.d_force_d_lengthening_speed * arms[(c, j)]
-                    })
-                    .sum();
-                set(n + r, n + c, (a - a0) / h + direct);
-            }
-            for (j, d) in point.direct_partials.iter().enumerate() {
-                if d.d_velocity_d_lengthening_speed != 0.0 {
-                    set(
-                        2 * n + m + j,
-                        n + c,
-                        -d.d_velocity_d_lengthening_speed * arms[(c, j)],
-                    );
-                }
-            }
-        }
-    }
 }
 
 /// Δl̇_mt,j = -(A(q') - A(q))_jᵀ q̇: muscle j's lengthening speed at the shifted posture of
 /// `geometry` less that at `point`'s, at the same q̇.
-fn speed_change(geometry: &MuscleGeometry, point: &ArmOutputs, qd: &[f64], j: usize) -> f64 {
+pub(super) fn speed_change(
+    geometry: &MuscleGeometry,
+    point: &ArmOutputs,
+    qd: &[f64],
+    j: usize,
+) -> f64 {
     -(0..qd.len())
         .map(|c| (geometry.moment_arms[(c, j)] - point.geometry.moment_arms[(c, j)]) * qd[c])
         .sum::<f64>()

@@ -17,7 +17,7 @@
 //! for the project's TOML models as [`toml_muscles`] derives them (F0 = ε PCSA, a constant
 //! added to each wire's length so that the fibre is optimal at the middle of the ranges). τ_limit are the coordinates' range stops ([`CoordinateLimits`]).
 //!
-//! **Jacobian** (`dynamics`): the muscles couple only through q and q̇, so the blocks of the
+//! **Jacobian** (`jacobian`): the muscles couple only through q and q̇, so the blocks of the
 //! muscle states are exact and cheap: ∂ȧ/∂a and ∂l̇_m/∂(a, l_m) are diagonal, ∂q̈/∂a = 0 for a compliant tendon (its
 //! tendon force depends on a only through l_m), ∂q̈/∂l_m,j = M⁻¹ A_j ∂f_T,j/∂l_m,j. What goes
 //! through the paths' dependence on q (M, C, G, A(q) and l_mt(q), whose derivatives cross
@@ -26,7 +26,8 @@
 //! shifted postures: 2n evaluations of the rigid part per Jacobian. In the q columns the tendon
 //! forces are linearised in the path lengths (f_T + ∂f_T/∂l_mt Δl_mt), which differs from the
 //! shifted forces by the order of the quotient's own truncation error and saves the fibre
-//! velocities.
+//! velocities. The differenced entries and M⁻¹ A form the Jacobian's posture part, which a
+//! nearby state's Jacobian may reuse with its own muscle partials (`jacobian`).
 //!
 //! A **rigid tendon** (Millard's `ignore_tendon_compliance`) has no fibre-length state in
 //! OpenSim; here it keeps its l_m slot, whose derivative is OpenSim's fibre velocity, so that it
@@ -39,6 +40,7 @@
 //! [`ArmPlant::evaluate_into`] and [`ArmPlant::geometry_into`] evaluate into
 //! existing storage (no allocation with the path surrogate), as the integrator calls them.
 mod dynamics;
+mod jacobian;
 pub mod muscle;
 mod statics;
 
@@ -56,6 +58,7 @@ use crate::muscle::thelen::{ThelenMuscle, ThelenParameters};
 pub use muscle::{ArmMuscle, DirectPartials, MuscleDynamics};
 
 pub use dynamics::{ArmOutputs, MuscleGeometry};
+pub use jacobian::JacobianPosture;
 
 /// The immutable arm plant: body, dynamics, muscles and limits (the model of the model/data
 /// split; the state lives in [`crate::integration::arm_simulation::ArmSimulation`]).
