@@ -31,7 +31,7 @@ use diffsol::{LaError, LaLinearOp as LinearOp, Matrix, MatrixCommon, NalgebraCon
 use diffsol_la::error::LinearSolverError;
 use diffsol_la::LinearSolver;
 
-use crate::integration::dense_lu::{lu_solve, lu_solve_transpose};
+use crate::integration::dense_lu::{factor_small, lu_solve_transpose, solve_small};
 use crate::integration::{Mat, Vect};
 
 /// A muscle diagonal smaller than this (relative to 1, the identity's) is not eliminated
@@ -53,6 +53,9 @@ impl Lu {
     fn factor(&mut self) -> bool {
         let k = self.k;
         self.pivots.resize(k, 0);
+        if let Some(factored) = factor_small(&mut self.factors, &mut self.pivots, k) {
+            return factored;
+        }
         for s in 0..k {
             let column = &self.factors[s * k..(s + 1) * k];
             let (mut p, mut largest) = (s, column[s].abs());
@@ -90,7 +93,7 @@ impl Lu {
     }
 
     fn solve(&self, b: &mut [f64]) {
-        lu_solve(&self.factors, &self.pivots, self.k, b);
+        solve_small(&self.factors, &self.pivots, self.k, b);
     }
 
     /// Solves Aᵀ x = b: Uᵀ z = b, Lᵀ w = z, then the row swaps undone.
@@ -158,7 +161,7 @@ fn arm_pattern(a: &[f64], size: usize) -> Option<(usize, usize)> {
     let (p, activation, fibre) = (2 * n, |j: usize| 2 * n + j, |j: usize| 2 * n + m + j);
     // Whether rows `rows` of `column` are zero, except row `except`.
     let zero = |column: &[f64], rows: std::ops::Range<usize>, except: usize| {
-        let all_zero = |r: &[f64]| r.iter().fold(0.0f64, |s, v| s + v.abs()) == 0.0;
+        let all_zero = |r: &[f64]| r.iter().all(|&v| v == 0.0);
         if rows.contains(&except) {
             all_zero(&column[rows.start..except]) && all_zero(&column[except + 1..rows.end])
         } else {
@@ -216,16 +219,18 @@ impl Factors {
                         .extend_from_slice(&a[c * size..c * size + p]);
                 }
                 self.muscle_diagonals.clear();
-                self.coupling.clear();
-                for j in 0..m {
+                self.coupling.resize(4 * n * m, 0.0);
+                for (j, block) in self.coupling.chunks_exact_mut(4 * n).enumerate() {
                     let (ra, rl) = (p + j, p + m + j);
                     let diagonals = [at(ra, ra), at(rl, ra), at(rl, rl)];
                     self.muscle_diagonals.push(diagonals);
-                    let start = self.coupling.len();
-                    self.coupling.extend((0..n).map(|r| at(n + r, ra)));
-                    self.coupling.extend((0..n).map(|r| at(n + r, rl)));
-                    self.coupling.extend((0..p).map(|c| at(rl, c)));
-                    let (b, cc) = self.coupling[start + n..].split_at(n);
+                    let (speed_rows, fibre_row) = block.split_at_mut(p);
+                    speed_rows[..n].copy_from_slice(&a[ra * size + n..ra * size + p]);
+                    speed_rows[n..].copy_from_slice(&a[rl * size + n..rl * size + p]);
+                    for (c, v) in fibre_row.iter_mut().enumerate() {
+                        *v = a[c * size + rl];
+                    }
+                    let (b, cc) = (&block[n..p], &block[p..]);
                     // S[q̇ rows, mechanical columns] -= B_j C_j / d_ll,j.
                     for (c, &cj) in cc.iter().enumerate() {
                         let scale = cj / diagonals[2];
@@ -251,6 +256,49 @@ impl Factors {
             self.lu.solve(b);
             return Ok(());
         };
+        // The mechanical part in registers for the usual few coordinates.
+        match n {
+            1 => self.solve_structured::<1>(m, b),
+            2 => self.solve_structured::<2>(m, b),
+            3 => self.solve_structured::<3>(m, b),
+            4 => self.solve_structured::<4>(m, b),
+            _ => self.solve_structured_any(n, m, b),
+        }
+        Ok(())
+    }
+
+    /// [`Factors::solve`] of the structured form with N coordinates.
+    fn solve_structured<const N: usize>(&self, m: usize, b: &mut [f64]) {
+        let (mechanical, muscles) = b.split_at_mut(2 * N);
+        let (activations, fibres) = muscles.split_at_mut(m);
+        let mut speeds = [0.0; N];
+        speeds.copy_from_slice(&mechanical[N..]);
+        let blocks = self.coupling.chunks_exact(4 * N);
+        for (j, ([d_aa, d_la, d_ll], block)) in self.muscle_diagonals.iter().zip(blocks).enumerate()
+        {
+            let x_a = activations[j] / d_aa;
+            activations[j] = x_a;
+            // r_j = (b_l - d_la x_a) / d_ll, then b_mech -= (q̇ rows of a_j) x_a + B_j r_j.
+            let r = (fibres[j] - d_la * x_a) / d_ll;
+            fibres[j] = r;
+            for i in 0..N {
+                speeds[i] -= block[i] * x_a + block[N + i] * r;
+            }
+        }
+        mechanical[N..].copy_from_slice(&speeds);
+        self.lu.solve(mechanical);
+        let blocks = self.coupling.chunks_exact(4 * N);
+        for (j, ([_, _, d_ll], block)) in self.muscle_diagonals.iter().zip(blocks).enumerate() {
+            let mut cx = 0.0;
+            for (c, x) in block[2 * N..].iter().zip(&mechanical[..]) {
+                cx += c * x;
+            }
+            fibres[j] -= cx / d_ll;
+        }
+    }
+
+    /// [`Factors::solve`] of the structured form with any number of coordinates.
+    fn solve_structured_any(&self, n: usize, m: usize, b: &mut [f64]) {
         let p = 2 * n;
         let (mechanical, muscles) = b.split_at_mut(p);
         let (activations, fibres) = muscles.split_at_mut(m);
@@ -270,7 +318,6 @@ impl Factors {
             let cx: f64 = c_j.iter().zip(&mechanical[..]).map(|(c, x)| c * x).sum();
             fibres[j] -= cx / d_ll;
         }
-        Ok(())
     }
 }
 

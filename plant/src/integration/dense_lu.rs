@@ -3,7 +3,7 @@
 //! diffsol's `NalgebraLU` runs nalgebra's generic elimination steps on dynamically sized views,
 //! which is slow for the elbow's 6 x 6 Newton matrix. This solver copies the matrix into one
 //! column-major buffer and factorises and solves it with plain loops (partial pivoting, as
-//! nalgebra and LAPACK's getrf), with the loops unrolled for the plants' sizes (4, 6, 8, 10), so
+//! nalgebra and LAPACK's getrf), with the loops unrolled for the plants' sizes (2, 4, 6, 8, 10), so
 //! that the compiler keeps them in registers. Checked against nalgebra's LU in the tests below.
 
 use diffsol::{LaError, LaLinearOp as LinearOp, Matrix, MatrixCommon, NalgebraContext, Vector};
@@ -30,12 +30,9 @@ impl DenseLu {
     /// Factorises `self.factors` in place (column-oriented, slices instead of indices so
     /// that the inner loops carry no bounds checks and vectorise).
     fn factor(&mut self) {
-        self.singular = match self.n {
-            4 => !factor_fixed::<4>(&mut self.factors, &mut self.pivots),
-            6 => !factor_fixed::<6>(&mut self.factors, &mut self.pivots),
-            8 => !factor_fixed::<8>(&mut self.factors, &mut self.pivots),
-            10 => !factor_fixed::<10>(&mut self.factors, &mut self.pivots),
-            _ => {
+        self.singular = match factor_small(&mut self.factors, &mut self.pivots, self.n) {
+            Some(factored) => !factored,
+            None => {
                 self.factor_any();
                 self.singular
             }
@@ -104,13 +101,7 @@ impl DenseLu {
     /// Solves A x = b in place.
     fn solve_slice(&self, b: &mut [f64]) -> Result<(), LaError> {
         self.ready(b.len())?;
-        match self.n {
-            4 => solve_fixed::<4>(&self.factors, &self.pivots, b),
-            6 => solve_fixed::<6>(&self.factors, &self.pivots, b),
-            8 => solve_fixed::<8>(&self.factors, &self.pivots, b),
-            10 => solve_fixed::<10>(&self.factors, &self.pivots, b),
-            n => lu_solve(&self.factors, &self.pivots, n, b),
-        }
+        solve_small(&self.factors, &self.pivots, self.n, b);
         Ok(())
     }
 
@@ -227,6 +218,32 @@ fn solve_fixed<const N: usize>(factors: &[f64], pivots: &[usize], b: &mut [f64])
         }
     }
     b.copy_from_slice(&x);
+}
+
+/// LU with partial pivoting of the column-major n x n `factors` in place, unrolled for the
+/// small sizes the plants' Schur complements have (2, 4, 6, 8, 10); `None` for other sizes
+/// (factorise those with loops over n), else whether every pivot was non-zero and finite.
+pub(crate) fn factor_small(factors: &mut [f64], pivots: &mut [usize], n: usize) -> Option<bool> {
+    match n {
+        2 => Some(factor_fixed::<2>(factors, pivots)),
+        4 => Some(factor_fixed::<4>(factors, pivots)),
+        6 => Some(factor_fixed::<6>(factors, pivots)),
+        8 => Some(factor_fixed::<8>(factors, pivots)),
+        10 => Some(factor_fixed::<10>(factors, pivots)),
+        _ => None,
+    }
+}
+
+/// Solves with factors of [`factor_small`] (or of any LU in its layout, for other sizes).
+pub(crate) fn solve_small(factors: &[f64], pivots: &[usize], n: usize, b: &mut [f64]) {
+    match n {
+        2 => solve_fixed::<2>(factors, pivots, b),
+        4 => solve_fixed::<4>(factors, pivots, b),
+        6 => solve_fixed::<6>(factors, pivots, b),
+        8 => solve_fixed::<8>(factors, pivots, b),
+        10 => solve_fixed::<10>(factors, pivots, b),
+        n => lu_solve(factors, pivots, n, b),
+    }
 }
 
 fn as_columns<const N: usize>(factors: &[f64]) -> &[[f64; N]] {
