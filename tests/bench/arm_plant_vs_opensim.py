@@ -50,15 +50,17 @@ def write_inputs(path, columns):
 
 
 def plant_run(fmu, inputs, params, t_end, repeats=3):
-    """Median of `repeats` runs (by doStep time): (doStep seconds summed, whole run seconds,
-    seconds before the step loop (instantiation, the model's loading, initialization), result)."""
+    """Median of `repeats` runs by the whole run's time (instantiation to the end; the first
+    instantiation in a process also reads the FMU's model and surrogate files, a few ms the
+    later ones find in the FMU's cache): (doStep seconds summed, whole run seconds, seconds
+    before the step loop (instantiation, the model's loading, initialization), result)."""
     spent = []
     for _ in range(repeats):
         timings = {}
         result = cosim.run(fmu, t_end, step=STEP, input_file=inputs, params=params, threads=1,
                            timings=timings)
         spent.append((timings[fmu.stem], timings["wall"], timings["wall"] - timings["loop"]))
-    spent.sort()
+    spent.sort(key=lambda r: r[1])
     return spent[len(spent) // 2] + (result,)
 
 
