@@ -409,11 +409,8 @@ fn build_problem(
 mod tests {
     use super::*;
 
-    /// The kept evaluation of `outputs` changes nothing: runs that read the outputs after every
-    /// step, or read them and then restore an earlier state, agree bit for bit with one that
-    /// never reads them.
-    #[test]
-    fn reading_outputs_changes_no_bit() {
+    /// The shipped forearm and its muscles in equilibrium at activation 0.2, at rest.
+    fn forearm_at_rest() -> (Arc<ArmPlant>, Vec<f64>) {
         use crate::models::musculoskeletal::Musculoskeletal;
         let plant = Arc::new(ArmPlant::new(Musculoskeletal::forearm()).unwrap());
         let (n, m) = (plant.n_coordinates(), plant.n_muscles());
@@ -421,6 +418,16 @@ mod tests {
         let x0 = plant
             .equilibrium_state(&q0, &vec![0.0; n], &vec![0.2; m])
             .unwrap();
+        (plant, x0)
+    }
+
+    /// The kept evaluation of `outputs` changes nothing: runs that read the outputs after every
+    /// step, or read them and then restore an earlier state, agree bit for bit with one that
+    /// never reads them.
+    #[test]
+    fn reading_outputs_changes_no_bit() {
+        let (plant, x0) = forearm_at_rest();
+        let (n, m) = (plant.n_coordinates(), plant.n_muscles());
         let u_at = |k: usize| -> Vec<f64> {
             (0..m)
                 .map(|j| 0.3 + 0.25 * (0.02 * k as f64 + j as f64).sin())
@@ -457,13 +464,8 @@ mod tests {
     /// without it takes a posture part of its own.
     #[test]
     fn a_restored_simulation_reuses_the_saved_posture_part() {
-        use crate::models::musculoskeletal::Musculoskeletal;
-        let plant = Arc::new(ArmPlant::new(Musculoskeletal::forearm()).unwrap());
+        let (plant, x0) = forearm_at_rest();
         let (n, m) = (plant.n_coordinates(), plant.n_muscles());
-        let q0 = plant.dynamics().default_coordinates();
-        let x0 = plant
-            .equilibrium_state(&q0, &vec![0.0; n], &vec![0.2; m])
-            .unwrap();
         let u_at = |k: usize| -> Vec<f64> {
             (0..m)
                 .map(|j| 0.2 + 0.05 * (0.01 * k as f64 + j as f64).sin())
