@@ -250,6 +250,13 @@ impl ArmSimulation {
         saved.check()?;
         if let Some(origin) = &snapshot.jacobian_origin {
             Self::check_state(&self.plant, &origin.state)?;
+            if let Some(c) = origin.tau_ext.iter().position(|v| !v.is_finite()) {
+                return Err(PlantError::InvalidState {
+                    name: format!("snapshot jacobian_origin tau_ext[{c}]"),
+                    value: origin.tau_ext[c],
+                    expected: "a finite torque".into(),
+                });
+            }
         }
         if (saved.rtol, saved.atol) != (self.rtol, self.atol) {
             let problem = build_problem(
@@ -522,6 +529,15 @@ mod tests {
             jacobian_origin: None,
             ..saved
         };
+        let mut forged = forgotten.clone();
+        forged.jacobian_origin = first[0].1.clone().map(|mut o| {
+            o.tau_ext[0] = f64::NAN;
+            o
+        });
+        assert!(
+            other.restore(&forged).is_err(),
+            "a non-finite origin is refused"
+        );
         other.restore(&forgotten).unwrap();
         let own = run(&mut other);
         assert_eq!(own[0].1.as_ref().map(|o| o.reuses), Some(0));
