@@ -376,26 +376,25 @@ impl ArmEquations {
         self.rhs.cache.borrow().origin.clone()
     }
 
-    /// Takes the posture part at `origin` again (or none), as the run that saved it had it.
+    /// Takes the posture part at `origin` again (or none), as the run that saved it had it;
+    /// on error the kept one stays.
     pub(crate) fn restore_jacobian_origin(
         &self,
         origin: Option<&JacobianOrigin>,
     ) -> Result<(), PlantError> {
-        let rhs = &self.rhs;
-        let mut cache = rhs.cache.borrow_mut();
+        let mut posture = JacobianPosture::default();
+        if let Some(origin) = origin {
+            let plant = &self.rhs.plant;
+            // Only the activation rates depend on the excitations, and the posture part does
+            // not read them.
+            let excitations = vec![0.0; plant.n_muscles()];
+            let point = plant.evaluate(&origin.state, &excitations, &origin.tau_ext)?;
+            plant.jacobian_posture_into(&point, &origin.state, &origin.tau_ext, &mut posture)?;
+        }
+        let mut cache = self.rhs.cache.borrow_mut();
         cache.valid = false;
-        cache.origin = None;
-        let Some(origin) = origin else {
-            return Ok(());
-        };
-        let plant = &rhs.plant;
-        let excitations = vec![0.0; plant.n_muscles()];
-        plant.check_sizes(&origin.state, &excitations, &origin.tau_ext)?;
-        // Only the activation rates depend on the excitations, and the posture part does
-        // not read them.
-        let point = plant.evaluate(&origin.state, &excitations, &origin.tau_ext)?;
-        plant.jacobian_posture_into(&point, &origin.state, &origin.tau_ext, &mut cache.posture)?;
-        cache.origin = Some(origin.clone());
+        cache.posture = posture;
+        cache.origin = origin.cloned();
         Ok(())
     }
 

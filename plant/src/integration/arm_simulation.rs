@@ -258,7 +258,9 @@ impl ArmSimulation {
                 });
             }
         }
-        if (saved.rtol, saved.atol) != (self.rtol, self.atol) {
+        // Other tolerances need a new problem; it replaces the kept one only once the
+        // posture part is restored in it.
+        let rebuilt = if (saved.rtol, saved.atol) != (self.rtol, self.atol) {
             let problem = build_problem(
                 &self.plant,
                 &self.inputs,
@@ -267,11 +269,18 @@ impl ArmSimulation {
                 saved.rtol,
                 saved.atol,
             )?;
-            self.solvers = Some(Solvers::new(problem, |_| None));
+            Some(Solvers::new(problem, |_| None))
+        } else {
+            None
+        };
+        let equations = rebuilt
+            .as_ref()
+            .map_or_else(|| self.equations(), |s| &s.borrow_owner().eqn);
+        equations.restore_jacobian_origin(snapshot.jacobian_origin.as_ref())?;
+        if let Some(solvers) = rebuilt {
+            self.solvers = Some(solvers);
             (self.rtol, self.atol) = (saved.rtol, saved.atol);
         }
-        self.equations()
-            .restore_jacobian_origin(snapshot.jacobian_origin.as_ref())?;
         self.time = saved.time;
         self.state.clone_from(&saved.state);
         self.step_size = saved.step_size;

@@ -23,8 +23,6 @@ use crate::models::multibody::Posture;
 /// reused by the next one. Matrices are column-major.
 #[derive(Debug, Clone, Default)]
 pub struct JacobianPosture {
-    n: usize,
-    m: usize,
     /// ∂q̈/∂q (n x n) by forward differences, the forces linearised in l_mt and l̇_mt.
     accelerations_by_position: Vec<f64>,
     /// ∂f_T,j/∂l_mt and ∂f_T,j/∂l̇_mt the differences linearised the forces with.
@@ -45,7 +43,6 @@ pub struct JacobianPosture {
 
 impl JacobianPosture {
     fn prepare(&mut self, n: usize, m: usize) {
-        (self.n, self.m) = (n, m);
         self.accelerations_by_position.resize(n * n, 0.0);
         self.stiffnesses.resize(m, [0.0; 2]);
         self.length_slopes.resize(m * n, 0.0);
