@@ -88,6 +88,80 @@ fn moment_arms_are_the_exact_negative_length_derivative() {
     assert!(worst < 1e-8, "largest |A - A_fd| = {worst} m");
 }
 
+/// The one-pass geometry (one pose in the thread's buffer, every path once) gives what the
+/// per-wire calls give, bit for bit, into storage full of NaN, also right after the thread
+/// posed a model of another size.
+#[test]
+fn one_pass_geometry_matches_the_per_wire_kinematics_bit_for_bit() {
+    let m = forearm();
+    let pendulum = ArmModel::from_toml_str(
+        r#"
+        name = "pendulum"
+        gravity = [0.0, -9.81, 0.0]
+        max_muscle_stress = 1.0
+        [[segments]]
+        name = "ground"
+        [[segments]]
+        name = "link"
+        parent = "ground"
+        mass = 2.0
+        center_of_mass = [0.0, -0.3, 0.0]
+        inertia = [0.01, 0.002, 0.02, 0.0, 0.0, 0.0]
+        [segments.joint]
+        coordinate = "theta"
+        origin = [0.0, 0.0, 0.0]
+        axis = [0.0, 0.0, 1.0]
+        range = [-3.2, 3.2]
+    "#,
+    )
+    .unwrap();
+    let (n, k) = (m.n_coordinates(), m.n_muscles());
+    for (i, q) in workspace_grid(&m, 3).into_iter().enumerate() {
+        if i % 2 == 0 {
+            // Leaves the thread's pose buffer at the pendulum's size.
+            let _ = pendulum.actuator_lengths(&[0.3]);
+        }
+        let mut lengths = vec![f64::NAN; k];
+        let mut arms = nalgebra::DMatrix::from_element(n, k, f64::NAN);
+        m.muscle_geometry_into(&q, &mut lengths, &mut arms);
+        let (actuator_lengths, actuator_arms) = m.actuator_geometry(&q);
+        for j in 0..k {
+            let w = m.muscle_kinematics(&q, j);
+            assert_eq!(
+                lengths[j].to_bits(),
+                w.length.to_bits(),
+                "muscle {j} at {q:?}"
+            );
+            for c in 0..n {
+                let expected = -w.length_gradient[c];
+                assert_eq!(
+                    arms[(c, j)].to_bits(),
+                    expected.to_bits(),
+                    "muscle {j}, {c}"
+                );
+            }
+        }
+        for j in 0..m.n_actuators() {
+            let w = m.actuator_kinematics(&q, j);
+            assert_eq!(
+                actuator_lengths[j].to_bits(),
+                w.length.to_bits(),
+                "actuator {j}"
+            );
+            for c in 0..n {
+                let expected = -w.length_gradient[c];
+                assert_eq!(
+                    actuator_arms[(c, j)].to_bits(),
+                    expected.to_bits(),
+                    "actuator {j}"
+                );
+            }
+        }
+        assert_eq!(arms, m.moment_arms(&q));
+        assert_eq!(nalgebra::DVector::from_vec(lengths), m.muscle_lengths(&q));
+    }
+}
+
 #[test]
 fn moment_arm_sign_convention_flexors_positive() {
     let m = forearm();

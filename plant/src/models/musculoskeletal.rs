@@ -277,6 +277,30 @@ impl Musculoskeletal {
         }
     }
 
+    /// [`Musculoskeletal::muscle_geometry`] into `lengths` and `moment_arms`, reusing their
+    /// storage where they have this body's shapes (a project model's paths then allocate
+    /// nothing).
+    pub fn muscle_geometry_into(
+        &self,
+        q: &[f64],
+        lengths: &mut DVector<f64>,
+        moment_arms: &mut DMatrix<f64>,
+    ) -> Result<(), String> {
+        match &self.source {
+            BodySource::Arm(m) => {
+                self.check_posture(q)?;
+                let (n, k) = (m.n_coordinates(), m.n_muscles());
+                if lengths.len() != k || moment_arms.shape() != (n, k) {
+                    *lengths = DVector::zeros(k);
+                    *moment_arms = DMatrix::zeros(n, k);
+                }
+                m.muscle_geometry_into(q, lengths.as_mut_slice(), moment_arms);
+            }
+            BodySource::OpenSim(_) => (*lengths, *moment_arms) = self.muscle_geometry(q)?,
+        }
+        Ok(())
+    }
+
     fn check_posture(&self, q: &[f64]) -> Result<(), String> {
         if q.len() != self.free.len() {
             return Err(format!(

@@ -57,8 +57,8 @@ impl Exoskeleton {
     fn compute(&self, v: &mut Values) {
         let q: Vec<f64> = self.angles.iter().map(|h| v[*h]).collect();
         let f = DVector::from_iterator(self.forces.len(), self.forces.iter().map(|h| v[*h]));
-        let lengths = self.model.actuator_lengths(&q);
-        let torque = self.model.actuator_moment_arms(&q) * f;
+        let (lengths, moment_arms) = self.model.actuator_geometry(&q);
+        let torque = moment_arms * f;
         for (h, l) in self.lengths.iter().zip(lengths.iter()) {
             v[*h] = *l;
         }

@@ -31,8 +31,25 @@ use nalgebra::{DMatrix, DVector, Matrix3, Rotation3, Unit, Vector3};
 
 use super::model::ArmModel;
 
+thread_local! {
+    /// The pose the allocation-free geometry reuses, per thread (the model is shared).
+    static POSE: std::cell::RefCell<Pose> = std::cell::RefCell::new(Pose::default());
+}
+
+/// `f` of the model's pose at `q`, in this thread's pose buffer.
+fn with_pose<R>(model: &ArmModel, q: &[f64], f: impl FnOnce(&Pose) -> R) -> R {
+    POSE.with(|cell| match cell.try_borrow_mut() {
+        Ok(mut pose) => {
+            model.pose_into(q, &mut pose);
+            f(&pose)
+        }
+        // Reentered (f posing again): a pose of its own.
+        Err(_) => f(&model.pose(q)),
+    })
+}
+
 /// Ground-frame pose of every segment and joint axis at one configuration `q`.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Default)]
 pub struct Pose {
     /// R_i: orientation of each segment frame in the ground.
     pub rotation: Vec<Matrix3<f64>>,
@@ -70,30 +87,38 @@ impl ArmModel {
     /// # Panics
     /// If `q.len()` is not [`ArmModel::n_coordinates`].
     pub fn pose(&self, q: &[f64]) -> Pose {
+        let mut pose = Pose::default();
+        self.pose_into(q, &mut pose);
+        pose
+    }
+
+    /// [`ArmModel::pose`] into `pose`, reusing its storage.
+    ///
+    /// # Panics
+    /// If `q.len()` is not [`ArmModel::n_coordinates`].
+    pub fn pose_into(&self, q: &[f64], pose: &mut Pose) {
         self.check_q(q);
         let n = self.segments.len();
         let nc = self.n_coordinates();
-        let mut rotation = vec![Matrix3::identity(); n];
-        let mut origin = vec![Vector3::zeros(); n];
-        let mut axis = vec![Vector3::zeros(); nc];
-        let mut joint_origin = vec![Vector3::zeros(); nc];
+        pose.rotation.clear();
+        pose.rotation.resize(n, Matrix3::identity());
+        pose.origin.clear();
+        pose.origin.resize(n, Vector3::zeros());
+        pose.axis.clear();
+        pose.axis.resize(nc, Vector3::zeros());
+        pose.joint_origin.clear();
+        pose.joint_origin.resize(nc, Vector3::zeros());
         for i in 1..n {
             let p = self.resolved.parent[i].expect("non-ground segment has a parent");
             let c = self.resolved.coordinate_of_segment[i].expect("non-ground segment has a joint");
             let joint = self.segments[i].joint.as_ref().expect("validated joint");
             let s = Vector3::from(joint.axis);
             let local = Rotation3::from_axis_angle(&Unit::new_unchecked(s), q[c]);
-            let x = origin[p] + rotation[p] * Vector3::from(joint.origin);
-            axis[c] = rotation[p] * s;
-            joint_origin[c] = x;
-            rotation[i] = rotation[p] * local.matrix();
-            origin[i] = x;
-        }
-        Pose {
-            rotation,
-            origin,
-            axis,
-            joint_origin,
+            let x = pose.origin[p] + pose.rotation[p] * Vector3::from(joint.origin);
+            pose.axis[c] = pose.rotation[p] * s;
+            pose.joint_origin[c] = x;
+            pose.rotation[i] = pose.rotation[p] * local.matrix();
+            pose.origin[i] = x;
         }
     }
 
@@ -102,35 +127,94 @@ impl ArmModel {
         pose.origin[segment] + pose.rotation[segment] * Vector3::from(*p)
     }
 
-    fn wire(&self, pose: &Pose, path: &[(usize, [f64; 3])]) -> WireKinematics {
-        let nc = self.n_coordinates();
-        let points: Vec<Vector3<f64>> = path
-            .iter()
-            .map(|(s, p)| self.point_in_ground(pose, *s, p))
-            .collect();
+    /// The length of the wire through `path`, with ∂l/∂q added into `gradient` where given
+    /// (one entry per coordinate).
+    fn wire_into(
+        &self,
+        pose: &Pose,
+        path: &[(usize, [f64; 3])],
+        mut gradient: Option<&mut [f64]>,
+    ) -> f64 {
+        let point = |k: usize| self.point_in_ground(pose, path[k].0, &path[k].1);
         let mut length = 0.0;
-        let mut gradient = DVector::zeros(nc);
-        for k in 0..points.len() - 1 {
-            let d = points[k + 1] - points[k];
+        let mut start = point(0);
+        for k in 0..path.len() - 1 {
+            let end = point(k + 1);
+            let d = end - start;
             let l = d.norm();
             length += l;
-            if l == 0.0 {
-                continue;
-            }
-            let e = d / l;
-            // e · (∂P_{k+1}/∂q_j - ∂P_k/∂q_j); the joints moving both ends cancel exactly.
-            for (sign, idx) in [(1.0, k + 1), (-1.0, k)] {
-                let seg = path[idx].0;
-                for &j in &self.resolved.ancestors[seg] {
-                    let dp = pose.axis[j].cross(&(points[idx] - pose.joint_origin[j]));
-                    gradient[j] += sign * e.dot(&dp);
+            if let (Some(gradient), true) = (gradient.as_deref_mut(), l != 0.0) {
+                let e = d / l;
+                // e · (∂P_{k+1}/∂q_j - ∂P_k/∂q_j); the joints moving both ends cancel exactly.
+                for (sign, idx, at) in [(1.0, k + 1, &end), (-1.0, k, &start)] {
+                    for &j in &self.resolved.ancestors[path[idx].0] {
+                        let dp = pose.axis[j].cross(&(at - pose.joint_origin[j]));
+                        gradient[j] += sign * e.dot(&dp);
+                    }
                 }
             }
+            start = end;
         }
+        length
+    }
+
+    fn wire(&self, pose: &Pose, path: &[(usize, [f64; 3])]) -> WireKinematics {
+        let mut gradient = DVector::zeros(self.n_coordinates());
+        let length = self.wire_into(pose, path, Some(gradient.as_mut_slice()));
         WireKinematics {
             length,
             length_gradient: gradient,
         }
+    }
+
+    /// The wires' lengths into `lengths` (where given) and their moment arms -∂l/∂q into the
+    /// columns of `arms` (coordinates x wires), all from one pose.
+    fn wires_into(
+        &self,
+        pose: &Pose,
+        paths: &[Vec<(usize, [f64; 3])>],
+        mut lengths: Option<&mut [f64]>,
+        arms: &mut DMatrix<f64>,
+    ) {
+        assert_eq!(arms.shape(), (self.n_coordinates(), paths.len()));
+        for (j, path) in paths.iter().enumerate() {
+            let mut column = arms.column_mut(j);
+            let column = column.as_mut_slice();
+            column.fill(0.0);
+            let length = self.wire_into(pose, path, Some(&mut *column));
+            for a in column.iter_mut() {
+                *a = -*a;
+            }
+            if let Some(lengths) = lengths.as_deref_mut() {
+                lengths[j] = length;
+            }
+        }
+    }
+
+    /// The muscles' path lengths l(q) [m] into `lengths` and their moment arms A(q) [m]
+    /// (coordinates x muscles) into `arms`, from one pose and one pass over each path: the
+    /// values of [`ArmModel::muscle_lengths`] and [`ArmModel::moment_arms`], bit for bit. It
+    /// allocates nothing once the thread has posed a model of this size.
+    ///
+    /// # Panics
+    /// If `q`, `lengths` or `arms` do not have this model's sizes.
+    pub fn muscle_geometry_into(&self, q: &[f64], lengths: &mut [f64], arms: &mut DMatrix<f64>) {
+        assert_eq!(lengths.len(), self.n_muscles(), "one length per muscle");
+        with_pose(self, q, |pose| {
+            self.wires_into(pose, &self.resolved.muscle_paths, Some(lengths), arms)
+        });
+    }
+
+    /// The actuators' path lengths [m] and moment arms E(q) [m] (coordinates x actuators), as
+    /// [`ArmModel::muscle_geometry_into`] gives the muscles'.
+    pub fn actuator_geometry(&self, q: &[f64]) -> (DVector<f64>, DMatrix<f64>) {
+        let mut lengths = DVector::zeros(self.n_actuators());
+        let mut arms = DMatrix::zeros(self.n_coordinates(), self.n_actuators());
+        with_pose(self, q, |pose| {
+            let paths = &self.resolved.actuator_paths;
+            self.wires_into(pose, paths, Some(lengths.as_mut_slice()), &mut arms)
+        });
+        (lengths, arms)
     }
 
     /// Length and ∂l/∂q of muscle `j` at `q`.
@@ -145,35 +229,26 @@ impl ArmModel {
 
     /// Muscle path lengths l_j(q) [m].
     pub fn muscle_lengths(&self, q: &[f64]) -> DVector<f64> {
-        let pose = self.pose(q);
-        DVector::from_iterator(
-            self.n_muscles(),
-            self.resolved
-                .muscle_paths
-                .iter()
-                .map(|p| self.wire(&pose, p).length),
-        )
+        self.lengths(q, &self.resolved.muscle_paths)
     }
 
     /// Actuator path lengths [m].
     pub fn actuator_lengths(&self, q: &[f64]) -> DVector<f64> {
-        let pose = self.pose(q);
-        DVector::from_iterator(
-            self.n_actuators(),
-            self.resolved
-                .actuator_paths
-                .iter()
-                .map(|p| self.wire(&pose, p).length),
-        )
+        self.lengths(q, &self.resolved.actuator_paths)
+    }
+
+    fn lengths(&self, q: &[f64], paths: &[Vec<(usize, [f64; 3])>]) -> DVector<f64> {
+        with_pose(self, q, |pose| {
+            DVector::from_iterator(
+                paths.len(),
+                paths.iter().map(|p| self.wire_into(pose, p, None)),
+            )
+        })
     }
 
     fn arm_matrix(&self, q: &[f64], paths: &[Vec<(usize, [f64; 3])>]) -> DMatrix<f64> {
-        let pose = self.pose(q);
         let mut a = DMatrix::zeros(self.n_coordinates(), paths.len());
-        for (j, path) in paths.iter().enumerate() {
-            let w = self.wire(&pose, path);
-            a.set_column(j, &(-w.length_gradient));
-        }
+        with_pose(self, q, |pose| self.wires_into(pose, paths, None, &mut a));
         a
     }
 

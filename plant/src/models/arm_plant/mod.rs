@@ -300,7 +300,7 @@ impl ArmPlant {
     }
 
     /// [`ArmPlant::geometry`] into `geometry`, reusing its storage where it has the plant's
-    /// shapes (without allocating, with the path surrogate).
+    /// shapes (without allocating, with the path surrogate or a project model's paths).
     pub fn geometry_into(
         &self,
         q: &[f64],
@@ -320,18 +320,14 @@ impl ArmPlant {
         }
         match &self.paths {
             Some(paths) => paths.geometry_into(q, &mut geometry.lengths, &mut geometry.moment_arms),
-            None => {
-                let (lengths, moment_arms) =
-                    self.body
-                        .muscle_geometry(q)
-                        .map_err(|e| PlantError::InvalidState {
-                            name: "q".into(),
-                            value: f64::NAN,
-                            expected: e,
-                        })?;
-                geometry.lengths = lengths;
-                geometry.moment_arms = moment_arms;
-            }
+            None => self
+                .body
+                .muscle_geometry_into(q, &mut geometry.lengths, &mut geometry.moment_arms)
+                .map_err(|e| PlantError::InvalidState {
+                    name: "q".into(),
+                    value: f64::NAN,
+                    expected: e,
+                })?,
         }
         for (l, offset) in geometry.lengths.iter_mut().zip(&self.length_offsets) {
             *l += offset;
