@@ -59,6 +59,11 @@ def test_run_equals_the_command_lines_csv(tmp_path, cosim_bin):
 def test_run_returns_every_type_and_raises_with_the_component_variable_and_time(tmp_path, c_fmus):
     r = cosim.run(elbow(), 0.01, step=1e-3, params={"integrator": 0, "alpha_start": 1.0})
     assert r["alpha"].dtype == np.float64 and len(r["time"]) == 11
+    # Every column is its own writable array: changing one leaves the others as they were.
+    omega = r["omega"].copy()
+    r["alpha"][:] = -1.0
+    assert r["time"].flags.writeable and np.array_equal(r["omega"], omega)
+    assert r["time"][-1] == pytest.approx(0.01)
     with pytest.raises(cosim.CosimError, match="'u_f' = 2 is outside its range"):
         cosim.run(elbow(), 0.01, step=1e-3, params={"u_f": 2.0})
     with pytest.raises(cosim.CosimError, match="has no variable 'nope'"):

@@ -40,12 +40,22 @@ pub struct Signal {
     pub values: ColumnValues,
 }
 
-/// The parsed file: the time grid and the columns, still as text.
+/// The parsed file: the time grid and the columns, as text and, where every cell of a column
+/// is a finite number, as numbers (parsed once, however many runs read the file).
 #[derive(Debug, Clone)]
 pub struct InputFile {
     pub shown: String,
     pub times: Vec<f64>,
     pub columns: Vec<(String, Vec<String>)>,
+    numbers: Vec<Option<Vec<f64>>>,
+}
+
+/// The cells as finite numbers, or None at the first that is not one.
+fn finite_numbers(cells: &[String]) -> Option<Vec<f64>> {
+    cells
+        .iter()
+        .map(|c| c.parse::<f64>().ok().filter(|v| v.is_finite()))
+        .collect()
 }
 
 /// How many parsed files [`InputFile::read_kept`] keeps.
@@ -112,10 +122,12 @@ impl InputFile {
         if times.is_empty() {
             bail!("--input-file {shown}: no rows below the header");
         }
+        let numbers = columns.iter().map(|(_, c)| finite_numbers(c)).collect();
         Ok(InputFile {
             shown,
             times,
             columns,
+            numbers,
         })
     }
 
@@ -171,6 +183,9 @@ impl InputFile {
             )
         };
         let values = match variable.var_type {
+            VarType::Real if self.numbers[column].is_some() => {
+                ColumnValues::Real(self.numbers[column].clone().unwrap_or_default())
+            }
             VarType::Real => ColumnValues::Real(
                 cells
                     .iter()
@@ -352,6 +367,7 @@ mod tests {
             shown: "t.csv".into(),
             times: times.to_vec(),
             columns: Vec::new(),
+            numbers: Vec::new(),
         }
     }
 
@@ -372,6 +388,37 @@ mod tests {
         assert_eq!(f.interpolation(1.0, false), (1, 1.0, 1, 0.0));
         assert_eq!(f.interpolation(1.0, true), (2, 1.0, 2, 0.0));
         assert_eq!(f.interpolation(3.0, true), (3, 1.0, 3, 0.0));
+    }
+
+    fn real_input(name: &str) -> ScalarVariable {
+        ScalarVariable {
+            name: name.into(),
+            value_reference: 0,
+            var_type: VarType::Real,
+            causality: Causality::Input,
+            variability: "continuous".into(),
+            unit: None,
+            start: None,
+            initial: None,
+            enumeration: None,
+            description: None,
+            index: 1,
+        }
+    }
+
+    #[test]
+    fn numeric_columns_are_parsed_once_and_a_bad_cell_is_named_by_its_line() {
+        let f =
+            InputFile::parse("t.csv".into(), b"time,u,v\n0,1.5,2\n1,2.5,x\n2,-0,inf\n").unwrap();
+        match f.signal(0, 0, &real_input("u")).unwrap().values {
+            ColumnValues::Real(v) => assert_eq!(v, [1.5, 2.5, -0.0]),
+            other => panic!("{other:?}"),
+        }
+        let e = f.signal(1, 0, &real_input("v")).unwrap_err().0;
+        assert!(
+            e.contains("t.csv:3: column 'v': 'x' is not a finite number"),
+            "{e}"
+        );
     }
 
     #[test]

@@ -12,7 +12,7 @@ use cosim::runner::{self, Loaded, Request};
 use cosim::system::Override;
 use pyo3::exceptions::PyException;
 use pyo3::prelude::*;
-use pyo3::types::{PyBytes, PyList};
+use pyo3::types::{PyByteArray, PyList};
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex, OnceLock};
@@ -64,15 +64,18 @@ fn algorithm(name: &str) -> PyResult<Algorithm> {
     }
 }
 
-/// One recorded column: its name, type name and values (f64 bytes, or a list of str).
-type Column = (String, &'static str, Py<PyAny>);
+/// One recorded column: its name, type name and, for a String column, its values (a list of
+/// str); the others' values are the row of the numbers block at the column's position among
+/// them (None here).
+type Column = (String, &'static str, Option<Py<PyAny>>);
 
 /// Seconds spent: (what, seconds) for each component's fmi2DoStep (timed around the call),
 /// then "loop" (the step loop) and "wall" (the whole run, instantiation to the end).
 type Timings = Vec<(String, f64)>;
 
-/// Runs a system in-process; returns (columns, notes, timings). See `cosim.run` for the
-/// arguments.
+/// Runs a system in-process; returns (columns, numbers, notes, timings): `numbers` holds the
+/// non-String columns' values (f64, column after column, "time" first) as one bytearray.
+/// See `cosim.run` for the arguments.
 #[pyfunction]
 #[pyo3(signature = (system, stop_time=None, step=None, algorithm_name="jacobi", start_time=None,
                     params=Vec::new(), record=Vec::new(), input_file=None, threads=0, keep=true))]
@@ -89,7 +92,7 @@ fn run(
     input_file: Option<PathBuf>,
     threads: usize,
     keep: bool,
-) -> PyResult<(Vec<Column>, Vec<String>, Timings)> {
+) -> PyResult<(Vec<Column>, Py<PyAny>, Vec<String>, Timings)> {
     let algorithm = algorithm(algorithm_name)?;
     let outcome = py.detach(move || -> cosim::error::Result<_> {
         let request = Request {
@@ -130,17 +133,11 @@ fn run(
         ])
         .collect();
     let mut columns: Vec<Column> = Vec::with_capacity(summary.columns.len() + 1);
-    let mut results = std::mem::take(&mut summary.results).into_iter();
-    let bytes = |values: Vec<f64>| {
-        let raw: Vec<u8> = values.iter().flat_map(|v| v.to_ne_bytes()).collect();
-        PyBytes::new(py, &raw).into_any().unbind()
-    };
-    columns.push((
-        "time".into(),
-        "Real",
-        bytes(results.next().unwrap_or_default()),
-    ));
     let mut strings: HashMap<usize, Vec<String>> = summary.string_results.drain(..).collect();
+    let mut numeric: Vec<Vec<f64>> = Vec::with_capacity(summary.results.len());
+    let mut results = std::mem::take(&mut summary.results).into_iter();
+    numeric.push(results.next().unwrap_or_default());
+    columns.push(("time".into(), "Real", None));
     for (i, ((name, kind), values)) in summary
         .columns
         .iter()
@@ -149,14 +146,33 @@ fn run(
         .enumerate()
     {
         let payload = match kind {
-            VarType::String => PyList::new(py, strings.remove(&i).unwrap_or_default())?
-                .into_any()
-                .unbind(),
-            _ => bytes(values),
+            VarType::String => Some(
+                PyList::new(py, strings.remove(&i).unwrap_or_default())?
+                    .into_any()
+                    .unbind(),
+            ),
+            _ => {
+                numeric.push(values);
+                None
+            }
         };
         columns.push((name.clone(), kind.name(), payload));
     }
-    Ok((columns, notes, timings))
+    // Written once, straight into a bytearray that numpy then views without copying.
+    let length = numeric.iter().map(|c| 8 * c.len()).sum();
+    let numbers = PyByteArray::new_with(py, length, |mut bytes| {
+        for column in &numeric {
+            let (these, rest) = bytes.split_at_mut(8 * column.len());
+            for (chunk, v) in these.chunks_exact_mut(8).zip(column) {
+                chunk.copy_from_slice(&v.to_ne_bytes());
+            }
+            bytes = rest;
+        }
+        Ok(())
+    })?
+    .into_any()
+    .unbind();
+    Ok((columns, numbers, notes, timings))
 }
 
 /// Forgets the loaded systems of every thread (their temp dirs are removed).

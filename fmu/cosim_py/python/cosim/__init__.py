@@ -56,20 +56,26 @@ def run(system, stop_time=None, step=None, algorithm="jacobi", params=None, reco
     CosimError with the component, variable and time in the message.
     """
     params = [(name, _text(name, value)) for name, value in (params or {}).items()]
-    columns, _notes, spent = _run(str(system), None if stop_time is None else float(stop_time),
-                           None if step is None else float(step), algorithm,
-                           None if start_time is None else float(start_time), params,
-                           [str(r) for r in (record or [])],
-                           None if input_file is None else str(input_file), int(threads))
+    columns, numbers, _notes, spent = _run(
+        str(system), None if stop_time is None else float(stop_time),
+        None if step is None else float(step), algorithm,
+        None if start_time is None else float(start_time), params,
+        [str(r) for r in (record or [])], None if input_file is None else str(input_file),
+        int(threads))
     if timings is not None:
         timings.update(spent)
+    # The numeric columns arrive as one writable block (a bytearray): each Real column is a row.
+    numeric = sum(1 for _, kind, _ in columns if kind != "String")
+    block = np.frombuffer(numbers, dtype=np.float64).reshape(numeric, -1)
     out = {}
-    for name, kind, payload in columns:
+    row = 0
+    for name, kind, strings in columns:
         if kind == "String":
-            out[name] = np.array(payload, dtype=object)
-        else:
-            values = np.frombuffer(payload, dtype=np.float64)
-            out[name] = values.copy() if kind == "Real" else values.astype(_DTYPES[kind])
+            out[name] = np.array(strings, dtype=object)
+            continue
+        values = block[row]
+        row += 1
+        out[name] = values if kind == "Real" else values.astype(_DTYPES[kind])
     return out
 
 
