@@ -69,6 +69,9 @@ fn algorithm(name: &str) -> PyResult<Algorithm> {
 /// them (None here).
 type Column = (String, &'static str, Option<Py<PyAny>>);
 
+/// What `run` returns: the columns, the numbers block, the notes and the timings.
+type RunResult = (Vec<Column>, Py<PyAny>, Vec<String>, Timings);
+
 /// Seconds spent: (what, seconds) for each component's fmi2DoStep (timed around the call),
 /// then "loop" (the step loop) and "wall" (the whole run, instantiation to the end).
 type Timings = Vec<(String, f64)>;
@@ -92,7 +95,7 @@ fn run(
     input_file: Option<PathBuf>,
     threads: usize,
     keep: bool,
-) -> PyResult<(Vec<Column>, Py<PyAny>, Vec<String>, Timings)> {
+) -> PyResult<RunResult> {
     let algorithm = algorithm(algorithm_name)?;
     let outcome = py.detach(move || -> cosim::error::Result<_> {
         let request = Request {
