@@ -198,7 +198,7 @@ pub fn run(system: &System, options: &RunOptions) -> Result<Summary> {
         ints: vec![0; built.sizes[1]],
         strings: vec![String::new(); built.sizes[2]],
     };
-    let recorder = Recorder::new(built.columns, built.names, &options.settings)?;
+    let recorder = Recorder::new(built.columns, built.names, &options.settings, grid.steps)?;
     let clock = clock::StepClock::new();
     let mut looping = Looping {
         grid,

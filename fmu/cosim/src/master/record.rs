@@ -61,10 +61,13 @@ fn csv_writer(
 }
 
 impl Recorder {
+    /// A recorder of `columns` for a run of `steps` steps (the kept results are sized for them
+    /// at once, so that recording never copies a column to grow it).
     pub(super) fn new(
         columns: Vec<Column>,
         names: Vec<String>,
         settings: &Settings,
+        steps: u64,
     ) -> Result<Self> {
         let writer = match &settings.output {
             Some(path) => Some(csv_writer(path, &names)?),
@@ -80,9 +83,14 @@ impl Recorder {
         Ok(Recorder {
             kept_strings,
             last_row: vec![0.0; columns.len() + 1],
-            kept: settings
-                .keep_results
-                .then(|| vec![Vec::new(); columns.len() + 1]),
+            kept: settings.keep_results.then(|| {
+                let rows = usize::try_from(steps).map_or(0, |s| s.saturating_add(1));
+                // A very long run grows its columns as it goes instead.
+                let rows = rows.min(1 << 20);
+                (0..columns.len() + 1)
+                    .map(|_| Vec::with_capacity(rows))
+                    .collect()
+            }),
             columns,
             names,
             writer,
