@@ -19,7 +19,9 @@
 //! ∂l/∂q_j = Σ_k e_k · (∂P_{k+1}/∂q_j - ∂P_k/∂q_j),   e_k = (P_{k+1} - P_k) / |P_{k+1} - P_k|
 //! ```
 //!
-//! which is exact (no finite differences).
+//! which is exact (no finite differences). A joint that moves both ends of a piece turns it
+//! rigidly (`e_k · (ŝ_j × (P_{k+1} - P_k)) = 0`), so only the joints between the two ends'
+//! segments enter.
 //!
 //! **Sign convention.** A wire pulling with tension `f >= 0` does virtual work `-f δl`, so its
 //! generalized force on `q_j` is `-f ∂l/∂q_j`. Eq. (1), `τ = A f + E p`, therefore has
@@ -145,12 +147,21 @@ impl ArmModel {
             length += l;
             if let (Some(gradient), true) = (gradient.as_deref_mut(), l != 0.0) {
                 let e = d / l;
-                // e · (∂P_{k+1}/∂q_j - ∂P_k/∂q_j); the joints moving both ends cancel exactly.
-                for (sign, idx, at) in [(1.0, k + 1, &end), (-1.0, k, &start)] {
-                    for &j in &self.resolved.ancestors[path[idx].0] {
-                        let dp = pose.axis[j].cross(&(at - pose.joint_origin[j]));
-                        gradient[j] += sign * e.dot(&dp);
-                    }
+                // e · (∂P_{k+1}/∂q_j - ∂P_k/∂q_j) over the joints that move one end only: a
+                // joint both ends hang from turns the piece rigidly, e · (ŝ_j × d) = 0.
+                let (near, far) = (
+                    &self.resolved.ancestors[path[k].0],
+                    &self.resolved.ancestors[path[k + 1].0],
+                );
+                let shared = near.iter().zip(far).take_while(|(a, b)| a == b).count();
+                let term = |j: usize, at: &Vector3<f64>| {
+                    e.dot(&pose.axis[j].cross(&(at - pose.joint_origin[j])))
+                };
+                for &j in &far[shared..] {
+                    gradient[j] += term(j, &end);
+                }
+                for &j in &near[shared..] {
+                    gradient[j] -= term(j, &start);
                 }
             }
             start = end;
