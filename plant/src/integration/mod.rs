@@ -102,9 +102,9 @@ pub mod simulation;
 type Mat = diffsol::NalgebraMat<f64>;
 type Vect = diffsol::NalgebraVec<f64>;
 
-/// A deterministic sequence of numbers in [-0.5, 0.5) (a 64-bit LCG), for the solvers' tests.
+/// A deterministic sequence of numbers in [-0.5, 0.5) (a 64-bit LCG), for the tests.
 #[cfg(test)]
-fn test_numbers(seed: u64) -> impl FnMut() -> f64 {
+pub(crate) fn test_numbers(seed: u64) -> impl FnMut() -> f64 {
     let mut s = seed;
     move || {
         s = s

@@ -18,7 +18,7 @@ fn weights(t: f64) -> [f64; 4] {
 }
 
 /// values[f] += Σ_i w[i] row[i nf + f] over the 4 nodes of a stencil row (nf = values.len()).
-#[inline]
+#[inline(always)]
 fn accumulate_row(values: &mut [f64], row: &[f32], w: &[f64; 4]) {
     let nf = values.len();
     let (c0, rest) = row.split_at(nf);
@@ -30,6 +30,66 @@ fn accumulate_row(values: &mut [f64], row: &[f32], w: &[f64; 4]) {
             + w[1] * f64::from(s1)
             + w[2] * f64::from(s2)
             + w[3] * f64::from(s3);
+    }
+}
+
+/// One evaluation's 4^d stencil over a grid's interleaved samples.
+struct Stencil<'a> {
+    samples: &'a [f32],
+    /// Nodes between neighbours along each grid coordinate (the first is 1).
+    strides: &'a [usize],
+    /// The four cubic weights along each grid coordinate.
+    weights: &'a [[f64; 4]],
+    /// The stencil's first node.
+    base: usize,
+}
+
+impl Stencil<'_> {
+    /// values[f] += the stencil's weighted sum of function f. On x86-64 CPUs with AVX2 the same
+    /// loop is run compiled for it (four lanes where SSE2 has two; the same operations in the
+    /// same order, so the same bits).
+    fn accumulate(&self, values: &mut [f64]) {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2, checked just above.
+            return unsafe { self.accumulate_avx2(values) };
+        }
+        self.accumulate_rows(values)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn accumulate_avx2(&self, values: &mut [f64]) {
+        self.accumulate_rows(values)
+    }
+
+    /// Every corner of the stencil, as 4^(d-1) rows of 4 nodes along the first grid coordinate,
+    /// whose samples are contiguous (its stride is one node).
+    #[inline(always)]
+    fn accumulate_rows(&self, values: &mut [f64]) {
+        let nf = values.len();
+        let (w0, others) = self
+            .weights
+            .split_first()
+            .expect("a stencil has a coordinate");
+        let rows = 1usize << (2 * others.len());
+        for row in 0..rows {
+            let mut node = self.base;
+            let mut weight = 1.0;
+            for (k, (wk, stride)) in others.iter().zip(&self.strides[1..]).enumerate() {
+                let i = (row >> (2 * k)) & 3;
+                node += i * stride;
+                weight *= wk[i];
+            }
+            let c = &self.samples[node * nf..(node + 4) * nf];
+            let w = [
+                w0[0] * weight,
+                w0[1] * weight,
+                w0[2] * weight,
+                w0[3] * weight,
+            ];
+            accumulate_row(values, c, &w);
+        }
     }
 }
 
@@ -68,46 +128,31 @@ impl Grid {
             w[k] = weights(u - first as f64 - 1.0);
             base += first * self.strides[k];
         }
-        // Zeroed storage for the nf sums: a small array for the usual few muscles per grid.
+        // Zeroed storage for the nf sums: on the stack for the usual grids.
         let (mut small, mut large, mut heap);
         let values: &mut [f64] = if nf <= 16 {
             small = [0.0f64; 16];
             &mut small[..nf]
-        } else if nf <= 64 {
-            large = [0.0f64; 64];
+        } else if nf <= 256 {
+            large = [0.0f64; 256];
             &mut large[..nf]
         } else {
             heap = vec![0.0; nf];
             &mut heap
         };
-        // Every corner of the 4^d stencil, as 4^(d-1) rows of 4 nodes along the first grid
-        // coordinate, whose samples are contiguous (its stride is one node).
-        let w0 = w[0];
-        let rows = if d == 0 {
+        if d == 0 {
             // No coordinates: the one node.
             for (v, &c) in values.iter_mut().zip(&self.values[..nf]) {
                 *v += f64::from(c);
             }
-            0
         } else {
-            1usize << (2 * (d - 1))
-        };
-        for row in 0..rows {
-            let mut node = base;
-            let mut weight = 1.0;
-            for (k, (wk, stride)) in w[1..d].iter().zip(&self.strides[1..]).enumerate() {
-                let i = (row >> (2 * k)) & 3;
-                node += i * stride;
-                weight *= wk[i];
-            }
-            let c = &self.values[node * nf..(node + 4) * nf];
-            let w = [
-                w0[0] * weight,
-                w0[1] * weight,
-                w0[2] * weight,
-                w0[3] * weight,
-            ];
-            accumulate_row(values, c, &w);
+            let stencil = Stencil {
+                samples: &self.values,
+                strides: &self.strides[..d],
+                weights: &w[..d],
+                base,
+            };
+            stencil.accumulate(values);
         }
         // The weights sum to 1, so the bases add unweighted.
         for (v, b) in values.iter_mut().zip(&self.base) {
@@ -136,6 +181,33 @@ impl Grid {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The AVX2 build of the stencil loop gives the plain one's bits (where the CPU has AVX2).
+    #[test]
+    fn the_dispatched_stencil_matches_the_plain_loop_bit_for_bit() {
+        let mut random = crate::integration::test_numbers(7);
+        let (nf, points) = (37, [6usize, 5, 7]);
+        let nodes: usize = points.iter().product();
+        let samples: Vec<f32> = (0..nodes * nf).map(|_| random() as f32).collect();
+        let strides = [1, points[0], points[0] * points[1]];
+        for t in [0.13, 0.5, 0.97] {
+            let weights: Vec<[f64; 4]> =
+                (0..3).map(|k| super::weights(t - 0.2 * k as f64)).collect();
+            for d in 1..=3 {
+                let stencil = Stencil {
+                    samples: &samples,
+                    strides: &strides[..d],
+                    weights: &weights[..d],
+                    base: 1 + strides[d - 1],
+                };
+                let (mut plain, mut dispatched) = (vec![0.0; nf], vec![0.0; nf]);
+                stencil.accumulate_rows(&mut plain);
+                stencil.accumulate(&mut dispatched);
+                let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                assert_eq!(bits(&plain), bits(&dispatched), "d = {d}, t = {t}");
+            }
+        }
+    }
 
     #[test]
     fn the_stencil_reproduces_cubics() {

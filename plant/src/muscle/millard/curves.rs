@@ -6,9 +6,12 @@
 //! towards the tangents' intersection) and continues linearly outside [x0, x1] with the end
 //! slopes. y(x) is evaluated by solving x(u) = x for u by Newton's method to
 //! |x(u) - x| ≤ 100 ε (`SegmentedQuinticBezierToolkit::calcU`; OpenSim starts it from a spline of
-//! u(x), this module from the linear interpolant of a 65-point table of x(u) per segment, so the
-//! two u differ by at most that tolerance over dx/du),
-//! then y = y(u), dy/dx = (dy/du)/(dx/du), exact derivatives of the curve as evaluated.
+//! u(x), this module from the cubic Hermite interpolant of a table of u(x) and du/dx at 65
+//! points evenly spaced in x per segment, so that one Newton step usually meets the tolerance;
+//! the two u differ by at most that tolerance over dx/du), then y = y(u),
+//! dy/dx = (dy/du)/(dx/du), exact derivatives of the curve as evaluated. Newton's iterations
+//! evaluate x(u) by Horner's rule on its power-basis coefficients (equal to OpenSim's Bernstein
+//! form to round-off); y(u) and dy/du are OpenSim's Bernstein expressions (exact at the ends).
 //!
 //! - f_L, active force-length (`createFiberActiveForceLengthCurve`): five corners through
 //!   l̃_min, the shallow-ascending transition, 1 and l̃_max, minimum value y_low. The damped
@@ -34,8 +37,94 @@ use crate::muscle::opensim_muscle::{clamp, significant_real};
 /// `UTOL` and `MAXITER` of SmoothSegmentedFunction.cpp.
 const UTOL: f64 = f64::EPSILON * 1e2;
 const UMAXITER: usize = 20;
-/// Intervals of a curve segment's table of x(u), the start of the u(x) solve.
+/// Intervals of a curve segment's table of u(x), the start of the u(x) solve.
 const U_TABLE: usize = 64;
+
+/// A segment's u(x) at U_TABLE + 1 points evenly spaced in x, with du/dx there: the cubic
+/// Hermite interpolant of these starts Newton's method on x(u) = x within about 1e-9 of the
+/// root, so that one step usually meets the tolerance.
+#[derive(Debug, Clone, PartialEq)]
+struct UTable {
+    x_start: f64,
+    /// U_TABLE / (x(1) - x(0)).
+    scale: f64,
+    /// The spacing in x, 1 / scale.
+    spacing: f64,
+    /// (u, du/dx) at each point (du/dx NaN where x(u) is flat).
+    nodes: Vec<[f64; 2]>,
+}
+
+impl UTable {
+    fn new(powers: &[f64; 6]) -> Self {
+        let (x_start, x_end) = (horner(0.0, powers).0, horner(1.0, powers).0);
+        let spacing = (x_end - x_start) / U_TABLE as f64;
+        let nodes = (0..=U_TABLE)
+            .map(|k| {
+                let x = if k == U_TABLE {
+                    x_end
+                } else {
+                    x_start + k as f64 * spacing
+                };
+                // The ends exactly: x(0) and x(1) are the segment's first and last x.
+                let u = match k {
+                    0 => 0.0,
+                    U_TABLE => 1.0,
+                    _ => bisect_u(x, powers),
+                };
+                let slope = horner(u, powers).1;
+                [u, if slope > 0.0 { 1.0 / slope } else { f64::NAN }]
+            })
+            .collect();
+        Self {
+            x_start,
+            scale: 1.0 / spacing,
+            spacing,
+            nodes,
+        }
+    }
+
+    /// The start of Newton's method for x(u) = x.
+    fn start(&self, x: f64) -> f64 {
+        let t = ((x - self.x_start) * self.scale).clamp(0.0, U_TABLE as f64);
+        let k = (t as usize).min(U_TABLE - 1);
+        let s = t - k as f64;
+        let ([u0, d0], [u1, d1]) = (self.nodes[k], self.nodes[k + 1]);
+        let linear = u0 + s * (u1 - u0);
+        if !(d0.is_finite() && d1.is_finite()) {
+            return linear.clamp(0.0, 1.0);
+        }
+        // The cubic Hermite basis on [0, 1], the slopes scaled by the spacing.
+        let s2 = s * s;
+        let s3 = s2 * s;
+        let h00 = 2.0 * s3 - 3.0 * s2 + 1.0;
+        let h10 = s3 - 2.0 * s2 + s;
+        let h01 = -2.0 * s3 + 3.0 * s2;
+        let h11 = s3 - s2;
+        let u = h00 * u0 + h10 * self.spacing * d0 + h01 * u1 + h11 * self.spacing * d1;
+        if u.is_finite() {
+            u.clamp(0.0, 1.0)
+        } else {
+            linear.clamp(0.0, 1.0)
+        }
+    }
+}
+
+/// The u in [0, 1] with x(u) = x for an increasing x(u), by bisection to the last bit.
+fn bisect_u(x: f64, powers: &[f64; 6]) -> f64 {
+    let (mut lo, mut hi) = (0.0f64, 1.0f64);
+    for _ in 0..80 {
+        let mid = 0.5 * (lo + hi);
+        if mid <= lo || mid >= hi {
+            break;
+        }
+        if horner(mid, powers).0 < x {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    0.5 * (lo + hi)
+}
 
 /// The control points of one quintic Bézier corner
 /// (`SegmentedQuinticBezierToolkit::calcQuinticBezierCornerControlPoints`).
@@ -115,6 +204,9 @@ fn horner(u: f64, c: &[f64; 6]) -> (f64, f64) {
     (value, slope)
 }
 
+/// The Bernstein form of a quintic Bézier coordinate (order 0) or its u-derivative (order 1),
+/// in OpenSim's operations (`SegmentedQuinticBezierToolkit::calcQuinticBezierCurveVal` and
+/// `calcQuinticBezierCurveDerivU`): exact at the ends.
 fn bezier(u: f64, p: &[f64; 6], order: usize) -> f64 {
     let [p0, p1, p2, p3, p4, p5] = *p;
     if order == 0 {
@@ -163,8 +255,8 @@ fn bezier(u: f64, p: &[f64; 6], order: usize) -> f64 {
 pub(super) struct Curve {
     x: Vec<[f64; 6]>,
     y: Vec<[f64; 6]>,
-    /// Per segment, x(u) at u = k / U_TABLE: where Newton's method on u starts.
-    u_tables: Vec<[f64; U_TABLE + 1]>,
+    /// Per segment, u(x) tabulated: where Newton's method on u starts.
+    u_tables: Vec<UTable>,
     /// Per segment, x(u)'s coefficients in powers of u, for Newton's iterations.
     x_powers: Vec<[f64; 6]>,
     x0: f64,
@@ -194,35 +286,17 @@ impl Curve {
             .iter()
             .position(|p| x >= p[0] && x < p[5])
             .unwrap_or(n - 1);
-        let (px, py) = (&self.x[idx], &self.y[idx]);
-        let u = Self::solve_u(x, &self.x_powers[idx], &self.u_tables[idx]);
-        let dxdu = bezier(u, px, 1);
-        let dydu = bezier(u, py, 1);
-        (bezier(u, py, 0), dydu / dxdu)
+        let (u, dxdu) = Self::solve_u(x, &self.x_powers[idx], &self.u_tables[idx]);
+        let py = &self.y[idx];
+        (bezier(u, py, 0), bezier(u, py, 1) / dxdu)
     }
 
     /// `SegmentedQuinticBezierToolkit::calcU`: x(u) = x by Newton's method to |x(u) - x| ≤ UTOL,
-    /// u clamped to [0, 1]; started from the linear interpolant of u(x) in the segment's table of
-    /// x(k / U_TABLE) (OpenSim starts from a spline of u(x)).
-    /// Its iterations evaluate x(u) and dx/du together from the power-basis coefficients
-    /// (Horner), which agree with the Bernstein form to round-off.
-    fn solve_u(x: f64, powers: &[f64; 6], table: &[f64; U_TABLE + 1]) -> f64 {
-        let (mut lo, mut hi) = (0, U_TABLE);
-        while hi - lo > 1 {
-            let mid = (lo + hi) / 2;
-            if table[mid] < x {
-                lo = mid;
-            } else {
-                hi = mid;
-            }
-        }
-        let (x_lo, x_hi) = (table[lo], table[hi]);
-        let t = if x_hi > x_lo {
-            ((x - x_lo) / (x_hi - x_lo)).clamp(0.0, 1.0)
-        } else {
-            0.5
-        };
-        let mut u: f64 = (lo as f64 + t) / U_TABLE as f64;
+    /// u clamped to [0, 1], with dx/du there; started from the segment's table of u(x) (OpenSim
+    /// starts from a spline of u(x)). Its iterations evaluate x(u) and dx/du together from the
+    /// power-basis coefficients (Horner), which agree with the Bernstein form to round-off.
+    fn solve_u(x: f64, powers: &[f64; 6], table: &UTable) -> (f64, f64) {
+        let mut u = table.start(x);
         let (value, mut df) = horner(u, powers);
         let mut f = value - x;
         let mut iter = 0;
@@ -236,7 +310,7 @@ impl Curve {
             }
             iter += 1;
         }
-        u
+        (u, df)
     }
 
     fn from_corners(corners: Vec<([f64; 6], [f64; 6])>, ends: [f64; 6], swap: bool) -> Self {
@@ -245,11 +319,8 @@ impl Curve {
             std::mem::swap(&mut x, &mut y);
         }
         let [x0, x1, y0, y1, dydx0, dydx1] = ends;
-        let u_tables = x
-            .iter()
-            .map(|px| std::array::from_fn(|k| bezier(k as f64 / U_TABLE as f64, px, 0)))
-            .collect();
-        let x_powers = x.iter().map(power_coefficients).collect();
+        let x_powers: Vec<[f64; 6]> = x.iter().map(power_coefficients).collect();
+        let u_tables = x_powers.iter().map(UTable::new).collect();
         Self {
             x,
             y,
