@@ -5,7 +5,8 @@ arm26 (6 Thelen muscles, 2 coordinates) for 1 s under the smooth excitations of
 tests/opensim/forward_reference.py: OpenSim's Manager at integrator accuracy 1e-5 (its wall time
 of `integrate`, and of the run with a 1 ms reporter), against the exported plant FMU run by cosim
 at 1 ms communication steps (the FMU's doSteps timed from outside by cosim's timer, and the whole
-run), each with its largest angle error against OpenSim at accuracy 1e-10. The plant runs with
+run), each the least of five runs, with its largest angle error against OpenSim at accuracy
+1e-10. The plant runs with
 the exact paths and with the path surrogate (`--path-surrogate`), at rtol = atol = 1e-5 and at its
 defaults (1e-6). Then the shipped forearm (ArmPlant.fmu, 18
 muscles, 4 coordinates) per 1 ms doStep under the demo's excitation pattern, and the MoBL forearm
@@ -39,6 +40,8 @@ import forward_reference as fr  # noqa: E402
 COSIM = ROOT / "target" / "release" / "cosim"
 MOBL = fr.MODELS / "reference" / "MOBL_ARMS_41_forearm.osim"
 STEP = 1e-3
+# Runs of each timing, the least taken on both sides (the host's speed varies from run to run).
+REPEATS = 5
 ARM26_MUSCLES = ["TRIlong", "TRIlat", "TRImed", "BIClong", "BICshort", "BRA"]
 
 
@@ -49,19 +52,19 @@ def write_inputs(path, columns):
             out.write(",".join(repr(float(v)) for v in row) + "\n")
 
 
-def plant_run(fmu, inputs, params, t_end, repeats=3):
-    """Median of `repeats` runs by the whole run's time (instantiation to the end; the first
+def plant_run(fmu, inputs, params, t_end, repeats=REPEATS):
+    """The least of `repeats` runs by the whole run's time (instantiation to the end; the first
     instantiation in a process also reads the FMU's model and surrogate files, a few ms the
-    later ones find in the FMU's cache): (doStep seconds summed, whole run seconds, seconds
-    before the step loop (instantiation, the model's loading, initialization), result)."""
+    later ones find in the FMU's cache), as OpenSim's figures are the least of as many runs:
+    (doStep seconds summed, whole run seconds, seconds before the step loop (instantiation, the
+    model's loading, initialization), result)."""
     spent = []
     for _ in range(repeats):
         timings = {}
         result = cosim.run(fmu, t_end, step=STEP, input_file=inputs, params=params, threads=1,
                            timings=timings)
         spent.append((timings[fmu.stem], timings["wall"], timings["wall"] - timings["loop"]))
-    spent.sort(key=lambda r: r[1])
-    return spent[len(spent) // 2] + (result,)
+    return min(spent, key=lambda r: r[1]) + (result,)
 
 
 def export(work, name, *extra):
@@ -76,7 +79,7 @@ def arm26(work):
     surrogate = export(work, "Arm26s_Plant", "--path-surrogate")
     excitations = fr.excitation_functions(ARM26_MUSCLES)
     tight = fr.simulate(fr.ARM26, excitations, accuracy=fr.TIGHT_ACCURACY)
-    opensim = fr.timing(fr.ARM26, excitations, accuracy=1e-5, reference=tight, repeats=3)
+    opensim = fr.timing(fr.ARM26, excitations, accuracy=1e-5, reference=tight, repeats=REPEATS)
     samples = fr.input_array(excitations, sample="midpoint")
     inputs = work / "arm26_excitations.csv"
     write_inputs(inputs, {name: samples[name] for name in samples.dtype.names})
