@@ -92,23 +92,30 @@ impl std::fmt::Debug for ClarabelBoxQp {
 impl ClarabelBoxQp {
     pub(crate) fn new(step: AllocationStep, data: &BoxQpData, rows: usize) -> Self {
         let n = data.len();
-        let scale: Vec<f64> = (0..n)
-            .map(|i| data.upper[i].abs().max(data.lower[i].abs()).max(1e-300))
-            .collect();
-        let cost_scale = (0..n)
-            .map(|i| data.weights[i] * scale[i] * scale[i])
-            .fold(0.0, f64::max)
-            .max(1e-300);
-        Self {
+        let mut qp = Self {
             step,
             rows,
             n,
-            scale,
-            cost_scale,
+            scale: Vec::with_capacity(n),
+            cost_scale: 1e-300,
             values: Vec::with_capacity(n * (rows + 2)),
             rhs: Vec::with_capacity(rows + 2 * n),
             row_norms: vec![1.0; rows],
-        }
+        };
+        qp.set_scales(data);
+        qp
+    }
+
+    /// The column scales and the cost scale from `data`'s bounds and weights (called again when
+    /// the bounds change; the storage is kept).
+    pub(crate) fn set_scales(&mut self, data: &BoxQpData) {
+        self.scale.clear();
+        self.scale
+            .extend((0..self.n).map(|i| data.upper[i].abs().max(data.lower[i].abs()).max(1e-300)));
+        self.cost_scale = (0..self.n)
+            .map(|i| data.weights[i] * self.scale[i] * self.scale[i])
+            .fold(0.0, f64::max)
+            .max(1e-300);
     }
 
     /// The constraint matrix [G_scaled; I; −I] as CSC with every entry of G stored.

@@ -391,7 +391,7 @@ impl BoxQp {
         self.data.lower.copy_from(lower);
         self.data.upper.copy_from(upper);
         // clarabel's column scales come from the bounds.
-        self.clarabel = ClarabelBoxQp::new(self.step, &self.data, self.rows);
+        self.clarabel.set_scales(&self.data);
         Ok(())
     }
 
