@@ -25,6 +25,8 @@ pub struct MuscleControllerFmu {
     vars: Variables,
     /// The last communication step [s]: the horizon is max(T_lookahead, step).
     last_step: f64,
+    /// The inputs of the instant being computed (storage kept between instants).
+    inputs: variables::Inputs,
 }
 
 /// What carries from one instant to the next: the allocation's warm starts and the last step.
@@ -93,13 +95,15 @@ impl MuscleControllerFmu {
             controller,
             vars,
             last_step: 0.0,
+            inputs: variables::Inputs::default(),
         })
     }
 
     /// The outputs from the inputs: the tracking law, or at initialization the excitations
     /// that hold the measured posture at rest.
     fn compute(&mut self, v: &mut Values, at_rest: bool) -> Result<(), ModelError> {
-        let i = self.vars.inputs(v);
+        self.vars.inputs_into(v, &mut self.inputs);
+        let i = &self.inputs;
         let reference = Reference {
             q: &i.q_ref,
             qd: &i.qd_ref,

@@ -57,6 +57,7 @@ pub(crate) struct Variables {
 }
 
 /// The controller's inputs at one instant, gathered from the values.
+#[derive(Debug, Default)]
 pub(crate) struct Inputs {
     pub q_ref: Vec<f64>,
     pub qd_ref: Vec<f64>,
@@ -298,20 +299,30 @@ impl Variables {
         }
     }
 
-    pub(crate) fn inputs(&self, v: &Values) -> Inputs {
-        let c = |f: fn(&CoordinateVars) -> Real| self.coordinates.iter().map(|x| v[f(x)]).collect();
-        let m = |f: fn(&MuscleVars) -> Real| self.muscles.iter().map(|x| v[f(x)]).collect();
-        Inputs {
-            q_ref: c(|x| x.q_ref),
-            qd_ref: c(|x| x.qd_ref),
-            qdd_ref: c(|x| x.qdd_ref),
-            q: c(|x| x.q),
-            qd: c(|x| x.qd),
-            activation: m(|x| x.activation),
-            fiber_length: m(|x| x.fiber_length),
-            ratios: m(|x| x.ratio),
-            assist: v[self.assist_measured]
-                .then(|| self.actuators.iter().map(|a| v[a.delivered]).collect()),
+    /// The inputs into `i`, reusing its storage.
+    pub(crate) fn inputs_into(&self, v: &Values, i: &mut Inputs) {
+        let c = |out: &mut Vec<f64>, f: fn(&CoordinateVars) -> Real| {
+            out.clear();
+            out.extend(self.coordinates.iter().map(|x| v[f(x)]));
+        };
+        c(&mut i.q_ref, |x| x.q_ref);
+        c(&mut i.qd_ref, |x| x.qd_ref);
+        c(&mut i.qdd_ref, |x| x.qdd_ref);
+        c(&mut i.q, |x| x.q);
+        c(&mut i.qd, |x| x.qd);
+        let m = |out: &mut Vec<f64>, f: fn(&MuscleVars) -> Real| {
+            out.clear();
+            out.extend(self.muscles.iter().map(|x| v[f(x)]));
+        };
+        m(&mut i.activation, |x| x.activation);
+        m(&mut i.fiber_length, |x| x.fiber_length);
+        m(&mut i.ratios, |x| x.ratio);
+        if v[self.assist_measured] {
+            let assist = i.assist.get_or_insert_with(Vec::new);
+            assist.clear();
+            assist.extend(self.actuators.iter().map(|a| v[a.delivered]));
+        } else {
+            i.assist = None;
         }
     }
 
