@@ -5,7 +5,7 @@ computed muscle control (CMC) on the same motion, both measured in this run (iss
    controller exported from arm26.osim (with the path surrogate), run by cosim (Python package,
    in this process) at 1 ms, Gauss-Seidel; the whole call as a user sees it, timed around
    cosim.run: the first in the process (the FMUs extracted and loaded) and the median of repeated
-   ones, with their parts (instantiation to the end, the step loop, each FMU's doSteps summed,
+   ones (five before CMC runs and five after, as the host's speed drifts), with their parts (instantiation to the end, the step loop, each FMU's doSteps summed,
    timed from outside the FMU), against CMCTool.run() on the CMC setup of
    ../shared/models/opensim/reference (kp 100, kv 20, no reserves), each with its largest
    tracking error after 0.2 s. Goal: at least 1000x faster than CMC; moonshot 10 000x.
@@ -43,8 +43,8 @@ def example():
 
 def timed_runs(system, stop, input_file=None):
     """The first run in this process (the FMUs extracted and loaded, as a user's one call) and
-    the median of REPEATS more (by the call's time): each as (call seconds, timings, results),
-    the call timed from outside cosim.run."""
+    REPEATS more: (first, [repeated...]), each as (call seconds, timings, results), the call
+    timed from outside cosim.run."""
     runs = []
     for _ in range(1 + REPEATS):
         timings = {}
@@ -52,8 +52,13 @@ def timed_runs(system, stop, input_file=None):
         result = cosim.run(system, stop, step=1e-3, algorithm="gauss-seidel", input_file=input_file,
                            threads=1, timings=timings)
         runs.append((time.perf_counter() - begin, timings, result))
-    first, rest = runs[0], sorted(runs[1:], key=lambda r: r[0])
-    return first, rest[len(rest) // 2]
+    return runs[0], runs[1:]
+
+
+def median(runs):
+    """The run of median call time."""
+    ordered = sorted(runs, key=lambda r: r[0])
+    return ordered[(len(ordered) - 1) // 2]
 
 
 def parts(timings):
@@ -70,7 +75,14 @@ def arm26(cmc_cache):
     with tempfile.TemporaryDirectory() as tmp:
         folder = pathlib.Path(tmp)
         ours, coordinates, _, _, _ = ex.run_ours(ex.ROOT / "target/release/cosim", folder, SHARED)
-        first, repeated = timed_runs(folder / "arm26_cmc.ssd", 1.0, folder / "arm26_reference.csv")
+        system, reference = folder / "arm26_cmc.ssd", folder / "arm26_reference.csv"
+        first, before = timed_runs(system, 1.0, reference)
+        cmc = None
+        if cmc_reference.have_opensim():
+            cmc = cmc_reference.run_cmc(SHARED, cache=cmc_cache, isolate=True)
+        # As many repeated calls again after CMC: the host's speed drifts over CMC's seconds.
+        _, after = timed_runs(system, 1.0, reference)
+    repeated = median(before + after)
     result = repeated[2]
     desired = cmc_reference.desired_trajectory(result["time"], shared_dir=SHARED)
     late = result["time"] >= 0.2
@@ -78,12 +90,13 @@ def arm26(cmc_cache):
                 for c in coordinates)
     print("arm26 tracking its IK motion for 1 s at 1 ms (plant and controller FMUs, surrogate paths):")
     print(f"  ours, cosim.run timed from outside: first call {first[0] * 1e3:.1f} ms ({parts(first[1])}); "
-          f"repeated (median of {REPEATS}) {repeated[0] * 1e3:.1f} ms ({parts(repeated[1])}); "
+          f"repeated (median of {2 * REPEATS}, half before CMC, half after) {repeated[0] * 1e3:.1f} ms "
+          f"({parts(repeated[1])}); medians before CMC {median(before)[0] * 1e3:.1f} ms, after "
+          f"{median(after)[0] * 1e3:.1f} ms; "
           f"max tracking error after 0.2 s {error:.2e} rad")
-    if not cmc_reference.have_opensim():
+    if cmc is None:
         print("  OpenSim is not installed: no CMC reference")
         return
-    cmc = cmc_reference.run_cmc(SHARED, cache=cmc_cache, isolate=True)
     note = " (from the cache: timed when it was made)" if cmc["cached"] else ""
     print(f"  OpenSim 4.6 CMC: CMCTool.run() {cmc['wall_time']:.2f} s{note}; max tracking error "
           f"after 0.2 s {cmc['max_tracking_error_overall']:.2e} rad")
@@ -94,7 +107,8 @@ def arm26(cmc_cache):
 
 def forearm():
     ssd = ROOT / "examples" / "exo_closed_loop" / "elbow_x0.5.ssd"
-    first, (call, timings, result) = timed_runs(ssd, 4.0)
+    first, runs = timed_runs(ssd, 4.0)
+    call, timings, result = median(runs)
     late = result["time"] >= 0.2
     error = max(float(np.max(np.abs(result[f"plant.q_{c}"][late] - result[f"motion.q_{c}"][late])))
                 for c in ["elbow_flexion", "pronation", "wrist_flexion", "wrist_deviation"])
