@@ -3,15 +3,36 @@
 //! the McKibben actuator model.
 use std::f64::consts::{FRAC_PI_2, PI};
 
+use nalgebra::DMatrix;
 use plant::arm::lemay_crago::{
     model_muscles, ELBOW_FLEXION, ELBOW_RANGE, WRIST_FLEXION, WRIST_RANGE,
 };
-use plant::arm::{workspace_grid, ArmModel};
+use plant::arm::{workspace_grid, ArmModel, WireKinematics};
 use plant::pneumatic::{McKibben, PneumaticError, PressureDynamics};
 
 fn forearm() -> ArmModel {
     ArmModel::default_forearm()
 }
+
+/// One link of 2 kg on a hinge about z (its axis given unnormalised), no muscles.
+const PENDULUM: &str = r#"
+        name = "pendulum"
+        gravity = [0.0, -9.81, 0.0]
+        max_muscle_stress = 1.0
+        [[segments]]
+        name = "ground"
+        [[segments]]
+        name = "link"
+        parent = "ground"
+        mass = 2.0
+        center_of_mass = [0.0, -0.3, 0.0]
+        inertia = [0.01, 0.002, 0.02, 0.0, 0.0, 0.0]
+        [segments.joint]
+        coordinate = "theta"
+        origin = [0.0, 0.0, 0.0]
+        axis = [0.0, 0.0, 2.0]
+        range = [-3.2, 3.2]
+    "#;
 
 #[test]
 fn default_model_has_the_four_dof_the_muscles_and_eight_actuators() {
@@ -94,27 +115,7 @@ fn moment_arms_are_the_exact_negative_length_derivative() {
 #[test]
 fn one_pass_geometry_matches_the_per_wire_kinematics_bit_for_bit() {
     let m = forearm();
-    let pendulum = ArmModel::from_toml_str(
-        r#"
-        name = "pendulum"
-        gravity = [0.0, -9.81, 0.0]
-        max_muscle_stress = 1.0
-        [[segments]]
-        name = "ground"
-        [[segments]]
-        name = "link"
-        parent = "ground"
-        mass = 2.0
-        center_of_mass = [0.0, -0.3, 0.0]
-        inertia = [0.01, 0.002, 0.02, 0.0, 0.0, 0.0]
-        [segments.joint]
-        coordinate = "theta"
-        origin = [0.0, 0.0, 0.0]
-        axis = [0.0, 0.0, 1.0]
-        range = [-3.2, 3.2]
-    "#,
-    )
-    .unwrap();
+    let pendulum = ArmModel::from_toml_str(PENDULUM).unwrap();
     let (n, k) = (m.n_coordinates(), m.n_muscles());
     for (i, q) in workspace_grid(&m, 3).into_iter().enumerate() {
         if i % 2 == 0 {
@@ -122,41 +123,34 @@ fn one_pass_geometry_matches_the_per_wire_kinematics_bit_for_bit() {
             let _ = pendulum.actuator_lengths(&[0.3]);
         }
         let mut lengths = vec![f64::NAN; k];
-        let mut arms = nalgebra::DMatrix::from_element(n, k, f64::NAN);
+        let mut arms = DMatrix::from_element(n, k, f64::NAN);
         m.muscle_geometry_into(&q, &mut lengths, &mut arms);
         let (actuator_lengths, actuator_arms) = m.actuator_geometry(&q);
-        for j in 0..k {
-            let w = m.muscle_kinematics(&q, j);
-            assert_eq!(
-                lengths[j].to_bits(),
-                w.length.to_bits(),
-                "muscle {j} at {q:?}"
-            );
-            for c in 0..n {
-                let expected = -w.length_gradient[c];
-                assert_eq!(
-                    arms[(c, j)].to_bits(),
-                    expected.to_bits(),
-                    "muscle {j}, {c}"
-                );
+        // Every wire's length and moment arms against its own per-wire kinematics.
+        let same = |what: &str,
+                    lengths: &[f64],
+                    arms: &DMatrix<f64>,
+                    wire: &dyn Fn(usize) -> WireKinematics| {
+            for (j, length) in lengths.iter().enumerate() {
+                let w = wire(j);
+                assert_eq!(length.to_bits(), w.length.to_bits(), "{what} {j} at {q:?}");
+                for c in 0..n {
+                    let expected = -w.length_gradient[c];
+                    assert_eq!(
+                        arms[(c, j)].to_bits(),
+                        expected.to_bits(),
+                        "{what} {j}, {c}"
+                    );
+                }
             }
-        }
-        for j in 0..m.n_actuators() {
-            let w = m.actuator_kinematics(&q, j);
-            assert_eq!(
-                actuator_lengths[j].to_bits(),
-                w.length.to_bits(),
-                "actuator {j}"
-            );
-            for c in 0..n {
-                let expected = -w.length_gradient[c];
-                assert_eq!(
-                    actuator_arms[(c, j)].to_bits(),
-                    expected.to_bits(),
-                    "actuator {j}"
-                );
-            }
-        }
+        };
+        same("muscle", &lengths, &arms, &|j| m.muscle_kinematics(&q, j));
+        same(
+            "actuator",
+            actuator_lengths.as_slice(),
+            &actuator_arms,
+            &|j| m.actuator_kinematics(&q, j),
+        );
         assert_eq!(arms, m.moment_arms(&q));
         assert_eq!(nalgebra::DVector::from_vec(lengths), m.muscle_lengths(&q));
     }
@@ -356,25 +350,7 @@ fn actuators_stay_between_rest_length_and_largest_contraction_bound() {
 
 #[test]
 fn inverse_dynamics_of_a_pendulum_matches_the_analytic_solution() {
-    let text = r#"
-        name = "pendulum"
-        gravity = [0.0, -9.81, 0.0]
-        max_muscle_stress = 1.0
-        [[segments]]
-        name = "ground"
-        [[segments]]
-        name = "link"
-        parent = "ground"
-        mass = 2.0
-        center_of_mass = [0.0, -0.3, 0.0]
-        inertia = [0.01, 0.002, 0.02, 0.0, 0.0, 0.0]
-        [segments.joint]
-        coordinate = "theta"
-        origin = [0.0, 0.0, 0.0]
-        axis = [0.0, 0.0, 2.0]
-        range = [-3.2, 3.2]
-    "#;
-    let m = ArmModel::from_toml_str(text).unwrap();
+    let m = ArmModel::from_toml_str(PENDULUM).unwrap();
     for &(q, qd, qdd) in &[
         (0.0, 0.0, 0.0),
         (0.7, 1.3, -2.0),
