@@ -418,9 +418,6 @@ fn build_problem(
     // step-size change would factor after a call's last step is never used; within a call, a
     // Newton iteration that fails to converge refactors it.
     problem.ode_options.threshold_to_update_jacobian = f64::INFINITY;
-    if let Some(v) = std::env::var("ARM_NLTOL").ok().and_then(|s| s.parse().ok()) {
-        problem.ode_options.nonlinear_solver_tolerance = v;
-    }
     Ok(problem)
 }
 

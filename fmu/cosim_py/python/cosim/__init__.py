@@ -52,11 +52,13 @@ def run(system, stop_time=None, step=None, algorithm="jacobi", params=None, reco
                 call, from outside the FMU), "loop" (the step loop), "wall" (the whole run)
 
     Returns a dict of numpy arrays: "time" and one per recorded variable (float64 for Real,
-    int32 for Integer and Enumeration, bool for Boolean, object (str) for String). Errors raise
-    CosimError with the component, variable and time in the message.
+    int32 for Integer and Enumeration, bool for Boolean, object (str) for String). The Real
+    columns are writable rows of one block, so one kept column keeps the block's memory (copy
+    it to keep it alone). Errors raise CosimError with the component, variable and time in the
+    message.
     """
     params = [(name, _text(name, value)) for name, value in (params or {}).items()]
-    columns, numbers, _notes, spent = _run(
+    columns, raw, _notes, spent = _run(
         str(system), None if stop_time is None else float(stop_time),
         None if step is None else float(step), algorithm,
         None if start_time is None else float(start_time), params,
@@ -66,7 +68,7 @@ def run(system, stop_time=None, step=None, algorithm="jacobi", params=None, reco
         timings.update(spent)
     # The numeric columns arrive as one writable block (a bytearray): each Real column is a row.
     numeric = sum(1 for _, kind, _ in columns if kind != "String")
-    block = np.frombuffer(numbers, dtype=np.float64).reshape(numeric, -1)
+    block = np.frombuffer(raw, dtype=np.float64).reshape(numeric, -1)
     out = {}
     row = 0
     for name, kind, strings in columns:

@@ -40,14 +40,17 @@ thread_local! {
 
 /// `f` of the model's pose at `q`, in this thread's pose buffer.
 fn with_pose<R>(model: &ArmModel, q: &[f64], f: impl FnOnce(&Pose) -> R) -> R {
-    POSE.with(|cell| match cell.try_borrow_mut() {
-        Ok(mut pose) => {
-            model.pose_into(q, &mut pose);
-            f(&pose)
-        }
-        // Reentered (f posing again): a pose of its own.
-        Err(_) => f(&model.pose(q)),
-    })
+    let mut f = Some(f);
+    let kept = POSE.try_with(|cell| {
+        let mut pose = cell.try_borrow_mut().ok()?;
+        model.pose_into(q, &mut pose);
+        Some((f.take().expect("called once"))(&pose))
+    });
+    match kept {
+        Ok(Some(result)) => result,
+        // Reentered (f posing again), or the thread's buffer already gone: a pose of its own.
+        _ => (f.take().expect("not called yet"))(&model.pose(q)),
+    }
 }
 
 /// Ground-frame pose of every segment and joint axis at one configuration `q`.

@@ -11,7 +11,8 @@
 //! the two u differ by at most that tolerance over dx/du), then y = y(u),
 //! dy/dx = (dy/du)/(dx/du), exact derivatives of the curve as evaluated. Newton's iterations
 //! evaluate x(u) by Horner's rule on its power-basis coefficients (equal to OpenSim's Bernstein
-//! form to round-off); y(u) and dy/du are OpenSim's Bernstein expressions (exact at the ends).
+//! form to round-off); y(u), dy/du and dx/du are OpenSim's Bernstein expressions (exact at the
+//! ends, and free of the power basis's cancellation where dx/du is small).
 //!
 //! - f_L, active force-length (`createFiberActiveForceLengthCurve`): five corners through
 //!   l̃_min, the shallow-ascending transition, 1 and l̃_max, minimum value y_low. The damped
@@ -85,6 +86,10 @@ impl UTable {
 
     /// The start of Newton's method for x(u) = x.
     fn start(&self, x: f64) -> f64 {
+        if !(self.spacing > 0.0) {
+            // A segment of no width in x (the curves' checks rule it out): its middle.
+            return 0.5;
+        }
         let t = ((x - self.x_start) * self.scale).clamp(0.0, U_TABLE as f64);
         let k = (t as usize).min(U_TABLE - 1);
         let s = t - k as f64;
@@ -286,16 +291,17 @@ impl Curve {
             .iter()
             .position(|p| x >= p[0] && x < p[5])
             .unwrap_or(n - 1);
-        let (u, dxdu) = Self::solve_u(x, &self.x_powers[idx], &self.u_tables[idx]);
-        let py = &self.y[idx];
-        (bezier(u, py, 0), bezier(u, py, 1) / dxdu)
+        let u = Self::solve_u(x, &self.x_powers[idx], &self.u_tables[idx]);
+        // The derivatives in the Bernstein form: the power basis cancels where dx/du is small.
+        let (px, py) = (&self.x[idx], &self.y[idx]);
+        (bezier(u, py, 0), bezier(u, py, 1) / bezier(u, px, 1))
     }
 
     /// `SegmentedQuinticBezierToolkit::calcU`: x(u) = x by Newton's method to |x(u) - x| ≤ UTOL,
-    /// u clamped to [0, 1], with dx/du there; started from the segment's table of u(x) (OpenSim
-    /// starts from a spline of u(x)). Its iterations evaluate x(u) and dx/du together from the
-    /// power-basis coefficients (Horner), which agree with the Bernstein form to round-off.
-    fn solve_u(x: f64, powers: &[f64; 6], table: &UTable) -> (f64, f64) {
+    /// u clamped to [0, 1]; started from the segment's table of u(x) (OpenSim starts from a
+    /// spline of u(x)). Its iterations evaluate x(u) and dx/du together from the power-basis
+    /// coefficients (Horner), which agree with the Bernstein form to round-off.
+    fn solve_u(x: f64, powers: &[f64; 6], table: &UTable) -> f64 {
         let mut u = table.start(x);
         let (value, mut df) = horner(u, powers);
         let mut f = value - x;
@@ -310,7 +316,7 @@ impl Curve {
             }
             iter += 1;
         }
-        (u, df)
+        u
     }
 
     fn from_corners(corners: Vec<([f64; 6], [f64; 6])>, ends: [f64; 6], swap: bool) -> Self {
