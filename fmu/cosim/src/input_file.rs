@@ -47,14 +47,16 @@ pub struct InputFile {
     pub shown: String,
     pub times: Vec<f64>,
     pub columns: Vec<(String, Vec<String>)>,
-    numbers: Vec<Option<Vec<f64>>>,
+    /// Per column: its cells as finite numbers, or the row of the first cell that is not one.
+    numbers: Vec<std::result::Result<Vec<f64>, usize>>,
 }
 
-/// The cells as finite numbers, or None at the first that is not one.
-fn finite_numbers(cells: &[String]) -> Option<Vec<f64>> {
+/// The cells as finite numbers, or the row of the first that is not one.
+fn finite_numbers(cells: &[String]) -> std::result::Result<Vec<f64>, usize> {
     cells
         .iter()
-        .map(|c| c.parse::<f64>().ok().filter(|v| v.is_finite()))
+        .enumerate()
+        .map(|(row, c)| c.parse::<f64>().ok().filter(|v| v.is_finite()).ok_or(row))
         .collect()
 }
 
@@ -183,21 +185,10 @@ impl InputFile {
             )
         };
         let values = match variable.var_type {
-            VarType::Real if self.numbers[column].is_some() => {
-                ColumnValues::Real(self.numbers[column].clone().unwrap_or_default())
-            }
-            VarType::Real => ColumnValues::Real(
-                cells
-                    .iter()
-                    .enumerate()
-                    .map(|(row, c)| {
-                        c.parse::<f64>()
-                            .ok()
-                            .filter(|v| v.is_finite())
-                            .ok_or_else(|| bad(row, "a finite number"))
-                    })
-                    .collect::<Result<_>>()?,
-            ),
+            VarType::Real => match &self.numbers[column] {
+                Ok(values) => ColumnValues::Real(values.clone()),
+                Err(row) => return Err(bad(*row, "a finite number")),
+            },
             VarType::Integer | VarType::Boolean => ColumnValues::Int(
                 cells
                     .iter()

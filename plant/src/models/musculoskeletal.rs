@@ -263,18 +263,9 @@ impl Musculoskeletal {
     /// Muscle-tendon lengths l_mt(q) [m] and the muscles' moment arms A(q) (free coordinates x
     /// muscles) [m] together, from one path computation per muscle.
     pub fn muscle_geometry(&self, q: &[f64]) -> Result<(DVector<f64>, DMatrix<f64>), String> {
-        self.check_posture(q)?;
-        match &self.source {
-            BodySource::Arm(m) => Ok((m.muscle_lengths(q), m.moment_arms(q))),
-            BodySource::OpenSim(m) => {
-                let (lengths, all) = m
-                    .lengths_and_moment_arms(&self.posture(q))
-                    .map_err(|e| e.to_string())?;
-                let free = &self.free;
-                let rows = DMatrix::from_fn(free.len(), all.ncols(), |r, c| all[(free[r], c)]);
-                Ok((DVector::from_vec(lengths), rows))
-            }
-        }
+        let (mut lengths, mut moment_arms) = (DVector::zeros(0), DMatrix::zeros(0, 0));
+        self.muscle_geometry_into(q, &mut lengths, &mut moment_arms)?;
+        Ok((lengths, moment_arms))
     }
 
     /// [`Musculoskeletal::muscle_geometry`] into `lengths` and `moment_arms`, reusing their
@@ -286,9 +277,9 @@ impl Musculoskeletal {
         lengths: &mut DVector<f64>,
         moment_arms: &mut DMatrix<f64>,
     ) -> Result<(), String> {
+        self.check_posture(q)?;
         match &self.source {
             BodySource::Arm(m) => {
-                self.check_posture(q)?;
                 let (n, k) = (m.n_coordinates(), m.n_muscles());
                 if lengths.len() != k || moment_arms.shape() != (n, k) {
                     *lengths = DVector::zeros(k);
@@ -296,7 +287,14 @@ impl Musculoskeletal {
                 }
                 m.muscle_geometry_into(q, lengths.as_mut_slice(), moment_arms);
             }
-            BodySource::OpenSim(_) => (*lengths, *moment_arms) = self.muscle_geometry(q)?,
+            BodySource::OpenSim(m) => {
+                let (all_lengths, all) = m
+                    .lengths_and_moment_arms(&self.posture(q))
+                    .map_err(|e| e.to_string())?;
+                let free = &self.free;
+                *moment_arms = DMatrix::from_fn(free.len(), all.ncols(), |r, c| all[(free[r], c)]);
+                *lengths = DVector::from_vec(all_lengths);
+            }
         }
         Ok(())
     }
