@@ -2,7 +2,8 @@
 //! postures off the fitting grid: the shipped forearm (always), arm26 and the MoBL forearm (with
 //! ../shared; skipped with a message otherwise), with the errors near wrap transitions told
 //! apart from those away from them for arm26; the cost of `geometry` against the exact call
-//! (printed); a fit is deterministic and survives serde. The MoBL test (a 70 s fit) is
+//! (printed); a fit is deterministic and survives serde; a muscle's path pieces add up to it. The
+//! MoBL test (50 s, most of it the exact evaluations of its check of transitions) is
 //! `#[ignore]`d: `cargo test --release -p plant --test path_surrogate -- --ignored`.
 //!
 //! The bounds are those of a release build with the default settings; a debug build fits
@@ -259,30 +260,30 @@ fn third_differences(
     m: usize,
     cache: &mut Cache,
 ) -> (f64, f64) {
-    let stencil = s.stencil(m, q);
-    let d = s.spanned(m).len();
-    let exact: Vec<_> = stencil
-        .iter()
-        .map(|p| {
-            let key: Vec<u64> = p.iter().map(|x| x.to_bits()).collect();
-            let (l, a) = cache
-                .entry(key)
-                .or_insert_with(|| body.muscle_geometry(p).unwrap());
-            (l[m], a.column(m).into_owned())
-        })
-        .collect();
     let (mut worst_l, mut worst_a) = (0.0f64, 0.0f64);
-    for k in 0..d {
-        let stride = 1usize << (2 * k);
-        for base in 0..stencil.len() {
-            if (base >> (2 * k)) & 3 != 0 {
-                continue;
+    for (coordinates, stencil) in s.stencils(m, q) {
+        let exact: Vec<_> = stencil
+            .iter()
+            .map(|p| {
+                let key: Vec<u64> = p.iter().map(|x| x.to_bits()).collect();
+                let (l, a) = cache
+                    .entry(key)
+                    .or_insert_with(|| body.muscle_geometry(p).unwrap());
+                (l[m], a.column(m).into_owned())
+            })
+            .collect();
+        for k in 0..coordinates.len() {
+            let stride = 1usize << (2 * k);
+            for base in 0..stencil.len() {
+                if (base >> (2 * k)) & 3 != 0 {
+                    continue;
+                }
+                let at = |i: usize| &exact[base + i * stride];
+                let diff_l = at(3).0 - 3.0 * at(2).0 + 3.0 * at(1).0 - at(0).0;
+                let diff_a = &at(3).1 - &at(2).1 * 3.0 + &at(1).1 * 3.0 - &at(0).1;
+                worst_l = worst_l.max(diff_l.abs());
+                worst_a = worst_a.max(diff_a.amax());
             }
-            let at = |i: usize| &exact[base + i * stride];
-            let diff_l = at(3).0 - 3.0 * at(2).0 + 3.0 * at(1).0 - at(0).0;
-            let diff_a = &at(3).1 - &at(2).1 * 3.0 + &at(1).1 * 3.0 - &at(0).1;
-            worst_l = worst_l.max(diff_l.abs());
-            worst_a = worst_a.max(diff_a.amax());
         }
     }
     (worst_l, worst_a)
@@ -299,10 +300,14 @@ fn away_from_transitions(
     cache: &mut Cache,
 ) -> bool {
     let here = wraps(body, q, m);
-    s.stencil(m, q).iter().all(|p| wraps(body, p, m) == here) && {
-        let (l, a) = third_differences(body, s, q, m, cache);
-        l < 2e-6 && a < 2e-5
-    }
+    s.stencils(m, q)
+        .iter()
+        .flat_map(|(_, postures)| postures)
+        .all(|p| wraps(body, p, m) == here)
+        && {
+            let (l, a) = third_differences(body, s, q, m, cache);
+            l < 2e-6 && a < 2e-5
+        }
 }
 
 /// The largest errors at random postures away from wrap transitions and near them (see
@@ -364,10 +369,11 @@ fn arm26() {
     check("arm26", &r, (away_l, away_a), ARM26_BOUNDS);
 }
 
-// The MoBL fit samples 92 567 postures at about 1 ms each (70 s on 2 cores): kept out of
-// `make test`'s time; run it with `cargo test --release -p plant --test path_surrogate -- --ignored`.
+// The MoBL test takes about 50 s (a 10 s fit, then about 40 s of exact evaluations at the
+// stencils' postures to tell transitions apart): kept out of `make test`'s time; run it with
+// `cargo test --release -p plant --test path_surrogate -- --ignored`.
 #[test]
-#[ignore = "a 70 s fit: run with --ignored"]
+#[ignore = "50 s: run with --ignored"]
 fn mobl_forearm() {
     let Some(path) = shared("reference/MOBL_ARMS_41_forearm.osim") else {
         return;
@@ -381,4 +387,60 @@ fn mobl_forearm() {
     );
     let (away_l, away_a, _, _) = by_transitions(&body, &s, if RELEASE { 100 } else { 1 });
     check("MoBL forearm", &r, (away_l, away_a), MOBL_BOUNDS);
+}
+
+/// A muscle's path pieces add up to its length and moment arms, and the pieces of some muscles
+/// are those muscles' columns of all the pieces, at random postures of arm26 and the MoBL
+/// forearm (which cut their paths into 2-10 pieces).
+#[test]
+fn path_pieces_add_up_to_their_muscles() {
+    for name in ["arm26.osim", "reference/MOBL_ARMS_41_forearm.osim"] {
+        let Some(path) = shared(name) else {
+            return;
+        };
+        let body = Musculoskeletal::load(&path, &[]).unwrap();
+        let pieces = body.path_pieces();
+        let n_muscles = pieces.len();
+        assert!(pieces.iter().any(|&p| p > 1), "{name}: no path is cut");
+        let coordinates = body.free_coordinates();
+        let mut rng = SplitMix(3);
+        let all: Vec<usize> = (0..n_muscles).collect();
+        let some: Vec<usize> = (0..n_muscles).filter(|m| m % 3 == 1).collect();
+        for _ in 0..if RELEASE { 20 } else { 2 } {
+            let q: Vec<f64> = coordinates
+                .iter()
+                .map(|c| c.range[0] + (c.range[1] - c.range[0]) * rng.uniform())
+                .collect();
+            let (l, a) = body.muscle_geometry(&q).unwrap();
+            let (pl, pa) = body.piece_geometry(&q, &all).unwrap();
+            let (sl, sa) = body.piece_geometry(&q, &some).unwrap();
+            let mut column = 0;
+            let mut some_column = 0;
+            for m in 0..n_muscles {
+                let range = column..column + pieces[m];
+                let length: f64 = range.clone().map(|c| pl[c]).sum();
+                assert!(
+                    (length - l[m]).abs() < 1e-12,
+                    "{name} muscle {m}: {length} vs {}",
+                    l[m]
+                );
+                for k in 0..q.len() {
+                    let arm: f64 = range.clone().map(|c| pa[(k, c)]).sum();
+                    assert!((arm - a[(k, m)]).abs() < 1e-12, "{name} muscle {m} row {k}");
+                }
+                if some.contains(&m) {
+                    for c in range.clone() {
+                        assert_eq!(sl[some_column].to_bits(), pl[c].to_bits());
+                        assert_eq!(sa.column(some_column), pa.column(c));
+                        some_column += 1;
+                    }
+                }
+                column = range.end;
+            }
+            assert_eq!((column, some_column), (pl.len(), sl.len()));
+        }
+        assert!(body
+            .piece_geometry(&vec![0.0; coordinates.len()], &[n_muscles])
+            .is_err());
+    }
 }

@@ -139,8 +139,8 @@ fn read_plant(
 }
 
 /// How an exported model's path surrogate is fitted: half the default spacing, so that on
-/// arm26 the interpolation error (O(h⁴)) stays below the integrator's (4x the postures: about
-/// 110 000, 5 s on 2 cores).
+/// arm26 the interpolation error (O(h⁴)) stays below the integrator's (arm26: a grid per
+/// coordinate, 726 postures, 0.1 s).
 pub const SURROGATE: SurrogateSettings = SurrogateSettings {
     spacing: 0.01,
     max_samples: 160_000,
@@ -185,7 +185,7 @@ fn write_surrogate(path: &Path, surrogate: &PathSurrogate) -> Result<(), String>
 /// How MuscleAllocator's path surrogate is fitted: the default spacing (0.02 rad, at most
 /// 40 000 postures per grid). The allocator needs only the moment arms at the requested
 /// posture, and [`check_surrogate`] holds them to [`MOMENT_ARM_TOLERANCE`] where the geometry
-/// is smooth; on the MoBL forearm the fit samples about 92 600 postures (70-80 s on 2 cores).
+/// is smooth; on the MoBL forearm the fit samples 92 567 postures (about 10 s on 2 cores).
 pub const ALLOCATOR_SURROGATE: SurrogateSettings = SurrogateSettings {
     spacing: 0.02,
     max_samples: 40_000,

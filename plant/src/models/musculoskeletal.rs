@@ -299,6 +299,45 @@ impl Musculoskeletal {
         Ok(())
     }
 
+    /// Per muscle, the number of pieces [`Musculoskeletal::piece_geometry`] gives for it: an
+    /// OpenSim path's (see [`OsimModel::path_pieces`]); one for a project model's muscle.
+    pub fn path_pieces(&self) -> Vec<usize> {
+        match &self.source {
+            BodySource::Arm(m) => vec![1; m.n_muscles()],
+            BodySource::OpenSim(m) => m.path_pieces(),
+        }
+    }
+
+    /// [`Musculoskeletal::muscle_geometry`] per piece of the paths of `muscles` (columns: the
+    /// first muscle's pieces, then the next one's, ...): a muscle's length and moment arms are
+    /// the sums of its pieces'.
+    pub fn piece_geometry(
+        &self,
+        q: &[f64],
+        muscles: &[usize],
+    ) -> Result<(DVector<f64>, DMatrix<f64>), String> {
+        self.check_posture(q)?;
+        let n_muscles = self.muscle_names().len();
+        if let Some(m) = muscles.iter().find(|&&m| m >= n_muscles) {
+            return Err(format!("muscle {m} asked for; the body has {n_muscles}"));
+        }
+        match &self.source {
+            BodySource::Arm(_) => {
+                let (lengths, arms) = self.muscle_geometry(q)?;
+                let lengths = DVector::from_fn(muscles.len(), |i, _| lengths[muscles[i]]);
+                Ok((lengths, arms.select_columns(muscles)))
+            }
+            BodySource::OpenSim(m) => {
+                let (lengths, all) = m
+                    .piece_lengths_and_moment_arms(&self.posture(q), muscles)
+                    .map_err(|e| e.to_string())?;
+                let free = &self.free;
+                let rows = DMatrix::from_fn(free.len(), all.ncols(), |r, c| all[(free[r], c)]);
+                Ok((DVector::from_vec(lengths), rows))
+            }
+        }
+    }
+
     fn check_posture(&self, q: &[f64]) -> Result<(), String> {
         if q.len() != self.free.len() {
             return Err(format!(

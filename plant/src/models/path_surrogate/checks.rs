@@ -1,7 +1,7 @@
 //! Probing a fitted surrogate: the stencil it combines at a posture, the third differences
 //! of its samples there, and its errors against the exact geometry.
 
-use super::{ranges_and_defaults, Grid, Musculoskeletal, PathSurrogate, Target};
+use super::{ranges_and_defaults, Grid, Musculoskeletal, PathSurrogate};
 
 impl Grid {
     /// Per grid coordinate: the first point of the stencil [`PathSurrogate::geometry`]
@@ -15,62 +15,59 @@ impl Grid {
 
 impl PathSurrogate {
     /// The grid postures (free coordinates, the others of q kept) whose samples
-    /// [`Self::geometry`] combines for muscle `m` at q: the 4^d stencil around q clamped into
-    /// the grid.
-    pub fn stencil(&self, m: usize, q: &[f64]) -> Vec<Vec<f64>> {
-        let Some(g) = self.grid_of(m) else {
-            return vec![q.to_vec()];
-        };
-        let d = g.coordinates.len();
-        let firsts = g.stencil_firsts(q);
-        (0..1usize << (2 * d))
-            .map(|corner| {
-                let mut p = q.to_vec();
-                for k in 0..d {
-                    p[g.coordinates[k]] = g.point(k, firsts[k] + ((corner >> (2 * k)) & 3));
-                }
-                p
+    /// [`Self::geometry`] combines for muscle `m` at q: per grid that holds a part of it, the
+    /// grid's coordinates and the 4^d stencil around q clamped into the grid (corner c's
+    /// offset along the grid's k-th coordinate is bits 2k and 2k + 1 of c). None for a muscle
+    /// that spans no coordinate.
+    pub fn stencils(&self, m: usize, q: &[f64]) -> Vec<(Vec<usize>, Vec<Vec<f64>>)> {
+        self.grids_of(m)
+            .filter(|(g, _)| !g.coordinates.is_empty())
+            .map(|(g, _)| {
+                let d = g.coordinates.len();
+                let firsts = g.stencil_firsts(q);
+                let postures = (0..1usize << (2 * d))
+                    .map(|corner| {
+                        let mut p = q.to_vec();
+                        for k in 0..d {
+                            p[g.coordinates[k]] = g.point(k, firsts[k] + ((corner >> (2 * k)) & 3));
+                        }
+                        p
+                    })
+                    .collect();
+                (g.coordinates.clone(), postures)
             })
             .collect()
     }
 
     /// The largest third differences (length, moment arm) of muscle `m`'s fitted samples along
-    /// the grid lines of the stencil [`Self::geometry`] combines at q (m), from the stored
+    /// the grid lines of the stencils [`Self::geometry`] combines at q (m), from the stored
     /// samples (no exact evaluation): about h³ f‴ where the path is smooth over the stencil,
     /// about the slope jump times h across a kink and the jump itself across a jump, so a
     /// bound on them tells postures where the geometry is smooth from wrap transitions. Zeros
     /// for a muscle that spans no coordinate.
     pub fn stencil_third_differences(&self, m: usize, q: &[f64]) -> (f64, f64) {
-        let Some(g) = self.grid_of(m) else {
-            return (0.0, 0.0);
-        };
-        let d = g.coordinates.len();
-        let nf = g.targets.len();
-        let Some((f, rows)) = g
-            .lengths
-            .iter()
-            .find(|(f, _)| g.targets[*f] == Target::Length { muscle: m })
-        else {
-            return (0.0, 0.0);
-        };
-        let firsts = g.stencil_firsts(q);
-        let sample = |node: usize, t: usize| f64::from(g.values[node * nf + t]);
         let (mut worst_l, mut worst_a) = (0.0f64, 0.0f64);
-        for k in 0..d {
-            for corner in 0..1usize << (2 * d) {
-                if (corner >> (2 * k)) & 3 != 0 {
-                    continue;
-                }
-                let node0: usize = (0..d)
-                    .map(|j| (firsts[j] + ((corner >> (2 * j)) & 3)) * g.strides[j])
-                    .sum();
-                let third = |t: usize| {
-                    let at = |i: usize| sample(node0 + i * g.strides[k], t);
-                    (at(3) - 3.0 * at(2) + 3.0 * at(1) - at(0)).abs()
-                };
-                worst_l = worst_l.max(third(*f));
-                for &r in rows {
-                    worst_a = worst_a.max(third(r));
+        for (g, (f, rows)) in self.grids_of(m) {
+            let d = g.coordinates.len();
+            let nf = g.targets.len();
+            let firsts = g.stencil_firsts(q);
+            let sample = |node: usize, t: usize| f64::from(g.values[node * nf + t]);
+            for k in 0..d {
+                for corner in 0..1usize << (2 * d) {
+                    if (corner >> (2 * k)) & 3 != 0 {
+                        continue;
+                    }
+                    let node0: usize = (0..d)
+                        .map(|j| (firsts[j] + ((corner >> (2 * j)) & 3)) * g.strides[j])
+                        .sum();
+                    let third = |t: usize| {
+                        let at = |i: usize| sample(node0 + i * g.strides[k], t);
+                        (at(3) - 3.0 * at(2) + 3.0 * at(1) - at(0)).abs()
+                    };
+                    worst_l = worst_l.max(third(*f));
+                    for &r in rows {
+                        worst_a = worst_a.max(third(r));
+                    }
                 }
             }
         }

@@ -9,12 +9,15 @@ use super::{
     MIN_POINTS, SPAN_THRESHOLD,
 };
 
-/// One exact evaluation: lengths and moment arms.
+/// One exact evaluation: lengths and moment arms per path piece
+/// ([`Musculoskeletal::piece_geometry`]).
 type Sample = (DVector<f64>, DMatrix<f64>);
 
-/// Evaluates `body` at every posture, `threads` at a time, each result in its own slot.
+/// Evaluates the path pieces of `body`'s `muscles` at every posture, `threads` at a time, each
+/// result in its own slot.
 fn sample_all(
     body: &Musculoskeletal,
+    muscles: &[usize],
     postures: &[Vec<f64>],
     threads: usize,
 ) -> Result<Vec<Sample>, String> {
@@ -26,7 +29,7 @@ fn sample_all(
             .map(|part| {
                 scope.spawn(move || {
                     part.iter()
-                        .map(|q| body.muscle_geometry(q))
+                        .map(|q| body.piece_geometry(q, muscles))
                         .collect::<Result<Vec<_>, String>>()
                 })
             })
@@ -82,15 +85,36 @@ fn probe_postures(ranges: &[[f64; 2]], p: usize) -> Result<Vec<Vec<f64>>, String
         .collect())
 }
 
-/// Per muscle: the free coordinates about which its moment arm exceeds [`SPAN_THRESHOLD`]
-/// in some probe sample.
-fn spanned_coordinates(probes: &[Sample], n: usize, n_muscles: usize) -> Vec<Vec<usize>> {
-    let mut spanned = vec![vec![false; n]; n_muscles];
-    for (_, arms) in probes {
-        for m in 0..n_muscles {
+/// Per path piece: the free coordinates about which its moment arm exceeds
+/// [`SPAN_THRESHOLD`] in some probe sample, or along which its length changes by more than
+/// that between neighbouring probes (`probes` on the probe grid of `points` per coordinate,
+/// first coordinate fastest). The lengths are needed too: OpenSim's moment arm leaves out a
+/// segment with both ends on one body even where an end is a moving path point, so a piece
+/// between a moving point and a point of its body changes length with the point's coordinate
+/// at zero moment arm.
+fn spanned_coordinates(
+    probes: &[Sample],
+    points: usize,
+    n: usize,
+    n_pieces: usize,
+) -> Vec<Vec<usize>> {
+    let mut spanned = vec![vec![false; n]; n_pieces];
+    for (index, (lengths, arms)) in probes.iter().enumerate() {
+        for m in 0..n_pieces {
             for k in 0..n {
                 if arms[(k, m)].abs() > SPAN_THRESHOLD {
                     spanned[m][k] = true;
+                }
+            }
+        }
+        for k in 0..n {
+            let stride = points.pow(k as u32);
+            if (index / stride) % points + 1 < points {
+                let next = &probes[index + stride].0;
+                for (m, spans) in spanned.iter_mut().enumerate() {
+                    if (next[m] - lengths[m]).abs() > SPAN_THRESHOLD {
+                        spans[k] = true;
+                    }
                 }
             }
         }
@@ -99,6 +123,51 @@ fn spanned_coordinates(probes: &[Sample], n: usize, n_muscles: usize) -> Vec<Vec
         .iter()
         .map(|s| (0..n).filter(|&k| s[k]).collect())
         .collect()
+}
+
+/// A muscle's share of the surrogate: the sum of some of its path pieces, a function of the
+/// coordinates `span` only.
+struct Part {
+    muscle: usize,
+    span: Vec<usize>,
+    /// The pieces' columns in a [`Sample`].
+    pieces: Vec<usize>,
+}
+
+/// Each muscle's pieces gathered into parts: one per span that is not within another of
+/// the muscle's piece spans, each piece added to the first part whose span holds its own.
+/// (A muscle's pieces add up, so pieces far apart along the path share a part as readily as
+/// neighbours.)
+fn parts(pieces_per_muscle: &[usize], spans: &[Vec<usize>]) -> Vec<Part> {
+    let mut parts = Vec::new();
+    let mut column = 0;
+    for (muscle, &count) in pieces_per_muscle.iter().enumerate() {
+        let columns = column..column + count;
+        column += count;
+        let within = |a: &[usize], b: &[usize]| a.iter().all(|c| b.contains(c));
+        let first = parts.len();
+        for c in columns.clone() {
+            let span = &spans[c];
+            let covered = columns.clone().any(|o| {
+                o != c && within(span, &spans[o]) && (spans[o].len() > span.len() || o < c)
+            });
+            if !covered {
+                parts.push(Part {
+                    muscle,
+                    span: span.clone(),
+                    pieces: Vec::new(),
+                });
+            }
+        }
+        for c in columns {
+            let part = parts[first..]
+                .iter_mut()
+                .find(|p| within(&spans[c], &p.span))
+                .expect("every piece's span is within a maximal one");
+            part.pieces.push(c);
+        }
+    }
+    parts
 }
 
 /// Points per grid coordinate from the settings' spacing, the spacing widened by 2 % at a
@@ -193,21 +262,28 @@ impl Grid {
     }
 
     /// Keeps the exact samples at the grid's nodes (in the order of [`Grid::postures`]) as
-    /// each function's base and its f32 deviations from it.
-    fn store(&mut self, results: &[Sample]) {
+    /// each function's base and its f32 deviations from it; `pieces` holds, per muscle of the
+    /// grid (in the order of its `lengths`), the sample columns its functions sum.
+    fn store(&mut self, results: &[Sample], pieces: &[&[usize]]) {
         let nf = self.targets.len();
-        let sample = |node: usize, t: &Target| {
+        let mut part_of = vec![0; nf];
+        for (part, (f, rows)) in self.lengths.iter().enumerate() {
+            part_of[*f] = part;
+            rows.iter().for_each(|&r| part_of[r] = part);
+        }
+        let sample = |node: usize, f: usize| -> f64 {
             let (l, a) = &results[node];
-            match *t {
-                Target::Length { muscle } => l[muscle],
-                Target::MomentArm { muscle, coordinate } => a[(coordinate, muscle)],
+            let columns = pieces[part_of[f]].iter();
+            match self.targets[f] {
+                Target::Length { .. } => columns.map(|&c| l[c]).sum(),
+                Target::MomentArm { coordinate, .. } => columns.map(|&c| a[(coordinate, c)]).sum(),
             }
         };
-        let base: Vec<f64> = self.targets.iter().map(|t| sample(0, t)).collect();
+        let base: Vec<f64> = (0..nf).map(|f| sample(0, f)).collect();
         let mut values = vec![0.0f32; results.len() * nf];
         for node in 0..results.len() {
-            for (f, t) in self.targets.iter().enumerate() {
-                values[node * nf + f] = (sample(node, t) - base[f]) as f32;
+            for f in 0..nf {
+                values[node * nf + f] = (sample(node, f) - base[f]) as f32;
             }
         }
         self.base = base;
@@ -217,9 +293,9 @@ impl Grid {
 
 impl PathSurrogate {
     /// Samples `body` (free coordinates over their ranges; a range that is not finite or is
-    /// empty: the default ± 1 rad) and fits, per muscle, l_mt and each of its nonzero moment-arm
-    /// rows as functions of only the coordinates the muscle spans (|r| > 1e-9 m somewhere on the
-    /// probe grid). See the module docs for the method.
+    /// empty: the default ± 1 rad) and fits, per part of each muscle's path, its length and
+    /// each of its nonzero moment-arm rows as functions of only the coordinates the part spans
+    /// (|r| > 1e-9 m somewhere on the probe grid). See the module docs for the method.
     pub fn fit(body: &Musculoskeletal, settings: &SurrogateSettings) -> Result<Self, String> {
         settings.check()?;
         let threads = settings.thread_count();
@@ -228,15 +304,26 @@ impl PathSurrogate {
         let (ranges, defaults) = ranges_and_defaults(body);
 
         let probes = probe_postures(&ranges, settings.probe_points)?;
-        let spans = spanned_coordinates(&sample_all(body, &probes, threads)?, n, n_muscles);
-        let mut sets: BTreeMap<Vec<usize>, Vec<usize>> = BTreeMap::new();
-        for (m, s) in spans.iter().enumerate() {
-            sets.entry(s.clone()).or_default().push(m);
+        let pieces = body.path_pieces();
+        let n_pieces = pieces.iter().sum();
+        let all: Vec<usize> = (0..n_muscles).collect();
+        let probed = sample_all(body, &all, &probes, threads)?;
+        let piece_spans = spanned_coordinates(&probed, settings.probe_points, n, n_pieces);
+        let parts = parts(&pieces, &piece_spans);
+        let mut spans = vec![Vec::new(); n_muscles];
+        let mut sets: BTreeMap<Vec<usize>, Vec<&Part>> = BTreeMap::new();
+        for part in &parts {
+            spans[part.muscle].extend(&part.span);
+            sets.entry(part.span.clone()).or_default().push(part);
+        }
+        for span in &mut spans {
+            span.sort_unstable();
+            span.dedup();
         }
 
         let mut grids = Vec::new();
         let mut samples = probes.len();
-        for (coordinates, muscles) in sets {
+        for (coordinates, parts) in sets {
             let d = coordinates.len();
             if d > 8 {
                 return Err(format!(
@@ -244,11 +331,25 @@ impl PathSurrogate {
                 ));
             }
             let points = grid_points(&coordinates, &ranges, settings);
+            // A muscle has at most one part per span, so the grid's muscles are distinct; the
+            // samples hold only their pieces, each muscle's from `first` on.
+            let muscles: Vec<usize> = parts.iter().map(|p| p.muscle).collect();
             let mut grid = Grid::layout(coordinates, &ranges, points, &muscles);
             let postures = grid.postures(&defaults);
-            let results = sample_all(body, &postures, threads)?;
+            let results = sample_all(body, &muscles, &postures, threads)?;
             samples += postures.len();
-            grid.store(&results);
+            let mut column = 0;
+            let columns: Vec<Vec<usize>> = parts
+                .iter()
+                .map(|p| {
+                    let offset = column;
+                    column += pieces[p.muscle];
+                    let start = pieces[..p.muscle].iter().sum::<usize>();
+                    p.pieces.iter().map(|c| offset + c - start).collect()
+                })
+                .collect();
+            let columns: Vec<&[usize]> = columns.iter().map(Vec::as_slice).collect();
+            grid.store(&results, &columns);
             grids.push(grid);
         }
         Ok(Self {
@@ -258,5 +359,50 @@ impl PathSurrogate {
             grids,
             samples,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn pieces_gather_into_a_part_per_widest_span() {
+        // One muscle of five pieces and one of a single piece that spans nothing.
+        let spans = vec![vec![0, 1], vec![], vec![2, 3], vec![0], vec![2, 3], vec![]];
+        let parts = parts(&[5, 1], &spans);
+        let got: Vec<_> = parts
+            .iter()
+            .map(|p| (p.muscle, p.span.clone(), p.pieces.clone()))
+            .collect();
+        assert_eq!(
+            got,
+            vec![
+                (0, vec![0, 1], vec![0, 1, 3]),
+                (0, vec![2, 3], vec![2, 4]),
+                (1, vec![], vec![5]),
+            ]
+        );
+    }
+
+    #[test]
+    fn a_length_that_changes_without_a_moment_arm_spans_its_coordinate() {
+        // Two coordinates, two probe points each (first coordinate fastest), two pieces: the
+        // first's length changes along coordinate 1 only, at zero moment arm; the second has a
+        // moment arm about coordinate 0 at one probe.
+        let probes: Vec<Sample> = (0..4)
+            .map(|i| {
+                let lengths = DVector::from_vec(vec![0.1 + 0.01 * (i / 2) as f64, 0.2]);
+                let mut arms = DMatrix::zeros(2, 2);
+                if i == 3 {
+                    arms[(0, 1)] = 0.02;
+                }
+                (lengths, arms)
+            })
+            .collect();
+        assert_eq!(
+            spanned_coordinates(&probes, 2, 2, 2),
+            vec![vec![1], vec![0]]
+        );
     }
 }

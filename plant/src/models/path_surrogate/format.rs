@@ -6,7 +6,7 @@ use std::io::{Read, Write};
 use super::{Grid, PathSurrogate, Target, MIN_POINTS};
 
 /// The first bytes of [`PathSurrogate::write`]'s format.
-const MAGIC: &[u8; 8] = b"PATHSUR2";
+const MAGIC: &[u8; 8] = b"PATHSUR3";
 /// The most items a length in that format may announce (a guard against a corrupt file).
 const MAX_ITEMS: usize = 1 << 34;
 

@@ -112,7 +112,8 @@ impl Grid {
         (xc, u, first)
     }
 
-    /// Adds this grid's functions at `q` to `lengths` and `arms`.
+    /// Adds this grid's functions at `q` to `lengths` and `arms` (a muscle's parts in
+    /// several grids add up).
     pub(super) fn evaluate(&self, q: &[f64], lengths: &mut DVector<f64>, arms: &mut DMatrix<f64>) {
         let d = self.coordinates.len();
         let nf = self.targets.len();
@@ -162,7 +163,7 @@ impl Grid {
         let arms = arms.as_mut_slice();
         for (target, &v) in self.targets.iter().zip(values.iter()) {
             if let Target::MomentArm { muscle, coordinate } = *target {
-                arms[muscle * rows + coordinate] = v;
+                arms[muscle * rows + coordinate] += v;
             }
         }
         for (f, rows) in &self.lengths {
@@ -173,7 +174,7 @@ impl Grid {
             for (k, &r) in rows.iter().enumerate() {
                 l -= values[r] * offset[k];
             }
-            lengths[muscle] = l;
+            lengths[muscle] += l;
         }
     }
 }

@@ -4,18 +4,33 @@
 //!
 //! # Method
 //!
-//! - **Spanned coordinates.** A muscle spans a free coordinate where its moment arm about it
-//!   exceeds 1e-9 m somewhere on a coarse probe grid (`probe_points` per coordinate over every
-//!   free coordinate). Its length and its moment-arm rows about the spanned coordinates are
-//!   functions of those coordinates only; its other rows are 0.
-//! - **Grids.** Muscles that span the same set of coordinates share one regular grid over that
+//! - **Pieces and parts.** An OpenSim path is cut at its interior points that are always on
+//!   it (fixed and moving points; [`Musculoskeletal::piece_geometry`]), so that every wrap
+//!   tangent point falls in one piece and a muscle's length and moment arms are the sums of
+//!   its pieces'. A piece depends only on the coordinates that move its points' and wrap
+//!   objects' bodies relative to each other: a wrist extensor's piece from the humerus to the
+//!   radius on the elbow and forearm coordinates, its piece from the radius to the hand on the
+//!   wrist's. A piece spans a free coordinate where its moment arm about it exceeds 1e-9 m at
+//!   some point of a coarse probe grid (`probe_points` per coordinate over every free
+//!   coordinate) or its length changes by as much between neighbouring probes (OpenSim's
+//!   moment arm leaves out a segment with both ends on one body even where one end is a moving
+//!   point, whose length still changes with the point's coordinate). A muscle's pieces are
+//!   gathered into parts, one per span that is not within another of its pieces' spans, each
+//!   piece added to the first part whose span holds its own; a part is a function of its
+//!   span's coordinates only. So a muscle over four coordinates becomes two functions of two,
+//!   which a grid samples at a fine spacing within a budget where one 4-D grid is coarse. A
+//!   project (TOML) model's muscle is one piece. Where a wrap object can engage segments on
+//!   both sides of a cut (MoBL's ECRL, ECRB and FCU wraps, whose range is the whole path), the
+//!   pieces span what the muscle spans and the part is the whole muscle.
+//! - **Grids.** Parts that span the same set of coordinates share one regular grid over that
 //!   set, from each coordinate's range (a range that is not finite or empty: the default ± 1
 //!   rad), with points per coordinate from `spacing` (at least 4), the spacing widened evenly
 //!   over the grid's coordinates until the grid has at most `max_samples` postures. Every
-//!   posture of a grid is one `muscle_geometry` call (the coordinates off the grid at their
-//!   defaults), spread over threads; the samples land in fixed slots, so a fit is
-//!   deterministic (bit for bit, whatever the thread count).
-//! - **Interpolant.** Each length and each spanned moment-arm row is interpolated separately by
+//!   posture of a grid is one `piece_geometry` call for the grid's muscles only (the
+//!   coordinates off the grid at their defaults), spread over threads; the samples land in
+//!   fixed slots, so a fit is deterministic (bit for bit, whatever the thread count).
+//! - **Interpolant.** Each part's length and each of its moment-arm rows is interpolated
+//!   separately by
 //!   the tensor product of 4-point cubic Lagrange stencils (the cell's two points and one on
 //!   each side, shifted inward at the grid's edges): exact for cubics, O(h⁴) where the path is
 //!   smooth, continuous everywhere (C⁰: the slope jumps between cells by O(h³)). A local
@@ -25,7 +40,8 @@
 //!   ringing of such a jump over the grid, decaying only by a factor of about 0.27 per grid
 //!   point; a local stencil keeps it within two cells. The samples of a grid are stored interleaved (all functions at
 //!   one grid point together), so an evaluation computes 4 weights per coordinate once per grid
-//!   and then runs 4^d contiguous multiply-adds over the grid's functions.
+//!   and then runs 4^d contiguous multiply-adds over the grid's functions, which it adds to
+//!   their muscles' lengths and moment arms.
 //! - **Storage.** Each function's samples are kept as f32 deviations from its sample at the
 //!   grid's first node (an f64 base): the deviations are at most the path's excursion over the
 //!   grid (centimetres), so their rounding stays below 1e-9 m, far below the interpolation
@@ -41,20 +57,20 @@
 //! # Errors and costs
 //!
 //! Measured by `plant/tests/path_surrogate.rs` (release build; the MoBL test is `#[ignore]`d
-//! for its fitting time, run it with `--ignored`; default settings: spacing 0.02
-//! rad, at most 40 000 postures per grid, 2 threads): the largest errors and the 99th percentile
-//! over (posture, muscle) at random postures off the fitting grid, and the largest errors
-//! *away from transitions*, where the muscle's wrap set is the same at the posture and at every
-//! grid sample the stencil combines and the exact geometry's third differences along the
-//! stencil's grid lines stay below 2e-6 m (length) and 2e-5 m (moment arm). Costs per call;
-//! `geometry` along a slow trajectory (as a plant steps) and at random postures (cache misses on
-//! the larger grids).
+//! for the exact evaluations its check of transitions makes (50 s), run it with `--ignored`;
+//! default settings: spacing 0.02 rad, at most 40 000 postures per grid, 2 threads): the
+//! largest errors and the 99th percentile over (posture, muscle) at random postures off the
+//! fitting grid, and the largest errors *away from transitions*, where the muscle's wrap set is
+//! the same at the posture and at every grid sample the stencils combine and the exact
+//! geometry's third differences along the stencils' grid lines stay below 2e-6 m (length) and
+//! 2e-5 m (moment arm). Costs per call; `geometry` along a slow trajectory (as a plant steps)
+//! and at random postures (cache misses on the larger grids).
 //!
 //! | model | grids, postures sampled, fit | largest length / moment arm | 99 % | away from transitions | `geometry` | exact |
 //! | --- | --- | --- | --- | --- | --- | --- |
-//! | shipped forearm (18 muscles, 4 coordinates) | 5, 95 874, 0.3 s | 3.4e-4 / 1.4e-2 m | 7.6e-6 / 1.4e-4 m | 7.8e-9 / 1.2e-7 m | 3.5 µs (6-7 µs random) | 3-6 µs |
-//! | arm26 (6 muscles, 2 coordinates) | 2, 27 395, 1-2 s | 8.5e-3 / 2.4e-2 m | 5.1e-5 / 5.3e-5 m | 6.7e-7 / 8.0e-7 m | 0.3 µs | 55 µs |
-//! | MoBL forearm (50 muscles, 4 coordinates) | 7, 92 567, 70-77 s | 0.86 / 0.24 m | 2.7e-3 / 1.0e-3 m | 3.1e-7 / 3.1e-6 m | 6.5-10 µs (13-16 µs random) | 600-1500 µs |
+//! | shipped forearm (18 muscles, 4 coordinates) | 5, 95 874, 0.3 s | 3.4e-4 / 1.4e-2 m | 7.6e-6 / 1.4e-4 m | 6.8e-9 / 1.2e-7 m | 1.9 µs (2.8 µs random) | 1.7 µs |
+//! | arm26 (6 muscles, 2 coordinates) | 2 (one per coordinate), 377, 0.02 s | 8.5e-3 / 2.4e-2 m | 5.1e-5 / 5.3e-5 m | 6.8e-7 / 8.0e-7 m | 0.3 µs | 80 µs |
+//! | MoBL forearm (50 muscles, 4 coordinates) | 7, 92 567, 10 s | 0.86 / 0.24 m | 2.1e-4 / 4.6e-4 m | 8.1e-7 / 6.2e-6 m | 2.0 µs (2.4 µs random) | 970 µs |
 //!
 //! The largest errors are where the exact path is discontinuous: arm26's TRIlong, whose
 //! glenoid wrap engages in a sliver about 2 mrad wide (its length 8.5 mm longer there),
@@ -64,14 +80,16 @@
 //! is about 0.57 m near full pronation (pro_sup -1.57 to -1.1 rad) but 0.88-0.90 m at postures
 //! scattered among those (neighbouring grid samples differ by 0.3 m), a wrap solution that
 //! fails there, which no interpolant of the samples can follow. Of the (posture, muscle) pairs
-//! drawn, about 6 % are near transitions for arm26 (h = 0.02 rad) and 44 % for MoBL (whose
-//! coarse 4-D grid makes the third-difference test stricter).
+//! drawn, about 6 % are near transitions for arm26 (h = 0.02 rad) and 16 % for MoBL. EDCM's
+//! path jumps at the wrist's neutral posture itself: its length is 0.531 m at deviation and
+//! flexion 0 but 0.445 m at deviation 0.02 rad or flexion 0.01 rad.
 //! Where a wrap engages smoothly the length is C¹ and the moment arm has a kink; the stencil's
-//! error there is of the order of the slope jump times the spacing. The MoBL muscles that span
-//! all four coordinates get a coarse grid (16 x 22 x 5 x 17 within 40 000 postures, about 0.15
-//! rad), which is where its 99th percentile comes from; a larger `max_samples` trades fitting
-//! time (about 1 ms a posture there) for it. The shipped forearm's exact geometry is as cheap
-//! as the surrogate: the surrogate pays off for OpenSim models.
+//! error there is of the order of the slope jump times the spacing. The MoBL muscles whose
+//! wraps keep them whole (ECRL, ECRB, FCU) get a coarse 4-D grid (16 x 22 x 5 x 17 within
+//! 40 000 postures, about 0.15 rad), which is where most of its 99th percentile comes from; a
+//! larger `max_samples` trades fitting time for it (160 000: a 27 s fit, the moment arm's 99th
+//! percentile 1.7e-4 m instead of 4.6e-4). The shipped forearm's exact geometry is as cheap as
+//! the surrogate: the surrogate pays off for OpenSim models.
 mod checks;
 mod fit;
 mod format;
@@ -110,7 +128,8 @@ impl Default for SurrogateSettings {
 
 /// The fewest points per grid coordinate (one 4-point stencil).
 const MIN_POINTS: usize = 4;
-/// A moment arm larger than this somewhere on the probe grid makes a coordinate spanned (m).
+/// A moment arm larger than this somewhere on the probe grid, or a length change as large
+/// between neighbouring probes, makes a coordinate spanned (m).
 const SPAN_THRESHOLD: f64 = 1e-9;
 
 /// What one fitted function gives: a muscle's length or one of its moment-arm rows.
@@ -193,21 +212,31 @@ impl PathSurrogate {
         assert_eq!(q.len(), self.n_coordinates, "one value per free coordinate");
         assert_eq!(lengths.len(), self.n_muscles);
         assert_eq!(arms.shape(), (self.n_coordinates, self.n_muscles));
+        lengths.fill(0.0);
         arms.fill(0.0);
         for grid in &self.grids {
             grid.evaluate(q, lengths, arms);
         }
     }
 
-    /// The free coordinates muscle `m` spans (indices into q).
+    /// The free coordinates muscle `m` spans (indices into q): those its parts span.
     pub fn spanned(&self, m: usize) -> &[usize] {
         &self.spans[m]
     }
 
     /// The grid spacing of muscle `m` along each coordinate it spans (in [`Self::spanned`]'s
-    /// order) (rad).
+    /// order), the widest of its parts' grids over that coordinate (rad).
     pub fn spacing(&self, m: usize) -> Vec<f64> {
-        self.grid_of(m).map_or(Vec::new(), |g| g.step.clone())
+        self.spans[m]
+            .iter()
+            .map(|c| {
+                self.grids_of(m)
+                    .filter_map(|(g, _)| {
+                        g.coordinates.iter().position(|x| x == c).map(|k| g.step[k])
+                    })
+                    .fold(0.0, f64::max)
+            })
+            .collect()
     }
 
     /// The number of `muscle_geometry` calls the fit made (probes and grids).
@@ -215,7 +244,8 @@ impl PathSurrogate {
         self.samples
     }
 
-    /// The grids: per distinct spanned set, its coordinates, points per coordinate and muscles.
+    /// The grids: per distinct spanned set, its coordinates, points per coordinate and the
+    /// muscles with a part there.
     pub fn grids(&self) -> Vec<(Vec<usize>, Vec<usize>, Vec<usize>)> {
         self.grids
             .iter()
@@ -233,9 +263,14 @@ impl PathSurrogate {
             .collect()
     }
 
-    fn grid_of(&self, m: usize) -> Option<&Grid> {
-        self.grids
-            .iter()
-            .find(|g| g.targets.contains(&Target::Length { muscle: m }))
+    /// The grids that hold a part of muscle `m`, each with the part's length entry (its
+    /// position in the grid's targets and its moment-arm rows').
+    fn grids_of(&self, m: usize) -> impl Iterator<Item = (&Grid, &(usize, Vec<usize>))> {
+        self.grids.iter().filter_map(move |g| {
+            g.lengths
+                .iter()
+                .find(|(f, _)| g.targets[*f] == Target::Length { muscle: m })
+                .map(|entry| (g, entry))
+        })
     }
 }

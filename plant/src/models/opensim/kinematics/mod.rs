@@ -29,7 +29,7 @@ pub mod wrap;
 
 use nalgebra::{DMatrix, Matrix3, Rotation3, Unit, Vector3};
 
-use super::model::{JointMotion, OsimModel, Transform, TransformAxis};
+use super::model::{GeometryPath, JointMotion, OsimModel, Transform, TransformAxis};
 use super::OsimError;
 use path::{Node, PathState};
 
@@ -139,19 +139,67 @@ impl OsimModel {
         &self,
         q_independent: &[f64],
     ) -> Result<(Vec<f64>, DMatrix<f64>), OsimError> {
+        let all: Vec<usize> = (0..self.paths.len()).collect();
+        self.path_geometry(q_independent, &all, false)
+    }
+
+    /// Per muscle, the number of pieces [`OsimModel::piece_lengths_and_moment_arms`] cuts its
+    /// path into: one more than its interior points that are always on the path (fixed and
+    /// moving points, not conditional ones).
+    pub fn path_pieces(&self) -> Vec<usize> {
+        self.paths.iter().map(|p| p.cuts().count() + 1).collect()
+    }
+
+    /// [`OsimModel::lengths_and_moment_arms`] of each piece of the paths of `muscles`
+    /// (columns: the first muscle's pieces from its origin, then the next one's, ...; see
+    /// [`OsimModel::path_pieces`]): a
+    /// muscle's length and moment arms are the sums of its pieces'. A path is cut at its
+    /// interior points that are always on it, so that each wrap tangent point, which lies
+    /// between two path points, falls in one piece. A piece ending on bodies that fewer
+    /// coordinates move between depends on fewer coordinates than its muscle.
+    ///
+    /// # Panics
+    /// If a muscle index is not one of the model's.
+    pub fn piece_lengths_and_moment_arms(
+        &self,
+        q_independent: &[f64],
+        muscles: &[usize],
+    ) -> Result<(Vec<f64>, DMatrix<f64>), OsimError> {
+        self.path_geometry(q_independent, muscles, true)
+    }
+
+    /// Lengths and moment arms of the paths of `muscles`, per muscle, or per piece where
+    /// `split` (see [`OsimModel::piece_lengths_and_moment_arms`]).
+    fn path_geometry(
+        &self,
+        q_independent: &[f64],
+        muscles: &[usize],
+        split: bool,
+    ) -> Result<(Vec<f64>, DMatrix<f64>), OsimError> {
+        let paths: Vec<&GeometryPath> = muscles.iter().map(|&m| &self.paths[m]).collect();
         let pose = self.pose(self.all_coordinates(q_independent)?);
-        let states: Vec<PathState> = self
-            .paths
-            .iter()
-            .map(|p| self.compute_path(p, &pose))
-            .collect();
-        let lengths = self
-            .paths
+        let states: Vec<PathState> = paths.iter().map(|p| self.compute_path(p, &pose)).collect();
+        // Per muscle: its first column and the piece of each segment (pair of nodes).
+        let mut first = Vec::with_capacity(self.paths.len());
+        let mut columns = 0;
+        let segment_pieces: Vec<Vec<usize>> = paths
             .iter()
             .zip(&states)
-            .map(|(path, state)| self.path_length(path, state, &pose))
+            .map(|(path, state)| {
+                first.push(columns);
+                let pieces = path.segment_pieces(state, split);
+                columns += if split { path.cuts().count() + 1 } else { 1 };
+                pieces
+            })
             .collect();
-        let mut arms = DMatrix::zeros(self.independent.len(), self.paths.len());
+        let mut lengths = vec![0.0; columns];
+        for (m, (path, state)) in paths.iter().zip(&states).enumerate() {
+            let pieces = &segment_pieces[m];
+            let out = &mut lengths[first[m]..];
+            self.add_segment_lengths(path, state, &pose, |s| pieces[s], out);
+        }
+        let mut arms = DMatrix::zeros(self.independent.len(), columns);
+        let mut rates = Vec::new();
         for j in 0..self.independent.len() {
             let shifted = |delta: f64| -> Result<Pose, OsimError> {
                 let mut q = q_independent.to_vec();
@@ -160,9 +208,11 @@ impl OsimModel {
             };
             let plus = shifted(DERIVATIVE_STEP)?;
             let minus = shifted(-DERIVATIVE_STEP)?;
-            for (m, (path, state)) in self.paths.iter().zip(&states).enumerate() {
-                let mut rate = 0.0;
-                for pair in state.nodes.windows(2) {
+            for (m, (path, state)) in paths.iter().zip(&states).enumerate() {
+                let pieces = &segment_pieces[m];
+                rates.clear();
+                rates.resize(pieces.last().map_or(1, |&p| p + 1), 0.0);
+                for (s, pair) in state.nodes.windows(2).enumerate() {
                     let (a, b) = (pair[0], pair[1]);
                     if let (Node::Tangent { wrap: wa, .. }, Node::Tangent { wrap: wb, .. }) = (a, b)
                     {
@@ -186,9 +236,11 @@ impl OsimModel {
                             - self.node_ground(path, state, n, &minus))
                             / (2.0 * DERIVATIVE_STEP)
                     };
-                    rate += direction.dot(&(velocity(b) - velocity(a)));
+                    rates[pieces[s]] += direction.dot(&(velocity(b) - velocity(a)));
                 }
-                arms[(j, m)] = -rate;
+                for (p, rate) in rates.iter().enumerate() {
+                    arms[(j, first[m] + p)] = -rate;
+                }
             }
         }
         Ok((lengths, arms))

@@ -337,8 +337,23 @@ impl OsimModel {
     }
 
     pub(super) fn path_length(&self, path: &GeometryPath, state: &PathState, pose: &Pose) -> f64 {
-        let mut length = 0.0;
-        for pair in state.nodes.windows(2) {
+        let mut length = [0.0];
+        self.add_segment_lengths(path, state, pose, |_| 0, &mut length);
+        length[0]
+    }
+
+    /// Adds each segment's length (a wrap's surface length for the pair of its tangent points)
+    /// to `lengths[piece(segment)]`, segments numbered along the path from 0.
+    pub(super) fn add_segment_lengths(
+        &self,
+        path: &GeometryPath,
+        state: &PathState,
+        pose: &Pose,
+        piece: impl Fn(usize) -> usize,
+        lengths: &mut [f64],
+    ) {
+        for (s, pair) in state.nodes.windows(2).enumerate() {
+            let length = &mut lengths[piece(s)];
             if let (
                 Node::Tangent { wrap: wa, .. },
                 Node::Tangent {
@@ -348,14 +363,43 @@ impl OsimModel {
             ) = (pair[0], pair[1])
             {
                 if path.wraps[wa].wrap_object == path.wraps[wb].wrap_object {
-                    length += state.tangents[wb].map_or(0.0, |t| t.2);
+                    *length += state.tangents[wb].map_or(0.0, |t| t.2);
                     continue;
                 }
             }
-            length += (self.node_reported(path, state, pair[1], pose)
+            *length += (self.node_reported(path, state, pair[1], pose)
                 - self.node_reported(path, state, pair[0], pose))
             .norm();
         }
-        length
+    }
+}
+
+impl GeometryPath {
+    /// The interior path points that are always on the path (fixed and moving ones), where
+    /// [`OsimModel::piece_lengths_and_moment_arms`] cuts it.
+    pub(super) fn cuts(&self) -> impl Iterator<Item = usize> + '_ {
+        let interior = 1..self.points.len().saturating_sub(1);
+        interior.filter(|&i| !matches!(self.points[i].kind, PointKind::Conditional { .. }))
+    }
+
+    /// The piece of each segment (pair of consecutive nodes) of the path found in `state`:
+    /// the number of cuts before the segment's end, or 0 for every segment unless `split`.
+    pub(super) fn segment_pieces(&self, state: &PathState, split: bool) -> Vec<usize> {
+        let mut piece = 0;
+        let last = self.points.len().saturating_sub(1);
+        let is_cut = |i: usize| {
+            i > 0 && i < last && !matches!(self.points[i].kind, PointKind::Conditional { .. })
+        };
+        state
+            .nodes
+            .windows(2)
+            .map(|pair| {
+                let here = piece;
+                if split && matches!(pair[1], Node::Point(i) if is_cut(i)) {
+                    piece += 1;
+                }
+                here
+            })
+            .collect()
     }
 }
