@@ -162,19 +162,21 @@ impl Grid {
         let rows = arms.nrows();
         let arms = arms.as_mut_slice();
         for (target, &v) in self.targets.iter().zip(values.iter()) {
-            if let Target::MomentArm { muscle, coordinate } = *target {
-                arms[muscle * rows + coordinate] += v;
+            match *target {
+                Target::MomentArm { muscle, coordinate } => arms[muscle * rows + coordinate] += v,
+                Target::Length { muscle } => lengths[muscle] += v,
             }
         }
-        for (f, rows) in &self.lengths {
-            let Target::Length { muscle } = self.targets[*f] else {
-                unreachable!("a grid's length entries point at lengths")
-            };
-            let mut l = values[*f];
-            for (k, &r) in rows.iter().enumerate() {
-                l -= values[r] * offset[k];
+        // Outside the grid: the lengths continue linearly with the edge moment arms.
+        if offset[..d].iter().any(|&o| o != 0.0) {
+            for (f, arm_rows) in &self.lengths {
+                let Target::Length { muscle } = self.targets[*f] else {
+                    unreachable!("a grid's length entries point at lengths")
+                };
+                for (k, &r) in arm_rows.iter().enumerate() {
+                    lengths[muscle] -= values[r] * offset[k];
+                }
             }
-            lengths[muscle] += l;
         }
     }
 }

@@ -212,8 +212,8 @@ impl PathSurrogate {
         assert_eq!(q.len(), self.n_coordinates, "one value per free coordinate");
         assert_eq!(lengths.len(), self.n_muscles);
         assert_eq!(arms.shape(), (self.n_coordinates, self.n_muscles));
-        lengths.fill(0.0);
-        arms.fill(0.0);
+        lengths.as_mut_slice().fill(0.0);
+        arms.as_mut_slice().fill(0.0);
         for grid in &self.grids {
             grid.evaluate(q, lengths, arms);
         }
