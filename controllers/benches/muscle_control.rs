@@ -21,7 +21,7 @@ use controllers::muscle_control::{Measurement, MuscleController, Reference, Trac
 use plant::integration::arm_simulation::ArmSimulation;
 use plant::models::arm_plant::ArmPlant;
 use plant::models::musculoskeletal::Musculoskeletal;
-use plant::models::path_surrogate::{PathSurrogate, SurrogateSettings};
+use plant::models::path_surrogate::{PathSurrogate, SurrogateSettings, DEFAULT_RANDOM_PROBES};
 
 const GAINS: TrackingGains = TrackingGains {
     position: 100.0,
@@ -145,6 +145,7 @@ fn main() {
         spacing: 0.01,
         max_samples: 160_000,
         probe_points: 5,
+        random_probes: DEFAULT_RANDOM_PROBES,
         threads: 0,
     };
     let surrogate = PathSurrogate::fit(&body, &settings).expect("arm26's paths fit");

@@ -4,7 +4,7 @@
 //! With ../shared, the MoBL forearm: its Jacobian with rigid-tendon Millard muscles (its PECM1
 //! and, in a copy of the file, elbow and wrist muscles made rigid), the lengthening speed against
 //! the path's, and 1 s under smooth excitations on a path surrogate (a coarse fit, a few seconds;
-//! `cosim export plant --path-surrogate`'s default fit takes about 70 s, measured in
+//! `cosim export plant --path-surrogate`'s default fit takes about 40 s, measured in
 //! tests/bench/arm_plant_vs_opensim.py instead).
 
 use std::path::{Path, PathBuf};

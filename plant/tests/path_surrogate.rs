@@ -177,7 +177,7 @@ const ARM26_BOUNDS: Bounds = (
     [1e9, 1e9, 1e-2, 1e-2, 1e-3, 1e-3],
 );
 const MOBL_BOUNDS: Bounds = (
-    [2.0, 0.5, 5e-3, 2e-3, 1e-6, 1e-5],
+    [2.0, 0.5, 4e-3, 1.2e-3, 1e-6, 1e-5],
     [1e9, 1e9, 1e-1, 1e-1, 1e-2, 1e-2],
 );
 

@@ -8,7 +8,7 @@ layer's own work.
 Cases: the shipped forearm (MuscleAllocator.fmu, 18 muscles, 8 actuators) and, where ../shared
 is present, the MoBL forearm exported from MOBL_ARMS_41_forearm.osim (50 muscles) twice: on the
 exact paths ("mobl") and with `--path-surrogate` ("mobl-sur", the moment arms interpolated from
-the surrogate fitted at export; the export takes about 10 s for the fit), run the same way: 2000
+the surrogate fitted at export; the export takes about 11 s for the fit), run the same way: 2000
 steps of 1 ms, elbow 0.3..1.8 rad and pro_sup 0.15..1.05 rad moving smoothly (off pro_sup's
 knot), the torques those of 30 N per muscle through the FMU's own moment arms at the same
 posture (a reachable request). For the surrogate case, the largest difference of its moment

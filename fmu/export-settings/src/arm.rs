@@ -7,7 +7,9 @@ use std::time::SystemTime;
 
 use plant::models::arm_plant::ArmPlant;
 use plant::models::musculoskeletal::Musculoskeletal;
-use plant::models::path_surrogate::{PathSurrogate, SplitMix, SurrogateSettings};
+use plant::models::path_surrogate::{
+    PathSurrogate, SplitMix, SurrogateSettings, DEFAULT_RANDOM_PROBES,
+};
 
 use crate::{ExportKind, ExportSettings, PATH_SURROGATE_FILE};
 
@@ -145,6 +147,7 @@ pub const SURROGATE: SurrogateSettings = SurrogateSettings {
     spacing: 0.01,
     max_samples: 160_000,
     probe_points: 5,
+    random_probes: DEFAULT_RANDOM_PROBES,
     threads: 0,
 };
 
@@ -185,11 +188,12 @@ fn write_surrogate(path: &Path, surrogate: &PathSurrogate) -> Result<(), String>
 /// How MuscleAllocator's path surrogate is fitted: the default spacing (0.02 rad, at most
 /// 40 000 postures per grid). The allocator needs only the moment arms at the requested
 /// posture, and [`check_surrogate`] holds them to [`MOMENT_ARM_TOLERANCE`] where the geometry
-/// is smooth; on the MoBL forearm the fit samples 92 567 postures (about 10 s on 2 cores).
+/// is smooth; on the MoBL forearm the fit samples 55 073 postures (about 11 s on 2 cores).
 pub const ALLOCATOR_SURROGATE: SurrogateSettings = SurrogateSettings {
     spacing: 0.02,
     max_samples: 40_000,
     probe_points: 5,
+    random_probes: DEFAULT_RANDOM_PROBES,
     threads: 0,
 };
 
@@ -237,7 +241,7 @@ pub struct SurrogateCheck {
 /// The least share of (muscle, posture) pairs [`check_surrogate`] must find smooth: a grid so
 /// coarse that its third differences exceed [`SMOOTH_THIRD_DIFFERENCES`] almost everywhere
 /// would otherwise pass a check that looked at nothing (measured: arm26 94 %, the MoBL forearm
-/// 56 % at [`ALLOCATOR_SURROGATE`]).
+/// 84 % at [`ALLOCATOR_SURROGATE`]).
 pub const MIN_SMOOTH_SHARE: f64 = 0.25;
 
 impl SurrogateCheck {

@@ -103,6 +103,7 @@ fn a_surrogate_too_coarse_for_the_check_is_refused() {
         spacing: 0.6,
         max_samples: 25,
         probe_points: 5,
+        random_probes: 0,
         threads: 0,
     };
     let Err(e) = checked_surrogate(&dir.join(SETTINGS_FILE), &settings, &body, &coarse) else {

@@ -5,9 +5,12 @@ use std::collections::BTreeMap;
 use nalgebra::{DMatrix, DVector};
 
 use super::{
-    ranges_and_defaults, Grid, Musculoskeletal, PathSurrogate, SurrogateSettings, Target,
+    ranges_and_defaults, Grid, Musculoskeletal, PathSurrogate, SplitMix, SurrogateSettings, Target,
     MIN_POINTS, SPAN_THRESHOLD,
 };
+
+/// The seed of the random probe postures (any fixed one: a fit is deterministic).
+const RANDOM_PROBE_SEED: u64 = 0x9e0b_5eed_0fa1_1e5d;
 
 /// One exact evaluation: lengths and moment arms per path piece
 /// ([`Musculoskeletal::piece_geometry`]).
@@ -86,20 +89,21 @@ fn probe_postures(ranges: &[[f64; 2]], p: usize) -> Result<Vec<Vec<f64>>, String
 }
 
 /// Per path piece: the free coordinates about which its moment arm exceeds
-/// [`SPAN_THRESHOLD`] in some probe sample, or along which its length changes by more than
-/// that between neighbouring probes (`probes` on the probe grid of `points` per coordinate,
-/// first coordinate fastest). The lengths are needed too: OpenSim's moment arm leaves out a
-/// segment with both ends on one body even where an end is a moving path point, so a piece
-/// between a moving point and a point of its body changes length with the point's coordinate
-/// at zero moment arm.
+/// [`SPAN_THRESHOLD`] in some probe sample (of the grid or the random ones), or along which
+/// its length changes by more than that between neighbouring probes of the grid (`grid` on
+/// the probe grid of `points` per coordinate, first coordinate fastest). The lengths are
+/// needed too: OpenSim's moment arm leaves out a segment with both ends on one body even where
+/// an end is a moving path point, so a piece between a moving point and a point of its body
+/// changes length with the point's coordinate at zero moment arm.
 fn spanned_coordinates(
-    probes: &[Sample],
+    grid: &[Sample],
+    random: &[Sample],
     points: usize,
     n: usize,
     n_pieces: usize,
 ) -> Vec<Vec<usize>> {
     let mut spanned = vec![vec![false; n]; n_pieces];
-    for (index, (lengths, arms)) in probes.iter().enumerate() {
+    for (_, arms) in grid.iter().chain(random) {
         for m in 0..n_pieces {
             for k in 0..n {
                 if arms[(k, m)].abs() > SPAN_THRESHOLD {
@@ -107,10 +111,12 @@ fn spanned_coordinates(
                 }
             }
         }
+    }
+    for (index, (lengths, _)) in grid.iter().enumerate() {
         for k in 0..n {
             let stride = points.pow(k as u32);
             if (index / stride) % points + 1 < points {
-                let next = &probes[index + stride].0;
+                let next = &grid[index + stride].0;
                 for (m, spans) in spanned.iter_mut().enumerate() {
                     if (next[m] - lengths[m]).abs() > SPAN_THRESHOLD {
                         spans[k] = true;
@@ -295,7 +301,8 @@ impl PathSurrogate {
     /// Samples `body` (free coordinates over their ranges; a range that is not finite or is
     /// empty: the default ± 1 rad) and fits, per part of each muscle's path, its length and
     /// each of its nonzero moment-arm rows as functions of only the coordinates the part spans
-    /// (|r| > 1e-9 m somewhere on the probe grid). See the module docs for the method.
+    /// (|r| > 1e-9 m at some probe, or a length change as large between neighbouring probes of
+    /// the grid). See the module docs for the method.
     pub fn fit(body: &Musculoskeletal, settings: &SurrogateSettings) -> Result<Self, String> {
         settings.check()?;
         let threads = settings.thread_count();
@@ -304,11 +311,20 @@ impl PathSurrogate {
         let (ranges, defaults) = ranges_and_defaults(body);
 
         let probes = probe_postures(&ranges, settings.probe_points)?;
+        let mut rng = SplitMix(RANDOM_PROBE_SEED);
+        let random: Vec<Vec<f64>> = (0..settings.random_probes)
+            .map(|_| {
+                let draw = |r: &[f64; 2]| r[0] + (r[1] - r[0]) * rng.uniform();
+                ranges.iter().map(draw).collect()
+            })
+            .collect();
         let pieces = body.path_pieces();
         let n_pieces = pieces.iter().sum();
         let all: Vec<usize> = (0..n_muscles).collect();
-        let probed = sample_all(body, &all, &probes, threads)?;
-        let piece_spans = spanned_coordinates(&probed, settings.probe_points, n, n_pieces);
+        let on_grid = sample_all(body, &all, &probes, threads)?;
+        let at_random = sample_all(body, &all, &random, threads)?;
+        let piece_spans =
+            spanned_coordinates(&on_grid, &at_random, settings.probe_points, n, n_pieces);
         let parts = parts(&pieces, &piece_spans);
         let mut spans = vec![Vec::new(); n_muscles];
         let mut sets: BTreeMap<Vec<usize>, Vec<&Part>> = BTreeMap::new();
@@ -322,7 +338,7 @@ impl PathSurrogate {
         }
 
         let mut grids = Vec::new();
-        let mut samples = probes.len();
+        let mut samples = probes.len() + random.len();
         for (coordinates, parts) in sets {
             let d = coordinates.len();
             if d > 8 {
@@ -332,7 +348,8 @@ impl PathSurrogate {
             }
             let points = grid_points(&coordinates, &ranges, settings);
             // A muscle has at most one part per span, so the grid's muscles are distinct; the
-            // samples hold only their pieces, each muscle's from `first` on.
+            // samples hold only their pieces, muscle after muscle, so a part's columns are its
+            // pieces' less its muscle's first piece, from the columns of the muscles before.
             let muscles: Vec<usize> = parts.iter().map(|p| p.muscle).collect();
             let mut grid = Grid::layout(coordinates, &ranges, points, &muscles);
             let postures = grid.postures(&defaults);
@@ -401,8 +418,17 @@ mod tests {
             })
             .collect();
         assert_eq!(
-            spanned_coordinates(&probes, 2, 2, 2),
+            spanned_coordinates(&probes, &[], 2, 2, 2),
             vec![vec![1], vec![0]]
+        );
+        // A random probe's moment arm spans its coordinate; its length, off the grid, does not
+        // count as a change.
+        let mut arms = DMatrix::zeros(2, 2);
+        arms[(1, 1)] = -0.01;
+        let random = [(DVector::from_vec(vec![0.5, 0.2]), arms)];
+        assert_eq!(
+            spanned_coordinates(&probes, &random, 2, 2, 2),
+            vec![vec![1], vec![0, 1]]
         );
     }
 }

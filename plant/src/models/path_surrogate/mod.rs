@@ -12,7 +12,10 @@
 //!   radius on the elbow and forearm coordinates, its piece from the radius to the hand on the
 //!   wrist's. A piece spans a free coordinate where its moment arm about it exceeds 1e-9 m at
 //!   some point of a coarse probe grid (`probe_points` per coordinate over every free
-//!   coordinate) or its length changes by as much between neighbouring probes (OpenSim's
+//!   coordinate) or of `random_probes` postures drawn over the ranges (a wrap that engages a
+//!   piece only over part of the ranges can miss the grid: MoBL's EDCM wraps over the proximal
+//!   row from its humerus piece at some postures), or its length changes by as much between
+//!   neighbouring probes of the grid (OpenSim's
 //!   moment arm leaves out a segment with both ends on one body even where one end is a moving
 //!   point, whose length still changes with the point's coordinate). A muscle's pieces are
 //!   gathered into parts, one per span that is not within another of its pieces' spans, each
@@ -30,9 +33,8 @@
 //!   coordinates off the grid at their defaults), spread over threads; the samples land in
 //!   fixed slots, so a fit is deterministic (bit for bit, whatever the thread count).
 //! - **Interpolant.** Each part's length and each of its moment-arm rows is interpolated
-//!   separately by
-//!   the tensor product of 4-point cubic Lagrange stencils (the cell's two points and one on
-//!   each side, shifted inward at the grid's edges): exact for cubics, O(h⁴) where the path is
+//!   separately by the tensor product of 4-point cubic Lagrange stencils (the cell's two
+//!   points and one on each side, shifted inward at the grid's edges): exact for cubics, O(h⁴) where the path is
 //!   smooth, continuous everywhere (C⁰: the slope jumps between cells by O(h³)). A local
 //!   stencil rather than a global spline because OpenSim paths are not smooth everywhere: a
 //!   wrap that flips sides, or engages only in a thin sliver of postures, makes the exact
@@ -70,7 +72,7 @@
 //! | --- | --- | --- | --- | --- | --- | --- |
 //! | shipped forearm (18 muscles, 4 coordinates) | 5, 95 874, 0.3 s | 3.4e-4 / 1.4e-2 m | 7.6e-6 / 1.4e-4 m | 6.8e-9 / 1.2e-7 m | 1.9 µs (2.8 µs random) | 1.7 µs |
 //! | arm26 (6 muscles, 2 coordinates) | 2 (one per coordinate), 377, 0.02 s | 8.5e-3 / 2.4e-2 m | 5.1e-5 / 5.3e-5 m | 6.8e-7 / 8.0e-7 m | 0.3 µs | 80 µs |
-//! | MoBL forearm (50 muscles, 4 coordinates) | 7, 92 567, 10 s | 0.86 / 0.24 m | 2.1e-4 / 4.6e-4 m | 8.1e-7 / 6.2e-6 m | 2.0 µs (2.4 µs random) | 970 µs |
+//! | MoBL forearm (50 muscles, 4 coordinates) | 6, 55 073, 11 s | 0.86 / 0.24 m | 2.7e-3 / 7.9e-4 m | 8.1e-7 / 6.2e-6 m | 1.2 µs (1.5 µs random) | 1050 µs |
 //!
 //! The largest errors are where the exact path is discontinuous: arm26's TRIlong, whose
 //! glenoid wrap engages in a sliver about 2 mrad wide (its length 8.5 mm longer there),
@@ -85,11 +87,12 @@
 //! flexion 0 but 0.445 m at deviation 0.02 rad or flexion 0.01 rad.
 //! Where a wrap engages smoothly the length is C¹ and the moment arm has a kink; the stencil's
 //! error there is of the order of the slope jump times the spacing. The MoBL muscles whose
-//! wraps keep them whole (ECRL, ECRB, FCU) get a coarse 4-D grid (16 x 22 x 5 x 17 within
-//! 40 000 postures, about 0.15 rad), which is where most of its 99th percentile comes from; a
-//! larger `max_samples` trades fitting time for it (160 000: a 27 s fit, the moment arm's 99th
-//! percentile 1.7e-4 m instead of 4.6e-4). The shipped forearm's exact geometry is as cheap as
-//! the surrogate: the surrogate pays off for OpenSim models.
+//! wraps engage pieces on both sides of a cut (ECRL, ECRB, FCU, EDCM) get a coarse 4-D grid
+//! (16 x 22 x 5 x 17 within 40 000 postures, about 0.15 rad), which is where its 99th
+//! percentiles come from; a larger `max_samples` trades fitting time for them (160 000: a 25 s
+//! fit, 7.3e-5 m (length) and 2.6e-4 m (moment arm) instead of 2.7e-3 and 7.9e-4). The
+//! shipped forearm's exact geometry is as cheap as the surrogate: the surrogate pays off for
+//! OpenSim models.
 mod checks;
 mod fit;
 mod format;
@@ -111,6 +114,11 @@ pub struct SurrogateSettings {
     pub max_samples: usize,
     /// Points per coordinate of the probe grid that finds the spanned coordinates.
     pub probe_points: usize,
+    /// Postures drawn at random over the ranges (a fixed sequence) whose moment arms also
+    /// find them: a wrap that engages a piece over part of the ranges only (MoBL's EDCM over
+    /// the proximal row, from the humerus) can miss the probe grid's points.
+    #[serde(default = "default_random_probes")]
+    pub random_probes: usize,
     /// Threads that sample (0: the machine's available parallelism).
     pub threads: usize,
 }
@@ -121,9 +129,17 @@ impl Default for SurrogateSettings {
             spacing: 0.02,
             max_samples: 40_000,
             probe_points: 5,
+            random_probes: DEFAULT_RANDOM_PROBES,
             threads: 0,
         }
     }
+}
+
+/// [`SurrogateSettings::random_probes`] by default.
+pub const DEFAULT_RANDOM_PROBES: usize = 2000;
+
+fn default_random_probes() -> usize {
+    DEFAULT_RANDOM_PROBES
 }
 
 /// The fewest points per grid coordinate (one 4-point stencil).
@@ -172,7 +188,7 @@ pub struct PathSurrogate {
     /// Per muscle: the free coordinates it spans.
     spans: Vec<Vec<usize>>,
     grids: Vec<Grid>,
-    /// The number of `muscle_geometry` calls the fit made.
+    /// The number of postures the fit evaluated (probes and grids).
     samples: usize,
 }
 
@@ -239,7 +255,7 @@ impl PathSurrogate {
             .collect()
     }
 
-    /// The number of `muscle_geometry` calls the fit made (probes and grids).
+    /// The number of postures the fit evaluated (probes and grids).
     pub fn samples(&self) -> usize {
         self.samples
     }

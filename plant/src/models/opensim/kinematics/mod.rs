@@ -152,11 +152,10 @@ impl OsimModel {
 
     /// [`OsimModel::lengths_and_moment_arms`] of each piece of the paths of `muscles`
     /// (columns: the first muscle's pieces from its origin, then the next one's, ...; see
-    /// [`OsimModel::path_pieces`]): a
-    /// muscle's length and moment arms are the sums of its pieces'. A path is cut at its
-    /// interior points that are always on it, so that each wrap tangent point, which lies
-    /// between two path points, falls in one piece. A piece ending on bodies that fewer
-    /// coordinates move between depends on fewer coordinates than its muscle.
+    /// [`OsimModel::path_pieces`]): a muscle's length and moment arms are the sums of its
+    /// pieces'. A path is cut at its interior points that are always on it, so that each wrap
+    /// tangent point, which lies between two path points, falls in one piece. A piece ending on
+    /// bodies that fewer coordinates move between depends on fewer coordinates than its muscle.
     ///
     /// # Panics
     /// If a muscle index is not one of the model's.
@@ -179,24 +178,29 @@ impl OsimModel {
         let paths: Vec<&GeometryPath> = muscles.iter().map(|&m| &self.paths[m]).collect();
         let pose = self.pose(self.all_coordinates(q_independent)?);
         let states: Vec<PathState> = paths.iter().map(|p| self.compute_path(p, &pose)).collect();
-        // Per muscle: its first column and the piece of each segment (pair of nodes).
-        let mut first = Vec::with_capacity(self.paths.len());
+        // Per muscle: its first column and, where split, the piece of each segment (pair of
+        // nodes); unsplit, every segment is in the muscle's one column.
+        let mut first = Vec::with_capacity(paths.len());
         let mut columns = 0;
         let segment_pieces: Vec<Vec<usize>> = paths
             .iter()
             .zip(&states)
             .map(|(path, state)| {
                 first.push(columns);
-                let pieces = path.segment_pieces(state, split);
-                columns += if split { path.cuts().count() + 1 } else { 1 };
-                pieces
+                if split {
+                    columns += path.cuts().count() + 1;
+                    path.segment_pieces(state)
+                } else {
+                    columns += 1;
+                    Vec::new()
+                }
             })
             .collect();
+        let piece = |m: usize, s: usize| if split { segment_pieces[m][s] } else { 0 };
         let mut lengths = vec![0.0; columns];
         for (m, (path, state)) in paths.iter().zip(&states).enumerate() {
-            let pieces = &segment_pieces[m];
             let out = &mut lengths[first[m]..];
-            self.add_segment_lengths(path, state, &pose, |s| pieces[s], out);
+            self.add_segment_lengths(path, state, &pose, |s| piece(m, s), out);
         }
         let mut arms = DMatrix::zeros(self.independent.len(), columns);
         let mut rates = Vec::new();
@@ -209,9 +213,8 @@ impl OsimModel {
             let plus = shifted(DERIVATIVE_STEP)?;
             let minus = shifted(-DERIVATIVE_STEP)?;
             for (m, (path, state)) in paths.iter().zip(&states).enumerate() {
-                let pieces = &segment_pieces[m];
                 rates.clear();
-                rates.resize(pieces.last().map_or(1, |&p| p + 1), 0.0);
+                rates.resize(if split { path.cuts().count() + 1 } else { 1 }, 0.0);
                 for (s, pair) in state.nodes.windows(2).enumerate() {
                     let (a, b) = (pair[0], pair[1]);
                     if let (Node::Tangent { wrap: wa, .. }, Node::Tangent { wrap: wb, .. }) = (a, b)
@@ -236,7 +239,7 @@ impl OsimModel {
                             - self.node_ground(path, state, n, &minus))
                             / (2.0 * DERIVATIVE_STEP)
                     };
-                    rates[pieces[s]] += direction.dot(&(velocity(b) - velocity(a)));
+                    rates[piece(m, s)] += direction.dot(&(velocity(b) - velocity(a)));
                 }
                 for (p, rate) in rates.iter().enumerate() {
                     arms[(j, first[m] + p)] = -rate;

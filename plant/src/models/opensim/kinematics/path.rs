@@ -383,22 +383,24 @@ impl GeometryPath {
     }
 
     /// The piece of each segment (pair of consecutive nodes) of the path found in `state`:
-    /// the number of cuts before the segment's end, or 0 for every segment unless `split`.
-    pub(super) fn segment_pieces(&self, state: &PathState, split: bool) -> Vec<usize> {
-        let mut piece = 0;
+    /// the number of cuts at or before the last path point at or before the segment's start
+    /// (so that a path whose first points are inactive numbers its pieces as a whole one
+    /// does).
+    pub(super) fn segment_pieces(&self, state: &PathState) -> Vec<usize> {
         let last = self.points.len().saturating_sub(1);
         let is_cut = |i: usize| {
             i > 0 && i < last && !matches!(self.points[i].kind, PointKind::Conditional { .. })
         };
+        let (mut piece, mut counted) = (0, 0);
         state
             .nodes
             .windows(2)
             .map(|pair| {
-                let here = piece;
-                if split && matches!(pair[1], Node::Point(i) if is_cut(i)) {
-                    piece += 1;
+                if let Node::Point(i) = pair[0] {
+                    piece += (counted..=i).filter(|&c| is_cut(c)).count();
+                    counted = i + 1;
                 }
-                here
+                piece
             })
             .collect()
     }
