@@ -21,7 +21,9 @@ use controllers::muscle_control::{Measurement, MuscleController, Reference, Trac
 use plant::integration::arm_simulation::ArmSimulation;
 use plant::models::arm_plant::ArmPlant;
 use plant::models::musculoskeletal::Musculoskeletal;
-use plant::models::path_surrogate::{PathSurrogate, SurrogateSettings, DEFAULT_RANDOM_PROBES};
+use plant::models::path_surrogate::{
+    PathSurrogate, SurrogateSettings, DEFAULT_LINE_SPACING, DEFAULT_RANDOM_PROBES,
+};
 
 const GAINS: TrackingGains = TrackingGains {
     position: 100.0,
@@ -143,6 +145,7 @@ fn main() {
     let body = Musculoskeletal::load(&path, &[]).expect("arm26 loads");
     let settings = SurrogateSettings {
         spacing: 0.01,
+        line_spacing: DEFAULT_LINE_SPACING,
         max_samples: 160_000,
         probe_points: 5,
         random_probes: DEFAULT_RANDOM_PROBES,

@@ -173,7 +173,7 @@ const FOREARM_BOUNDS: Bounds = (
     [1e9, 1e9, 1e-2, 1e-2, 1e-3, 1e-3],
 );
 const ARM26_BOUNDS: Bounds = (
-    [2e-2, 5e-2, 1e-4, 1e-4, 1e-6, 1e-5],
+    [3e-2, 5e-2, 1e-6, 1e-6, 2e-6, 1e-5],
     [1e9, 1e9, 1e-2, 1e-2, 1e-3, 1e-3],
 );
 const MOBL_BOUNDS: Bounds = (

@@ -4,17 +4,18 @@ fitted at export against the allocator on the exact paths, at postures along
 reference/mobl_forearm_motion.mot (elbow 0.3..2.0 rad and pro_sup 0.15..1.05 rad together, off
 pro_sup's knot at 0; wrist at 0), its rows and the points between them (off the fitting grid).
 
-The surrogate's fit samples 55 073 postures of the pieces of the exact paths (about 12 s on 2
-cores): the two FMUs are exported once for the module, which takes about 13 s.
+The surrogate's fit samples 56 966 postures of the pieces of the exact paths (about 8-11 s on 2
+cores): the two FMUs are exported once for the module, which takes about 10-13 s.
 
 The export's own check (resources/path_surrogate_check.txt) holds the moment arms within
 0.05 mm of the exact paths where the geometry is smooth; along this motion some muscles pass
 wrap transitions, where the surrogate misses the exact moment arm (measured over 361 postures,
-90 % of the muscles within 0.05 mm at every posture): EDCM by 1.81 mm, whose exact path jumps
+94 % of the muscles within 0.05 mm at every posture): EDCM by 1.81 mm, whose exact path jumps
 at the wrist's neutral posture that the motion holds (its length 0.531 m at deviation 0,
 0.445 m at deviation 0.02 rad); FCU 0.43 mm and ECRL 0.24 mm, whose wraps may engage any
-segment of their paths and keep them whole on a 4-D grid of about 0.15 rad (as EDCM's); PT
-0.31 mm and BRA 0.09 mm at a wrap's kink on 0.02 rad grids. Issue 15's goal of 0.05 mm along
+segment of their paths and keep them whole on a 4-D grid of about 0.15 rad (as EDCM's). PT and
+BRA, 0.31 and 0.09 mm off at a wrap's kink on 0.02 rad grids over one coordinate, are within
+0.015 mm on the 0.0025 rad ones those grids now take. Issue 15's goal of 0.05 mm along
 it is not met by this surrogate, which the strict xfail below states and which turns into a
 failure once a surrogate meets it. The forces differ by at most 0.32 N.
 """
@@ -127,14 +128,14 @@ def test_the_surrogate_allocator_follows_the_exact_one_along_the_motion(along_mo
     print(f"largest Step 1 force difference {f0_err.max():.3g} N ({muscles[int(np.argmax(f0_err))]}),"
           f" Step 3 {f_err.max():.3g} N")
     assert all(e[3] and s[3] for e, s in out), "every frame feasible in both"
-    # What this surrogate achieves along the motion, as measured (see the module docs): 90 % of
+    # What this surrogate achieves along the motion, as measured (see the module docs): 94 % of
     # the muscles within the goal at every posture, the others through wrap transitions within
     # 0.6 mm (measured 0.43 mm), but for EDCM on its path's jump at the wrist's neutral posture
     # (measured 1.81 mm); the forces of a request of 0.2 F0 per muscle within the 1 N of the
     # MoBL Step 1 force goal (measured 0.32 N, TRIlong, in Steps 1 and 3).
     within = np.mean(r_err <= GOAL)
     print(f"{within:.0%} of the muscles within {GOAL * 1e3} mm at every posture")
-    assert within >= 0.85
+    assert within >= 0.9
     jump = muscles.index("EDCM")
     assert np.delete(r_err, jump).max() < 0.6e-3
     assert r_err[jump] < 2.5e-3
@@ -143,7 +144,7 @@ def test_the_surrogate_allocator_follows_the_exact_one_along_the_motion(along_mo
 
 
 @pytest.mark.xfail(strict=True, reason="near wrap transitions along this motion the surrogate's "
-                   "moment arms are up to 0.43 mm off the exact paths (FCU, PT, ECRL), and EDCM's "
+                   "moment arms are up to 0.43 mm off the exact paths (FCU, ECRL), and EDCM's "
                    "1.8 mm at its path's jump at the wrist's neutral posture")
 def test_every_moment_arm_is_within_the_goal_along_the_motion(along_motion):
     _, out = along_motion

@@ -8,7 +8,7 @@ use std::time::SystemTime;
 use plant::models::arm_plant::ArmPlant;
 use plant::models::musculoskeletal::Musculoskeletal;
 use plant::models::path_surrogate::{
-    PathSurrogate, SplitMix, SurrogateSettings, DEFAULT_RANDOM_PROBES,
+    PathSurrogate, SplitMix, SurrogateSettings, DEFAULT_LINE_SPACING, DEFAULT_RANDOM_PROBES,
 };
 
 use crate::{ExportKind, ExportSettings, PATH_SURROGATE_FILE};
@@ -141,10 +141,13 @@ fn read_plant(
 }
 
 /// How an exported model's path surrogate is fitted: half the default spacing, so that on
-/// arm26 the interpolation error (O(h⁴)) stays below the integrator's (arm26: a grid per
-/// coordinate, 726 postures, 0.1 s).
+/// arm26 the interpolation error (O(h⁴)) stays below the integrator's, and the default 0.0025
+/// rad on a grid over one coordinate (arm26: a grid per coordinate, 4 820 postures, 0.3 s; its
+/// run's angle error against OpenSim's tight one 2.7e-6 rad at rtol = atol = 1e-5, 7.8e-6
+/// with 0.01 rad there).
 pub const SURROGATE: SurrogateSettings = SurrogateSettings {
     spacing: 0.01,
+    line_spacing: DEFAULT_LINE_SPACING,
     max_samples: 160_000,
     probe_points: 5,
     random_probes: DEFAULT_RANDOM_PROBES,
@@ -185,12 +188,14 @@ fn write_surrogate(path: &Path, surrogate: &PathSurrogate) -> Result<(), String>
         .map_err(|e| named(e.to_string()))
 }
 
-/// How MuscleAllocator's path surrogate is fitted: the default spacing (0.02 rad, at most
-/// 40 000 postures per grid). The allocator needs only the moment arms at the requested
-/// posture, and [`check_surrogate`] holds them to [`MOMENT_ARM_TOLERANCE`] where the geometry
-/// is smooth; on the MoBL forearm the fit samples 55 073 postures (about 11 s on 2 cores).
+/// How MuscleAllocator's path surrogate is fitted: the default spacing (0.02 rad, 0.0025 rad on
+/// a grid over one coordinate, at most 40 000 postures per grid). The allocator needs only the
+/// moment arms at the requested posture, and [`check_surrogate`] holds them to
+/// [`MOMENT_ARM_TOLERANCE`] where the geometry is smooth; on the MoBL forearm the fit samples
+/// 56 966 postures (8-11 s on 2 cores).
 pub const ALLOCATOR_SURROGATE: SurrogateSettings = SurrogateSettings {
     spacing: 0.02,
+    line_spacing: DEFAULT_LINE_SPACING,
     max_samples: 40_000,
     probe_points: 5,
     random_probes: DEFAULT_RANDOM_PROBES,

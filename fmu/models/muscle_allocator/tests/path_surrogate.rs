@@ -101,6 +101,7 @@ fn a_surrogate_too_coarse_for_the_check_is_refused() {
     let body = Musculoskeletal::load(&dir.join("model.osim"), &[]).unwrap();
     let coarse = SurrogateSettings {
         spacing: 0.6,
+        line_spacing: 0.6,
         max_samples: 25,
         probe_points: 5,
         random_probes: 0,

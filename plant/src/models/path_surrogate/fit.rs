@@ -54,6 +54,12 @@ impl SurrogateSettings {
         if !(self.spacing > 0.0 && self.spacing.is_finite()) {
             return Err(format!("spacing must be positive, got {}", self.spacing));
         }
+        if !(self.line_spacing > 0.0 && self.line_spacing.is_finite()) {
+            return Err(format!(
+                "line_spacing must be positive, got {}",
+                self.line_spacing
+            ));
+        }
         if self.probe_points < 2 {
             return Err("probe_points must be at least 2".into());
         }
@@ -176,7 +182,7 @@ fn parts(pieces_per_muscle: &[usize], spans: &[Vec<usize>]) -> Vec<Part> {
     parts
 }
 
-/// Points per grid coordinate from the settings' spacing, the spacing widened by 2 % at a
+/// Points per grid coordinate from the settings' spacing (`line_spacing` for a grid over one coordinate), the spacing widened by 2 % at a
 /// time until the grid has at most `max_samples` postures (or every coordinate is at
 /// [`MIN_POINTS`]).
 fn grid_points(
@@ -184,7 +190,11 @@ fn grid_points(
     ranges: &[[f64; 2]],
     settings: &SurrogateSettings,
 ) -> Vec<usize> {
-    let mut h = settings.spacing;
+    let mut h = if coordinates.len() == 1 {
+        settings.line_spacing
+    } else {
+        settings.spacing
+    };
     loop {
         let points: Vec<usize> = coordinates
             .iter()

@@ -27,7 +27,8 @@
 //!   pieces span what the muscle spans and the part is the whole muscle.
 //! - **Grids.** Parts that span the same set of coordinates share one regular grid over that
 //!   set, from each coordinate's range (a range that is not finite or empty: the default ± 1
-//!   rad), with points per coordinate from `spacing` (at least 4), the spacing widened evenly
+//!   rad), with points per coordinate from `spacing` (`line_spacing` for a grid over one
+//!   coordinate, whose samples are few; at least 4 points), the spacing widened evenly
 //!   over the grid's coordinates until the grid has at most `max_samples` postures. Every
 //!   posture of a grid is one `piece_geometry` call for the grid's muscles only (the
 //!   coordinates off the grid at their defaults), spread over threads; the samples land in
@@ -60,7 +61,8 @@
 //!
 //! Measured by `plant/tests/path_surrogate.rs` (release build; the MoBL test is `#[ignore]`d
 //! for the exact evaluations its check of transitions makes (50 s), run it with `--ignored`;
-//! default settings: spacing 0.02 rad, at most 40 000 postures per grid, 2 threads): the
+//! default settings: spacing 0.02 rad, 0.0025 rad over one coordinate, at most 40 000 postures
+//! per grid, 2 threads): the
 //! largest errors and the 99th percentile over (posture, muscle) at random postures off the
 //! fitting grid, and the largest errors *away from transitions*, where the muscle's wrap set is
 //! the same at the posture and at every grid sample the stencils combine and the exact
@@ -70,19 +72,20 @@
 //!
 //! | model | grids, postures sampled, fit | largest length / moment arm | 99 % | away from transitions | `geometry` | exact |
 //! | --- | --- | --- | --- | --- | --- | --- |
-//! | shipped forearm (18 muscles, 4 coordinates) | 5, 95 874, 0.3 s | 3.4e-4 / 1.4e-2 m | 7.6e-6 / 1.4e-4 m | 6.8e-9 / 1.2e-7 m | 1.9 µs (2.8 µs random) | 1.7 µs |
-//! | arm26 (6 muscles, 2 coordinates) | 2 (one per coordinate), 377, 0.02 s | 8.5e-3 / 2.4e-2 m | 5.1e-5 / 5.3e-5 m | 6.8e-7 / 8.0e-7 m | 0.3 µs | 80 µs |
-//! | MoBL forearm (50 muscles, 4 coordinates) | 6, 55 073, 11 s | 0.86 / 0.24 m | 2.7e-3 / 7.9e-4 m | 8.1e-7 / 6.2e-6 m | 1.2 µs (1.5 µs random) | 1050 µs |
+//! | shipped forearm (18 muscles, 4 coordinates) | 5, 99 769, 0.2 s | 3.4e-4 / 1.4e-2 m | 7.6e-6 / 1.4e-4 m | 6.1e-9 / 5.3e-8 m | 1.8 µs (2.5 µs random) | 1.9 µs |
+//! | arm26 (6 muscles, 2 coordinates) | 2 (one per coordinate), 4 820, 0.3 s | 1.9e-2 / 1.8e-2 m | 5.8e-8 / 9.8e-8 m | 7.2e-7 / 2.2e-6 m | 0.15 µs | 64 µs |
+//! | MoBL forearm (50 muscles, 4 coordinates) | 6, 56 966, 8-11 s | 0.86 / 0.24 m | 2.7e-3 / 7.9e-4 m | 8.1e-7 / 6.2e-6 m | 1.3 µs (1.7 µs random) | 850-1050 µs |
 //!
 //! The largest errors are where the exact path is discontinuous: arm26's TRIlong, whose
 //! glenoid wrap engages in a sliver about 2 mrad wide (its length 8.5 mm longer there),
-//! BIClong, whose humeral-head wrap flips sides near shoulder elevation -1.37 rad (its
-//! shoulder moment arm jumps from -0.010 to +0.018 m within 5 mrad), and the MoBL wrist
+//! BIClong, whose length jumps by 19 mm in a band of shoulder elevation 0.515-0.546 rad and
+//! whose humeral-head wrap flips sides near -1.37 rad (its shoulder moment arm jumps from
+//! -0.010 to +0.018 m within 5 mrad), and the MoBL wrist
 //! extensors and flexors (ECRL, FCU, EDCM) whose exact paths jump by decimetres: ECRL's length
 //! is about 0.57 m near full pronation (pro_sup -1.57 to -1.1 rad) but 0.88-0.90 m at postures
 //! scattered among those (neighbouring grid samples differ by 0.3 m), a wrap solution that
 //! fails there, which no interpolant of the samples can follow. Of the (posture, muscle) pairs
-//! drawn, about 6 % are near transitions for arm26 (h = 0.02 rad) and 16 % for MoBL. EDCM's
+//! drawn, about 1 % are near transitions for arm26 (h = 0.0025 rad) and 15 % for MoBL. EDCM's
 //! path jumps at the wrist's neutral posture itself: its length is 0.531 m at deviation and
 //! flexion 0 but 0.445 m at deviation 0.02 rad or flexion 0.01 rad.
 //! Where a wrap engages smoothly the length is C¹ and the moment arm has a kink; the stencil's
@@ -110,6 +113,10 @@ use super::musculoskeletal::Musculoskeletal;
 pub struct SurrogateSettings {
     /// The grid spacing aimed at (rad) (m for a translation).
     pub spacing: f64,
+    /// The spacing aimed at on a grid over one coordinate, whose samples are few (rad): a kink
+    /// where a wrap engages costs an error of about the slope jump times the spacing.
+    #[serde(default = "default_line_spacing")]
+    pub line_spacing: f64,
     /// The most postures one grid may have; the spacing is widened to stay within it.
     pub max_samples: usize,
     /// Points per coordinate of the probe grid that finds the spanned coordinates.
@@ -127,12 +134,21 @@ impl Default for SurrogateSettings {
     fn default() -> Self {
         Self {
             spacing: 0.02,
+            line_spacing: DEFAULT_LINE_SPACING,
             max_samples: 40_000,
             probe_points: 5,
             random_probes: DEFAULT_RANDOM_PROBES,
             threads: 0,
         }
     }
+}
+
+/// [`SurrogateSettings::line_spacing`] by default (rad): a grid over elbow flexion (2.27 rad)
+/// then has 909 points.
+pub const DEFAULT_LINE_SPACING: f64 = 0.0025;
+
+fn default_line_spacing() -> f64 {
+    DEFAULT_LINE_SPACING
 }
 
 /// [`SurrogateSettings::random_probes`] by default.
