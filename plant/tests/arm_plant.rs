@@ -428,7 +428,9 @@ fn mobl_forearm_with_its_rigid_tendon_runs_1_s_on_a_path_surrogate() {
     let body = Musculoskeletal::load(&path, &[]).unwrap();
     let settings = SurrogateSettings {
         spacing: 0.1,
+        line_spacing: 0.1,
         max_samples: 2000,
+        random_probes: 200,
         ..SurrogateSettings::default()
     };
     let start = Instant::now();

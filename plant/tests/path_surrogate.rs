@@ -41,7 +41,9 @@ fn settings(debug_samples: usize) -> SurrogateSettings {
     } else {
         SurrogateSettings {
             spacing: 0.1,
+            line_spacing: 0.1,
             max_samples: debug_samples,
+            random_probes: 200,
             ..SurrogateSettings::default()
         }
     }
@@ -442,5 +444,53 @@ fn path_pieces_add_up_to_their_muscles() {
         assert!(body
             .piece_geometry(&vec![0.0; coordinates.len()], &[n_muscles])
             .is_err());
+    }
+}
+
+/// A path whose first point is off (a ConditionalPathPoint) numbers its pieces as the whole
+/// path does: its first piece is then empty and the others keep their places (arm26's TRIlong
+/// with its origin made conditional on the elbow).
+#[test]
+fn a_path_whose_first_point_is_off_keeps_its_pieces_in_place() {
+    let Some(path) = shared("arm26.osim") else {
+        return;
+    };
+    let text = std::fs::read_to_string(&path).unwrap();
+    let start = text.find(r#"<PathPoint name="TRIlong-P1">"#).unwrap();
+    let end = start + text[start..].find("</PathPoint>").unwrap() + "</PathPoint>".len();
+    let origin = text[start..end]
+        .replace("<PathPoint ", "<ConditionalPathPoint ")
+        .replace(
+            "</PathPoint>",
+            "<socket_coordinate>/jointset/r_elbow/r_elbow_flex</socket_coordinate>\
+             <range>0.5 2</range></ConditionalPathPoint>",
+        );
+    let edited = format!("{}{}{}", &text[..start], origin, &text[end..]);
+    let model = plant::models::opensim::OsimModel::from_str(&edited).unwrap();
+    let body = Musculoskeletal::from_osim(model, &[]).unwrap();
+    let triceps = body
+        .muscle_names()
+        .iter()
+        .position(|m| m == "TRIlong")
+        .unwrap();
+    assert_eq!(
+        body.path_pieces()[triceps],
+        4,
+        "TRIlong is cut at P2, P3 and P4"
+    );
+    for (elbow, origin_on) in [(1.0, true), (0.2, false)] {
+        let q = [0.1, elbow];
+        let (lengths, arms) = body.piece_geometry(&q, &[triceps]).unwrap();
+        let (l, a) = body.muscle_geometry(&q).unwrap();
+        assert!((lengths.sum() - l[triceps]).abs() < 1e-12);
+        for k in 0..2 {
+            assert!((arms.row(k).sum() - a[(k, triceps)]).abs() < 1e-12);
+        }
+        // The piece from the origin to P2 is there only while the origin is on.
+        assert_eq!(lengths[0] > 0.0, origin_on, "elbow {elbow}: {lengths:?}");
+        assert!(
+            lengths.iter().skip(1).all(|&x| x > 0.0),
+            "elbow {elbow}: {lengths:?}"
+        );
     }
 }

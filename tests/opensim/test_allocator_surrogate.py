@@ -14,8 +14,8 @@ wrap transitions, where the surrogate misses the exact moment arm (measured over
 at the wrist's neutral posture that the motion holds (its length 0.531 m at deviation 0,
 0.445 m at deviation 0.02 rad); FCU 0.43 mm and ECRL 0.24 mm, whose wraps may engage any
 segment of their paths and keep them whole on a 4-D grid of about 0.15 rad (as EDCM's). PT and
-BRA, 0.31 and 0.09 mm off at a wrap's kink on 0.02 rad grids over one coordinate, are within
-0.015 mm on the 0.0025 rad ones those grids now take. Issue 15's goal of 0.05 mm along
+BRA, at a wrap's kink on grids over one coordinate, are within 0.015 mm there at 0.0025 rad
+(0.31 and 0.09 mm at 0.02 rad). Issue 15's goal of 0.05 mm along
 it is not met by this surrogate, which the strict xfail below states and which turns into a
 failure once a surrogate meets it. The forces differ by at most 0.32 N.
 """

@@ -140,11 +140,11 @@ fn read_plant(
     })
 }
 
-/// How an exported model's path surrogate is fitted: half the default spacing, so that on
-/// arm26 the interpolation error (O(h⁴)) stays below the integrator's, and the default 0.0025
-/// rad on a grid over one coordinate (arm26: a grid per coordinate, 4 820 postures, 0.3 s; its
-/// run's angle error against OpenSim's tight one 2.7e-6 rad at rtol = atol = 1e-5, 7.8e-6
-/// with 0.01 rad there).
+/// How an exported model's path surrogate is fitted: half the default spacing on grids over
+/// several coordinates (MoBL's), and the default 0.0025 rad on a grid over one coordinate,
+/// which is all arm26 has: 4 820 postures with the probes, 0.3 s; its run's angle error
+/// against OpenSim's tight one 2.7e-6 rad at rtol = atol = 1e-5 (7.8e-6 with 0.01 rad there),
+/// OpenSim's own at accuracy 1e-5 8.4e-6.
 pub const SURROGATE: SurrogateSettings = SurrogateSettings {
     spacing: 0.01,
     line_spacing: DEFAULT_LINE_SPACING,
@@ -245,7 +245,7 @@ pub struct SurrogateCheck {
 
 /// The least share of (muscle, posture) pairs [`check_surrogate`] must find smooth: a grid so
 /// coarse that its third differences exceed [`SMOOTH_THIRD_DIFFERENCES`] almost everywhere
-/// would otherwise pass a check that looked at nothing (measured: arm26 94 %, the MoBL forearm
+/// would otherwise pass a check that looked at nothing (measured: arm26 99 %, the MoBL forearm
 /// 84 % at [`ALLOCATOR_SURROGATE`]).
 pub const MIN_SMOOTH_SHARE: f64 = 0.25;
 

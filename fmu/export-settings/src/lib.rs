@@ -66,7 +66,8 @@ pub struct ExportSettings {
     pub path_surrogate: bool,
 }
 
-/// The fitted path surrogate's file in `resources/` (bincode), written when the FMU is packed.
+/// The fitted path surrogate's file in `resources/` (its own binary format,
+/// `PathSurrogate::write`), written when the FMU is packed.
 pub const PATH_SURROGATE_FILE: &str = "path_surrogate.bin";
 
 impl ExportSettings {

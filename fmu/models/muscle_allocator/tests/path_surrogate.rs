@@ -108,7 +108,7 @@ fn a_surrogate_too_coarse_for_the_check_is_refused() {
         threads: 0,
     };
     let Err(e) = checked_surrogate(&dir.join(SETTINGS_FILE), &settings, &body, &coarse) else {
-        panic!("a 5 x 5 surrogate of arm26 passed the check");
+        panic!("a surrogate of arm26 on grids of 9 and 5 points passed the check");
     };
     println!("{e}");
     assert!(

@@ -182,9 +182,9 @@ fn parts(pieces_per_muscle: &[usize], spans: &[Vec<usize>]) -> Vec<Part> {
     parts
 }
 
-/// Points per grid coordinate from the settings' spacing (`line_spacing` for a grid over one coordinate), the spacing widened by 2 % at a
-/// time until the grid has at most `max_samples` postures (or every coordinate is at
-/// [`MIN_POINTS`]).
+/// Points per grid coordinate from the settings' spacing (`line_spacing` for a grid over one
+/// coordinate), the spacing widened by 2 % at a time until the grid has at most `max_samples`
+/// postures (or every coordinate is at [`MIN_POINTS`]).
 fn grid_points(
     coordinates: &[usize],
     ranges: &[[f64; 2]],
@@ -200,7 +200,10 @@ fn grid_points(
             .iter()
             .map(|&k| {
                 let width = ranges[k][1] - ranges[k][0];
-                ((width / h).ceil() as usize + 1).max(MIN_POINTS)
+                // A float-to-integer cast saturates, so a tiny spacing gives usize::MAX here.
+                ((width / h).ceil() as usize)
+                    .saturating_add(1)
+                    .max(MIN_POINTS)
             })
             .collect();
         let count = points.iter().try_fold(1usize, |a, &b| a.checked_mul(b));

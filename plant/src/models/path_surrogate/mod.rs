@@ -15,16 +15,17 @@
 //!   coordinate) or of `random_probes` postures drawn over the ranges (a wrap that engages a
 //!   piece only over part of the ranges can miss the grid: MoBL's EDCM wraps over the proximal
 //!   row from its humerus piece at some postures), or its length changes by as much between
-//!   neighbouring probes of the grid (OpenSim's
-//!   moment arm leaves out a segment with both ends on one body even where one end is a moving
-//!   point, whose length still changes with the point's coordinate). A muscle's pieces are
+//!   neighbouring probes of the grid (OpenSim's moment arm leaves out a segment with both ends
+//!   on one body even where one end is a moving point, whose length still changes with the
+//!   point's coordinate). A muscle's pieces are
 //!   gathered into parts, one per span that is not within another of its pieces' spans, each
 //!   piece added to the first part whose span holds its own; a part is a function of its
 //!   span's coordinates only. So a muscle over four coordinates becomes two functions of two,
 //!   which a grid samples at a fine spacing within a budget where one 4-D grid is coarse. A
-//!   project (TOML) model's muscle is one piece. Where a wrap object can engage segments on
-//!   both sides of a cut (MoBL's ECRL, ECRB and FCU wraps, whose range is the whole path), the
-//!   pieces span what the muscle spans and the part is the whole muscle.
+//!   project (TOML) model's muscle is one piece. Where a wrap object engages segments on both
+//!   sides of a cut somewhere over the ranges (MoBL's ECRL, ECRB, FCU and EDCM, whose wraps
+//!   over the elbow or the proximal row may take any segment of their range), the pieces span
+//!   what the muscle spans and the part is the whole muscle.
 //! - **Grids.** Parts that span the same set of coordinates share one regular grid over that
 //!   set, from each coordinate's range (a range that is not finite or empty: the default ± 1
 //!   rad), with points per coordinate from `spacing` (`line_spacing` for a grid over one
@@ -35,8 +36,9 @@
 //!   fixed slots, so a fit is deterministic (bit for bit, whatever the thread count).
 //! - **Interpolant.** Each part's length and each of its moment-arm rows is interpolated
 //!   separately by the tensor product of 4-point cubic Lagrange stencils (the cell's two
-//!   points and one on each side, shifted inward at the grid's edges): exact for cubics, O(h⁴) where the path is
-//!   smooth, continuous everywhere (C⁰: the slope jumps between cells by O(h³)). A local
+//!   points and one on each side, shifted inward at the grid's edges): exact for cubics, O(h⁴)
+//!   where the path is smooth, continuous everywhere (C⁰: the slope jumps between cells by
+//!   O(h³)). A local
 //!   stencil rather than a global spline because OpenSim paths are not smooth everywhere: a
 //!   wrap that flips sides, or engages only in a thin sliver of postures, makes the exact
 //!   length jump by millimetres to centimetres, and a global (not-a-knot) spline spreads the
@@ -48,10 +50,10 @@
 //! - **Storage.** Each function's samples are kept as f32 deviations from its sample at the
 //!   grid's first node (an f64 base): the deviations are at most the path's excursion over the
 //!   grid (centimetres), so their rounding stays below 1e-9 m, far below the interpolation
-//!   error, and the samples take half the memory (arm26's exported surrogate 3.9 MB instead of
-//!   7.8). [`PathSurrogate::write`] and [`PathSurrogate::read`] keep a surrogate in its own
-//!   little-endian format (the samples raw), which loads at about the speed of a copy (arm26:
-//!   2-3 ms, where bincode of the f64 samples took 7-9 ms); serde still works for other uses.
+//!   error, and the samples take half the memory (the MoBL allocator's surrogate 6 MB instead
+//!   of 12; arm26's exported plant's 90 kB). [`PathSurrogate::write`] and
+//!   [`PathSurrogate::read`] keep a surrogate in its own little-endian format (the samples
+//!   raw), which loads at about the speed of a copy; serde still works for other uses.
 //! - **Outside the grid.** The moment arms are held at the grid's edge (each coordinate clamped
 //!   into its grid range), and the length is continued linearly with those edge moment arms,
 //!   l(q) = l(q_c) - Σ_k r_k(q_c) (q_k - q_c,k), so that it stays continuous and consistent
@@ -113,8 +115,9 @@ use super::musculoskeletal::Musculoskeletal;
 pub struct SurrogateSettings {
     /// The grid spacing aimed at (rad) (m for a translation).
     pub spacing: f64,
-    /// The spacing aimed at on a grid over one coordinate, whose samples are few (rad): a kink
-    /// where a wrap engages costs an error of about the slope jump times the spacing.
+    /// The spacing aimed at on a grid over one coordinate, whose samples are few (rad) (m for a
+    /// translation): a kink where a wrap engages costs an error of about the slope jump times
+    /// the spacing.
     #[serde(default = "default_line_spacing")]
     pub line_spacing: f64,
     /// The most postures one grid may have; the spacing is widened to stay within it.
@@ -160,8 +163,8 @@ fn default_random_probes() -> usize {
 
 /// The fewest points per grid coordinate (one 4-point stencil).
 const MIN_POINTS: usize = 4;
-/// A moment arm larger than this somewhere on the probe grid, or a length change as large
-/// between neighbouring probes, makes a coordinate spanned (m).
+/// A moment arm larger than this at some probe (of the grid or the random ones), or a length
+/// change as large between neighbouring probes of the grid, makes a coordinate spanned (m).
 const SPAN_THRESHOLD: f64 = 1e-9;
 
 /// What one fitted function gives: a muscle's length or one of its moment-arm rows.
