@@ -253,9 +253,7 @@ impl Musculoskeletal {
             BodySource::Arm(m) => Ok((m.moment_arms(q), m.actuator_moment_arms(q))),
             BodySource::OpenSim(m) => {
                 let all = m.moment_arms(&self.posture(q)).map_err(|e| e.to_string())?;
-                let free = &self.free;
-                let rows = DMatrix::from_fn(free.len(), all.ncols(), |r, c| all[(free[r], c)]);
-                Ok((rows, DMatrix::zeros(free.len(), 0)))
+                Ok((self.free_rows(&all), DMatrix::zeros(self.free.len(), 0)))
             }
         }
     }
@@ -291,8 +289,7 @@ impl Musculoskeletal {
                 let (all_lengths, all) = m
                     .lengths_and_moment_arms(&self.posture(q))
                     .map_err(|e| e.to_string())?;
-                let free = &self.free;
-                *moment_arms = DMatrix::from_fn(free.len(), all.ncols(), |r, c| all[(free[r], c)]);
+                *moment_arms = self.free_rows(&all);
                 *lengths = DVector::from_vec(all_lengths);
             }
         }
@@ -331,11 +328,14 @@ impl Musculoskeletal {
                 let (lengths, all) = m
                     .piece_lengths_and_moment_arms(&self.posture(q), muscles)
                     .map_err(|e| e.to_string())?;
-                let free = &self.free;
-                let rows = DMatrix::from_fn(free.len(), all.ncols(), |r, c| all[(free[r], c)]);
-                Ok((DVector::from_vec(lengths), rows))
+                Ok((DVector::from_vec(lengths), self.free_rows(&all)))
             }
         }
+    }
+
+    /// The free coordinates' rows of `all` (one row per independent coordinate).
+    fn free_rows(&self, all: &DMatrix<f64>) -> DMatrix<f64> {
+        DMatrix::from_fn(self.free.len(), all.ncols(), |r, c| all[(self.free[r], c)])
     }
 
     fn check_posture(&self, q: &[f64]) -> Result<(), String> {

@@ -301,22 +301,16 @@ impl Variables {
 
     /// The inputs into `i`, reusing its storage.
     pub(crate) fn inputs_into(&self, v: &Values, i: &mut Inputs) {
-        let c = |out: &mut Vec<f64>, f: fn(&CoordinateVars) -> Real| {
-            out.clear();
-            out.extend(self.coordinates.iter().map(|x| v[f(x)]));
-        };
-        c(&mut i.q_ref, |x| x.q_ref);
-        c(&mut i.qd_ref, |x| x.qd_ref);
-        c(&mut i.qdd_ref, |x| x.qdd_ref);
-        c(&mut i.q, |x| x.q);
-        c(&mut i.qd, |x| x.qd);
-        let m = |out: &mut Vec<f64>, f: fn(&MuscleVars) -> Real| {
-            out.clear();
-            out.extend(self.muscles.iter().map(|x| v[f(x)]));
-        };
-        m(&mut i.activation, |x| x.activation);
-        m(&mut i.fiber_length, |x| x.fiber_length);
-        m(&mut i.ratios, |x| x.ratio);
+        let c = &self.coordinates;
+        gather(v, c, &mut i.q_ref, |x| x.q_ref);
+        gather(v, c, &mut i.qd_ref, |x| x.qd_ref);
+        gather(v, c, &mut i.qdd_ref, |x| x.qdd_ref);
+        gather(v, c, &mut i.q, |x| x.q);
+        gather(v, c, &mut i.qd, |x| x.qd);
+        let m = &self.muscles;
+        gather(v, m, &mut i.activation, |x| x.activation);
+        gather(v, m, &mut i.fiber_length, |x| x.fiber_length);
+        gather(v, m, &mut i.ratios, |x| x.ratio);
         if v[self.assist_measured] {
             let assist = i.assist.get_or_insert_with(Vec::new);
             assist.clear();
@@ -353,4 +347,10 @@ impl Variables {
         v[self.residual] = o.residual;
         v[self.feasible] = o.feasible;
     }
+}
+
+/// `out` = the values of `f` of each of `items`, its storage reused.
+fn gather<T>(v: &Values, items: &[T], out: &mut Vec<f64>, f: fn(&T) -> Real) {
+    out.clear();
+    out.extend(items.iter().map(|x| v[f(x)]));
 }

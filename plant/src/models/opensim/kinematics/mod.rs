@@ -147,7 +147,7 @@ impl OsimModel {
     /// path into: one more than its interior points that are always on the path (fixed and
     /// moving points, not conditional ones).
     pub fn path_pieces(&self) -> Vec<usize> {
-        self.paths.iter().map(|p| p.cuts().count() + 1).collect()
+        self.paths.iter().map(GeometryPath::pieces).collect()
     }
 
     /// [`OsimModel::lengths_and_moment_arms`] of each piece of the paths of `muscles`
@@ -178,24 +178,26 @@ impl OsimModel {
         let paths: Vec<&GeometryPath> = muscles.iter().map(|&m| &self.paths[m]).collect();
         let pose = self.pose(self.all_coordinates(q_independent)?);
         let states: Vec<PathState> = paths.iter().map(|p| self.compute_path(p, &pose)).collect();
-        // Per muscle: its first column and, where split, the piece of each segment (pair of
-        // nodes); unsplit, every segment is in the muscle's one column.
-        let mut first = Vec::with_capacity(paths.len());
-        let mut columns = 0;
-        let segment_pieces: Vec<Vec<usize>> = paths
+        // Per muscle: its columns and, where split, the piece of each segment (pair of nodes);
+        // unsplit, every segment is in the muscle's one column.
+        let widths: Vec<usize> = paths
             .iter()
-            .zip(&states)
-            .map(|(path, state)| {
-                first.push(columns);
-                if split {
-                    columns += path.cuts().count() + 1;
-                    path.segment_pieces(state)
-                } else {
-                    columns += 1;
-                    Vec::new()
-                }
-            })
+            .map(|p| if split { p.pieces() } else { 1 })
             .collect();
+        let first: Vec<usize> = widths
+            .iter()
+            .scan(0, |next, &w| Some(std::mem::replace(next, *next + w)))
+            .collect();
+        let columns = widths.iter().sum();
+        let segment_pieces: Vec<Vec<usize>> = if split {
+            paths
+                .iter()
+                .zip(&states)
+                .map(|(path, state)| path.segment_pieces(state))
+                .collect()
+        } else {
+            Vec::new()
+        };
         let piece = |m: usize, s: usize| if split { segment_pieces[m][s] } else { 0 };
         let mut lengths = vec![0.0; columns];
         for (m, (path, state)) in paths.iter().zip(&states).enumerate() {
@@ -214,7 +216,7 @@ impl OsimModel {
             let minus = shifted(-DERIVATIVE_STEP)?;
             for (m, (path, state)) in paths.iter().zip(&states).enumerate() {
                 rates.clear();
-                rates.resize(if split { path.cuts().count() + 1 } else { 1 }, 0.0);
+                rates.resize(widths[m], 0.0);
                 for (s, pair) in state.nodes.windows(2).enumerate() {
                     let (a, b) = (pair[0], pair[1]);
                     if let (Node::Tangent { wrap: wa, .. }, Node::Tangent { wrap: wb, .. }) = (a, b)

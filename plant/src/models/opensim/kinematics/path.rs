@@ -375,11 +375,17 @@ impl OsimModel {
 }
 
 impl GeometryPath {
-    /// The interior path points that are always on the path (fixed and moving ones), where
-    /// [`OsimModel::piece_lengths_and_moment_arms`] cuts it.
-    pub(super) fn cuts(&self) -> impl Iterator<Item = usize> + '_ {
-        let interior = 1..self.points.len().saturating_sub(1);
-        interior.filter(|&i| !matches!(self.points[i].kind, PointKind::Conditional { .. }))
+    /// Whether point `i` is where [`OsimModel::piece_lengths_and_moment_arms`] cuts the path:
+    /// an interior point that is always on it (a fixed or moving one).
+    fn is_cut(&self, i: usize) -> bool {
+        i > 0
+            && i + 1 < self.points.len()
+            && !matches!(self.points[i].kind, PointKind::Conditional { .. })
+    }
+
+    /// The number of pieces the cuts make.
+    pub(super) fn pieces(&self) -> usize {
+        (0..self.points.len()).filter(|&i| self.is_cut(i)).count() + 1
     }
 
     /// The piece of each segment (pair of consecutive nodes) of the path found in `state`:
@@ -387,17 +393,13 @@ impl GeometryPath {
     /// (so that a path whose first points are inactive numbers its pieces as a whole one
     /// does).
     pub(super) fn segment_pieces(&self, state: &PathState) -> Vec<usize> {
-        let last = self.points.len().saturating_sub(1);
-        let is_cut = |i: usize| {
-            i > 0 && i < last && !matches!(self.points[i].kind, PointKind::Conditional { .. })
-        };
         let (mut piece, mut counted) = (0, 0);
         state
             .nodes
             .windows(2)
             .map(|pair| {
                 if let Node::Point(i) = pair[0] {
-                    piece += (counted..=i).filter(|&c| is_cut(c)).count();
+                    piece += (counted..=i).filter(|&c| self.is_cut(c)).count();
                     counted = i + 1;
                 }
                 piece
