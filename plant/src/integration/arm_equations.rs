@@ -126,6 +126,9 @@ struct EvaluationCache {
     generation: u64,
     /// Whether `point` is the evaluation at (y, generation).
     valid: bool,
+    /// Whether `point` has the muscles' partials (a Jacobian's evaluation), not only the rates
+    /// and forces (a Newton iterate's).
+    partials: bool,
     point: ArmOutputs,
     /// The held inputs [u, τ_ext], read per call.
     inputs: Vec<f64>,
@@ -137,13 +140,34 @@ impl EvaluationCache {
             y: Vec::new(),
             generation: 0,
             valid: false,
+            partials: false,
             point: plant.empty_outputs(),
             inputs: Vec::new(),
         }
     }
 
+    /// Whether `point` is the whole evaluation (partials included) at (y, generation).
     fn is_at(&self, y: &[f64], generation: u64) -> bool {
-        self.valid && self.generation == generation && same_bits(&self.y, y)
+        self.valid && self.partials && self.generation == generation && same_bits(&self.y, y)
+    }
+
+    /// The whole evaluation at `y` with the held inputs into `point`.
+    fn evaluate(
+        &mut self,
+        plant: &ArmPlant,
+        inputs: &HeldInputs,
+        y: &[f64],
+    ) -> Result<(), PlantError> {
+        let split = inputs.read_into(&mut self.inputs);
+        let (u, tau) = self.inputs.split_at(split);
+        self.valid = false;
+        plant.evaluate_into(y, u, tau, &mut self.point)?;
+        self.y.clear();
+        self.y.extend_from_slice(y);
+        self.generation = inputs.generation.load(Ordering::Relaxed);
+        self.valid = true;
+        self.partials = true;
+        Ok(())
     }
 }
 
@@ -211,19 +235,11 @@ impl ArmRhs {
         cache.matrix.resize(n * n, 0.0);
         let mut last = self.last.borrow_mut();
         let last = &mut *last;
-        let split = self.inputs.read_into(&mut last.inputs);
-        let (u, tau) = last.inputs.split_at(split);
         let mut result = Ok(());
         if !last.is_at(y, generation) {
-            last.valid = false;
-            result = self.plant.evaluate_into(y, u, tau, &mut last.point);
-            if result.is_ok() {
-                last.y.clear();
-                last.y.extend_from_slice(y);
-                last.generation = generation;
-                last.valid = true;
-            }
+            result = last.evaluate(&self.plant, &self.inputs, y);
         }
+        let tau = &last.inputs[self.plant.n_muscles()..];
         let result = result.and_then(|()| {
             match cache.origin.as_mut() {
                 Some(origin) if first_of_call && self.posture_holds(origin, y) => {
@@ -269,13 +285,15 @@ impl NonLinearOp for ArmRhs {
         let split = self.inputs.read_into(&mut last.inputs);
         let (u, tau) = last.inputs.split_at(split);
         last.valid = false;
-        match self.plant.evaluate_into(x, u, tau, &mut last.point) {
+        // A Newton iterate's evaluation: the rates and forces, no partials.
+        match self.plant.evaluate_values_into(x, u, tau, &mut last.point) {
             Ok(()) => {
                 self.plant.derivatives_from(&last.point, x, out);
                 last.y.clear();
                 last.y.extend_from_slice(x);
                 last.generation = self.inputs.generation.load(Ordering::Relaxed);
                 last.valid = true;
+                last.partials = false;
             }
             Err(e) => {
                 out.fill(f64::NAN);
@@ -369,6 +387,21 @@ impl ArmEquations {
         last.y.extend_from_slice(x);
         last.generation = self.rhs.inputs.generation.load(Ordering::Relaxed);
         last.valid = true;
+        last.partials = true;
+    }
+
+    /// ẋ into `dx` from the whole evaluation at x with the held inputs, kept for the Jacobian
+    /// that the step's start asks for next; on error `dx` is NaN and the error kept.
+    pub(crate) fn start_at(&self, x: &[f64], dx: &mut [f64]) {
+        self.rhs.calls.set(self.rhs.calls.get() + 1);
+        let mut last = self.rhs.last.borrow_mut();
+        match last.evaluate(&self.rhs.plant, &self.rhs.inputs, x) {
+            Ok(()) => self.rhs.plant.derivatives_from(&last.point, x, dx),
+            Err(e) => {
+                dx.fill(f64::NAN);
+                self.rhs.keep_error(e);
+            }
+        }
     }
 
     /// Where the posture part of the Jacobian the next call may reuse was taken.

@@ -18,8 +18,7 @@ use std::cell::RefCell;
 use std::sync::Arc;
 
 use diffsol::{
-    NonLinearOp, OdeBuilder, OdeEquations, OdeSolverMethod, OdeSolverState, Op, Tableau, Vector,
-    VectorCommon,
+    OdeBuilder, OdeEquations, OdeSolverMethod, OdeSolverState, Op, Tableau, Vector, VectorCommon,
 };
 
 use serde::{Deserialize, Serialize};
@@ -354,7 +353,7 @@ impl ArmSimulation {
                         .eqn
                         .start_from(state, &mut kept.point, s.dy.inner_mut().as_mut_slice());
                 } else {
-                    problem.eqn.rhs().call_inplace(s.y, time, s.dy);
+                    problem.eqn.start_at(state, s.dy.inner_mut().as_mut_slice());
                 }
                 *s.t = time;
                 match step_size {

@@ -112,6 +112,30 @@ impl ArmPlant {
         tau_ext: &[f64],
         out: &mut ArmOutputs,
     ) -> Result<(), PlantError> {
+        self.evaluate_with::<true>(x, u, tau_ext, out)
+    }
+
+    /// [`ArmPlant::evaluate_into`] for the rates and forces only (bit for bit the same): the
+    /// muscles' partials, which only a Jacobian reads, are left 0 where skipping them saves
+    /// work ([`ArmMuscle::muscle_values`](super::ArmMuscle::muscle_values)).
+    pub fn evaluate_values_into(
+        &self,
+        x: &[f64],
+        u: &[f64],
+        tau_ext: &[f64],
+        out: &mut ArmOutputs,
+    ) -> Result<(), PlantError> {
+        self.evaluate_with::<false>(x, u, tau_ext, out)
+    }
+
+    /// The evaluation, the muscles' partials computed where `PARTIALS`.
+    fn evaluate_with<const PARTIALS: bool>(
+        &self,
+        x: &[f64],
+        u: &[f64],
+        tau_ext: &[f64],
+        out: &mut ArmOutputs,
+    ) -> Result<(), PlantError> {
         self.check_sizes(x, u, tau_ext)?;
         let (n, m) = (self.n_coordinates(), self.n_muscles());
         let (q, qd) = (&x[..n], &x[n..2 * n]);
@@ -129,12 +153,12 @@ impl ArmPlant {
         out.fibers.clear();
         out.direct_partials.clear();
         for (j, muscle) in self.muscles.iter().enumerate() {
-            let d = muscle.muscle_dynamics(
-                a[j],
-                l_m[j],
-                out.geometry.lengths[j],
-                out.lengthening_speeds[j],
-            );
+            let (l_mt, speed) = (out.geometry.lengths[j], out.lengthening_speeds[j]);
+            let d = if PARTIALS {
+                muscle.muscle_dynamics(a[j], l_m[j], l_mt, speed)
+            } else {
+                muscle.muscle_values(a[j], l_m[j], l_mt, speed)
+            };
             out.fibers.push(d.fiber);
             out.direct_partials.push(d.direct);
         }
@@ -253,4 +277,49 @@ pub(super) fn speed_change(
     -(0..qd.len())
         .map(|c| (geometry.moment_arms[(c, j)] - point.geometry.moment_arms[(c, j)]) * qd[c])
         .sum::<f64>()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::models::musculoskeletal::Musculoskeletal;
+
+    /// A Newton iterate's evaluation gives the whole evaluation's rates and forces, bit for bit.
+    #[test]
+    fn the_values_only_evaluation_gives_the_same_rates_and_forces() {
+        let plant = ArmPlant::new(Musculoskeletal::forearm()).unwrap();
+        let (n, m) = (plant.n_coordinates(), plant.n_muscles());
+        let q0 = plant.dynamics().default_coordinates();
+        let mut x = plant
+            .equilibrium_state(&q0, &vec![0.0; n], &vec![0.2; m])
+            .unwrap();
+        // Off equilibrium: moving, the fibres away from their rest lengths.
+        for (i, v) in x.iter_mut().enumerate() {
+            *v += 1e-3 * ((i % 5) as f64 - 2.0);
+        }
+        let u: Vec<f64> = (0..m).map(|j| 0.1 + 0.04 * j as f64).collect();
+        let tau = vec![0.3; n];
+        let (mut whole, mut values) = (plant.empty_outputs(), plant.empty_outputs());
+        plant.evaluate_into(&x, &u, &tau, &mut whole).unwrap();
+        plant
+            .evaluate_values_into(&x, &u, &tau, &mut values)
+            .unwrap();
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        let fibres = |o: &ArmOutputs| {
+            o.fibers
+                .iter()
+                .flat_map(|f| [f.fiber_velocity, f.tendon_force, f.active_fiber_force])
+                .collect::<Vec<_>>()
+        };
+        assert_eq!(bits(&fibres(&values)), bits(&fibres(&whole)));
+        assert_eq!(bits(&values.accelerations), bits(&whole.accelerations));
+        let (mut dx_whole, mut dx_values) = (vec![0.0; x.len()], vec![0.0; x.len()]);
+        plant.derivatives_from(&whole, &x, &mut dx_whole);
+        plant.derivatives_from(&values, &x, &mut dx_values);
+        assert_eq!(bits(&dx_values), bits(&dx_whole));
+        assert!(whole
+            .fibers
+            .iter()
+            .any(|f| f.d_velocity_d_fiber_length != 0.0));
+    }
 }

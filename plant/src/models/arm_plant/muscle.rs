@@ -94,6 +94,29 @@ impl ArmMuscle {
         }
     }
 
+    /// [`ArmMuscle::muscle_dynamics`]' rates and forces (bit for bit) where the partials are
+    /// not needed: a Thelen muscle's are left 0 (computed for the others).
+    pub fn muscle_values(
+        &self,
+        activation: f64,
+        fiber_length: f64,
+        muscle_tendon_length: f64,
+        lengthening_speed: f64,
+    ) -> MuscleDynamics {
+        match self {
+            ArmMuscle::Thelen(m) => MuscleDynamics {
+                fiber: m.fiber_values(activation, fiber_length, muscle_tendon_length),
+                direct: DirectPartials::default(),
+            },
+            ArmMuscle::Millard(_) => self.muscle_dynamics(
+                activation,
+                fiber_length,
+                muscle_tendon_length,
+                lengthening_speed,
+            ),
+        }
+    }
+
     /// Fibre velocity, tendon force and their partials at (a, l_m, l_mt). For a rigid tendon
     /// this is the path at rest (l̇_mt = 0; [`ArmMuscle::muscle_dynamics`] takes the speed).
     pub fn fiber_dynamics(

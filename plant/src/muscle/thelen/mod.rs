@@ -520,6 +520,27 @@ impl ThelenMuscle {
         fiber_length: f64,
         muscle_tendon_length: f64,
     ) -> FiberDynamics {
+        self.fiber::<true>(activation, fiber_length, muscle_tendon_length)
+    }
+
+    /// [`Self::fiber_dynamics`]' values (bit for bit) without its partials (left 0), for an
+    /// evaluation that needs only the rates and forces (a Newton iterate's right-hand side).
+    pub fn fiber_values(
+        &self,
+        activation: f64,
+        fiber_length: f64,
+        muscle_tendon_length: f64,
+    ) -> FiberDynamics {
+        self.fiber::<false>(activation, fiber_length, muscle_tendon_length)
+    }
+
+    /// The fibre at (a, l_m, l_mt), its partials computed where `PARTIALS`.
+    fn fiber<const PARTIALS: bool>(
+        &self,
+        activation: f64,
+        fiber_length: f64,
+        muscle_tendon_length: f64,
+    ) -> FiberDynamics {
         let p = &self.parameters;
         let (lopt, ls, f0) = (
             p.optimal_fiber_length,
@@ -535,52 +556,46 @@ impl ThelenMuscle {
         let tl = muscle_tendon_length - lce * cos_phi;
         let (fpe, dfpe) = self.passive_force_length(lce_n);
         let fal = self.active_force_length(lce_n);
-        let dfal = self.d_active_force_length(lce_n, fal);
         // calcFiberVelocityInfo
         let (fse, dfse) = self.tendon_force_length(tl / ls);
         let afalfv = (fse / cos_phi) - fpe;
         let fv = afalfv / (a * fal);
         let v = self.normalised_velocity(a, fal, afalfv);
-        let scale = p.max_contraction_velocity * lopt;
         let clamped = fiber_length <= self.min_fiber_length && v.value <= 0.0;
-
+        let (fiber_velocity, active_fiber_force) = if clamped {
+            (0.0, 0.0)
+        } else {
+            (
+                v.value * p.max_contraction_velocity * lopt,
+                (a * fal * fv) * f0,
+            )
+        };
+        let mut out = FiberDynamics::at_rest((cos_phi, sin_phi), tl, fse * f0);
+        out.fiber_velocity = fiber_velocity;
+        out.active_fiber_force = active_fiber_force;
+        out.passive_fiber_force = fpe * f0;
+        if !PARTIALS {
+            return out;
+        }
+        let dfal = self.d_active_force_length(lce_n, fal);
+        let scale = p.max_contraction_velocity * lopt;
         // ∂l_t/∂l̂ = -(cos α - l̂ sin α dα/dl̂), ∂l_t/∂l_mt = 1.
         let dtl_dlce = lce * sin_phi * dphi - cos_phi;
         let dfse_dtl = dfse / ls;
-        let d_force_d_fiber_length = f0 * dfse_dtl * dtl_dlce * dlce;
-        let d_force_d_mt_length = f0 * dfse_dtl;
-
-        let (fiber_velocity, active_fiber_force, dv_da, dv_dl, dv_dlmt) = if clamped {
-            (0.0, 0.0, 0.0, 0.0, 0.0)
-        } else {
+        out.d_force_d_fiber_length = f0 * dfse_dtl * dtl_dlce * dlce;
+        out.d_force_d_mt_length = f0 * dfse_dtl;
+        if !clamped {
             // ∂F̃/∂l̂ and ∂F̃/∂l_mt.
             let dfm_dlce = dfse_dtl * dtl_dlce / cos_phi
                 + fse * sin_phi * dphi / (cos_phi * cos_phi)
                 - dfpe / lopt;
             let dfm_dlmt = dfse_dtl / cos_phi;
             let dv_dlce = v.d_active_length * dfal / lopt + v.d_force * dfm_dlce;
-            (
-                v.value * p.max_contraction_velocity * lopt,
-                (a * fal * fv) * f0,
-                scale * v.d_activation * da,
-                scale * dv_dlce * dlce,
-                scale * v.d_force * dfm_dlmt,
-            )
-        };
-        FiberDynamics {
-            fiber_velocity,
-            tendon_force: fse * f0,
-            active_fiber_force,
-            passive_fiber_force: fpe * f0,
-            cos_pennation: cos_phi,
-            sin_pennation: sin_phi,
-            tendon_length: tl,
-            d_velocity_d_activation: dv_da,
-            d_velocity_d_fiber_length: dv_dl,
-            d_velocity_d_mt_length: dv_dlmt,
-            d_force_d_fiber_length,
-            d_force_d_mt_length,
+            out.d_velocity_d_activation = scale * v.d_activation * da;
+            out.d_velocity_d_fiber_length = scale * dv_dlce * dlce;
+            out.d_velocity_d_mt_length = scale * v.d_force * dfm_dlmt;
         }
+        out
     }
 
     /// The tendon force f_T [N] and ∂f_T/∂l_m at (l_m, l_mt), as [`Self::fiber_dynamics`]
