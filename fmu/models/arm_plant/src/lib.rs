@@ -22,6 +22,8 @@ pub struct ArmPlantFmu {
     plant: Arc<ArmPlant>,
     vars: Variables,
     simulation: Option<ArmSimulation>,
+    /// The inputs (u, τ_ext) read for a step or the outputs (storage reused).
+    inputs: (Vec<f64>, Vec<f64>),
 }
 
 const DOCUMENTATION: &str = "\
@@ -64,6 +66,7 @@ impl ArmPlantFmu {
             plant: Arc::new(plant),
             vars,
             simulation: None,
+            inputs: (Vec::new(), Vec::new()),
         }
     }
 
@@ -87,12 +90,13 @@ impl ArmPlantFmu {
         ArmSimulation::new(self.plant.clone(), &x0, t0, rtol, atol).map_err(error)
     }
 
-    fn write_derived(&self, v: &mut Values) -> Result<(), ModelError> {
+    fn write_derived(&mut self, v: &mut Values) -> Result<(), ModelError> {
         let Some(s) = &self.simulation else {
             return Ok(());
         };
-        let (u, tau) = self.vars.inputs(v);
-        s.outputs_with(&u, &tau, |outputs| self.vars.write_derived(v, outputs))
+        let (u, tau) = &mut self.inputs;
+        self.vars.inputs_into(v, u, tau);
+        s.outputs_with(u, tau, |outputs| self.vars.write_derived(v, outputs))
             .map_err(|e| ModelError::Error(e.to_string()))
     }
 }
@@ -135,14 +139,15 @@ impl Model for ArmPlantFmu {
     }
 
     fn do_step(&mut self, v: &mut Values, t: f64, h: f64, _: &Context) -> Result<(), ModelError> {
-        let (u, tau) = self.vars.inputs(v);
+        let (u, tau) = &mut self.inputs;
+        self.vars.inputs_into(v, u, tau);
         let simulation = self
             .simulation
             .as_mut()
             .ok_or_else(|| ModelError::Error("the plant was not initialized".into()))?;
         // On failure the simulation stays at its last good state: the master may roll back.
         simulation
-            .advance_to(t + h, &u, &tau)
+            .advance_to(t + h, u, tau)
             .map_err(|e| ModelError::Discard(e.to_string()))?;
         self.vars.write_states(v, simulation.state());
         Ok(())

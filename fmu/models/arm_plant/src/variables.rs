@@ -263,12 +263,12 @@ impl Variables {
         (v[self.rtol], v[self.atol])
     }
 
-    /// (u, τ_ext) from the inputs.
-    pub(crate) fn inputs(&self, v: &Values) -> (Vec<f64>, Vec<f64>) {
-        (
-            self.muscles.iter().map(|m| v[m.excitation]).collect(),
-            self.coordinates.iter().map(|c| v[c.external]).collect(),
-        )
+    /// (u, τ_ext) from the inputs into `u` and `tau` (their storage reused).
+    pub(crate) fn inputs_into(&self, v: &Values, u: &mut Vec<f64>, tau: &mut Vec<f64>) {
+        u.clear();
+        u.extend(self.muscles.iter().map(|m| v[m.excitation]));
+        tau.clear();
+        tau.extend(self.coordinates.iter().map(|c| v[c.external]));
     }
 
     /// The state outputs from x = [q, q̇, a, l_m].
