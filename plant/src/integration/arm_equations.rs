@@ -118,9 +118,9 @@ fn same_bits(a: &[f64], b: &[f64]) -> bool {
     a.len() == b.len() && a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits())
 }
 
-/// The plant's evaluation at the last point the right-hand side was asked for, which the
-/// Jacobian asked for next at the same point (every step's first stage) reuses; its storage
-/// is reused by the next evaluation.
+/// The plant's last evaluation: a Newton iterate's (rates and forces only) or a whole one (a
+/// step's start, or the Jacobian's own), which the Jacobian asked for next at the same point
+/// reuses when it is whole; its storage is reused by the next evaluation.
 struct EvaluationCache {
     y: Vec<f64>,
     generation: u64,
@@ -130,7 +130,7 @@ struct EvaluationCache {
     /// and forces (a Newton iterate's).
     partials: bool,
     point: ArmOutputs,
-    /// The held inputs [u, τ_ext], read per call.
+    /// The held inputs [u, τ_ext] of the evaluation, read with it.
     inputs: Vec<f64>,
 }
 
@@ -147,7 +147,7 @@ impl EvaluationCache {
     }
 
     /// Whether `point` is the whole evaluation (partials included) at (y, generation).
-    fn is_at(&self, y: &[f64], generation: u64) -> bool {
+    fn is_whole_at(&self, y: &[f64], generation: u64) -> bool {
         self.valid && self.partials && self.generation == generation && same_bits(&self.y, y)
     }
 
@@ -236,7 +236,7 @@ impl ArmRhs {
         let mut last = self.last.borrow_mut();
         let last = &mut *last;
         let mut result = Ok(());
-        if !last.is_at(y, generation) {
+        if !last.is_whole_at(y, generation) {
             result = last.evaluate(&self.plant, &self.inputs, y);
         }
         let tau = &last.inputs[self.plant.n_muscles()..];
@@ -383,6 +383,8 @@ impl ArmEquations {
         self.rhs.plant.derivatives_from(point, x, dx);
         let mut last = self.rhs.last.borrow_mut();
         std::mem::swap(&mut last.point, point);
+        // The inputs it was made with, which the Jacobian at x reads (τ_ext).
+        self.rhs.inputs.read_into(&mut last.inputs);
         last.y.clear();
         last.y.extend_from_slice(x);
         last.generation = self.rhs.inputs.generation.load(Ordering::Relaxed);

@@ -477,6 +477,43 @@ mod tests {
     /// taken: a simulation restored from it (in place, or a new one through serde) reuses the
     /// same one, calls the same posture parts after it and continues bit for bit; one restored
     /// without it takes a posture part of its own.
+    /// Outputs read with the next call's inputs (an importer that sets its inputs, reads an
+    /// output, then steps) are the evaluation that call starts from: with external torques
+    /// changing every call, the run is bit for bit the one that never read them.
+    #[test]
+    fn outputs_read_with_the_next_inputs_change_no_bit() {
+        let (plant, x0) = forearm_at_rest();
+        let (n, m) = (plant.n_coordinates(), plant.n_muscles());
+        let u_at = |k: usize| -> Vec<f64> {
+            (0..m)
+                .map(|j| 0.3 + 0.25 * (0.02 * k as f64 + j as f64).sin())
+                .collect()
+        };
+        let tau_at = |k: usize| -> Vec<f64> {
+            (0..n)
+                .map(|c| 0.5 * (0.3 * k as f64 + c as f64).cos())
+                .collect()
+        };
+        let run = |read: bool| {
+            let mut sim = ArmSimulation::new(plant.clone(), &x0, 0.0, 1e-6, 1e-6).unwrap();
+            for k in 0..40 {
+                let (u, tau) = (u_at(k), tau_at(k));
+                if read {
+                    sim.outputs(&u, &tau).unwrap();
+                }
+                sim.advance_to((k + 1) as f64 * 1e-3, &u, &tau).unwrap();
+            }
+            let origin = sim.snapshot().jacobian_origin.map(|o| {
+                (o.state.iter().chain(&o.tau_ext))
+                    .map(|v| v.to_bits())
+                    .collect::<Vec<_>>()
+            });
+            let state = sim.state().iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+            (state, origin)
+        };
+        assert_eq!(run(true), run(false));
+    }
+
     #[test]
     fn a_restored_simulation_reuses_the_saved_posture_part() {
         let (plant, x0) = forearm_at_rest();

@@ -21,7 +21,8 @@ pub struct ArmOutputs {
     pub geometry: MuscleGeometry,
     /// ȧ of every muscle, with ∂ȧ/∂a.
     pub activation_rates: Vec<(f64, f64)>,
-    /// Fibre velocity, tendon force and their partials of every muscle.
+    /// Fibre velocity, tendon force and their partials of every muscle (the partials 0 where
+    /// [`ArmPlant::evaluate_values_into`] skipped them).
     pub fibers: Vec<FiberDynamics>,
     /// l̇_mt = -A(q)ᵀ q̇ [m/s] of every muscle (the moment arms are -∂l_mt/∂q).
     pub lengthening_speeds: Vec<f64>,
@@ -308,11 +309,23 @@ mod tests {
         let fibres = |o: &ArmOutputs| {
             o.fibers
                 .iter()
-                .flat_map(|f| [f.fiber_velocity, f.tendon_force, f.active_fiber_force])
+                .flat_map(|f| {
+                    [
+                        f.fiber_velocity,
+                        f.tendon_force,
+                        f.active_fiber_force,
+                        f.passive_fiber_force,
+                        f.tendon_length,
+                    ]
+                })
+                .chain(o.activation_rates.iter().flat_map(|&(r, d)| [r, d]))
+                .chain(o.lengthening_speeds.iter().copied())
+                .chain(o.muscle_torques.iter().copied())
+                .chain(o.limit_torques.iter().copied())
+                .chain(o.accelerations.iter().copied())
                 .collect::<Vec<_>>()
         };
         assert_eq!(bits(&fibres(&values)), bits(&fibres(&whole)));
-        assert_eq!(bits(&values.accelerations), bits(&whole.accelerations));
         let (mut dx_whole, mut dx_values) = (vec![0.0; x.len()], vec![0.0; x.len()]);
         plant.derivatives_from(&whole, &x, &mut dx_whole);
         plant.derivatives_from(&values, &x, &mut dx_values);

@@ -837,6 +837,45 @@ mod tests {
         }
     }
 
+    /// `fiber_values` is `fiber_dynamics` without the partials, bit for bit, on every branch
+    /// (the sample points visit each region of the force-velocity inverse) and clamped.
+    #[test]
+    fn the_values_are_those_of_the_whole_fibre() {
+        let values = |d: &FiberDynamics| {
+            [
+                d.fiber_velocity,
+                d.tendon_force,
+                d.active_fiber_force,
+                d.passive_fiber_force,
+                d.cos_pennation,
+                d.sin_pennation,
+                d.tendon_length,
+            ]
+            .map(f64::to_bits)
+        };
+        for m in [tri_long(), plain()] {
+            let lmin = m.minimum_fiber_length();
+            let ls = m.parameters.tendon_slack_length;
+            let clamped = [
+                (0.5, 0.9 * lmin, 0.9 * lmin * 0.1 + ls),
+                (0.01, 0.9 * lmin, lmin * 0.1 + ls * 1.05),
+                (0.0, m.parameters.optimal_fiber_length, 0.1 + ls),
+            ];
+            for (a, lm, lmt) in sample_points(&m).into_iter().chain(clamped) {
+                let (whole, only) = (m.fiber_dynamics(a, lm, lmt), m.fiber_values(a, lm, lmt));
+                assert_eq!(values(&only), values(&whole), "at {a} {lm} {lmt}");
+                let partials = [
+                    only.d_velocity_d_activation,
+                    only.d_velocity_d_fiber_length,
+                    only.d_velocity_d_mt_length,
+                    only.d_force_d_fiber_length,
+                    only.d_force_d_mt_length,
+                ];
+                assert_eq!(partials, [0.0; 5]);
+            }
+        }
+    }
+
     #[test]
     fn clamps_zero_the_partials() {
         let m = tri_long();
