@@ -436,6 +436,13 @@ mod tests {
         (plant, x0)
     }
 
+    /// Excitations of `m` muscles at call k, changing every call.
+    fn excitations(m: usize, k: usize) -> Vec<f64> {
+        (0..m)
+            .map(|j| 0.3 + 0.25 * (0.02 * k as f64 + j as f64).sin())
+            .collect()
+    }
+
     /// The kept evaluation of `outputs` changes nothing: runs that read the outputs after every
     /// step, or read them and then restore an earlier state, agree bit for bit with one that
     /// never reads them.
@@ -443,11 +450,7 @@ mod tests {
     fn reading_outputs_changes_no_bit() {
         let (plant, x0) = forearm_at_rest();
         let (n, m) = (plant.n_coordinates(), plant.n_muscles());
-        let u_at = |k: usize| -> Vec<f64> {
-            (0..m)
-                .map(|j| 0.3 + 0.25 * (0.02 * k as f64 + j as f64).sin())
-                .collect()
-        };
+        let u_at = |k: usize| excitations(m, k);
         let tau = vec![0.0; n];
         let run = |read: bool, detour: bool| {
             let mut sim = ArmSimulation::new(plant.clone(), &x0, 0.0, 1e-6, 1e-6).unwrap();
@@ -473,10 +476,6 @@ mod tests {
         assert_eq!(run(false, true), plain);
     }
 
-    /// A snapshot taken while calls reuse a posture part of the Jacobian carries where it was
-    /// taken: a simulation restored from it (in place, or a new one through serde) reuses the
-    /// same one, calls the same posture parts after it and continues bit for bit; one restored
-    /// without it takes a posture part of its own.
     /// Outputs read with the next call's inputs (an importer that sets its inputs, reads an
     /// output, then steps) are the evaluation that call starts from: with external torques
     /// changing every call, the run is bit for bit the one that never read them.
@@ -484,11 +483,7 @@ mod tests {
     fn outputs_read_with_the_next_inputs_change_no_bit() {
         let (plant, x0) = forearm_at_rest();
         let (n, m) = (plant.n_coordinates(), plant.n_muscles());
-        let u_at = |k: usize| -> Vec<f64> {
-            (0..m)
-                .map(|j| 0.3 + 0.25 * (0.02 * k as f64 + j as f64).sin())
-                .collect()
-        };
+        let u_at = |k: usize| excitations(m, k);
         let tau_at = |k: usize| -> Vec<f64> {
             (0..n)
                 .map(|c| 0.5 * (0.3 * k as f64 + c as f64).cos())
@@ -514,6 +509,10 @@ mod tests {
         assert_eq!(run(true), run(false));
     }
 
+    /// A snapshot taken while calls reuse a posture part of the Jacobian carries where it was
+    /// taken: a simulation restored from it (in place, or a new one through serde) reuses the
+    /// same one, calls the same posture parts after it and continues bit for bit; one restored
+    /// without it takes a posture part of its own.
     #[test]
     fn a_restored_simulation_reuses_the_saved_posture_part() {
         let (plant, x0) = forearm_at_rest();
