@@ -95,7 +95,7 @@ impl ArmMuscle {
     }
 
     /// [`ArmMuscle::muscle_dynamics`]' rates and forces (bit for bit) where the partials are
-    /// not needed: a Thelen muscle's are left 0 (computed for the others).
+    /// not needed: a compliant tendon's are left 0 (a rigid tendon's computed).
     pub fn muscle_values(
         &self,
         activation: f64,
@@ -103,17 +103,21 @@ impl ArmMuscle {
         muscle_tendon_length: f64,
         lengthening_speed: f64,
     ) -> MuscleDynamics {
-        match self {
-            ArmMuscle::Thelen(m) => MuscleDynamics {
-                fiber: m.fiber_values(activation, fiber_length, muscle_tendon_length),
-                direct: DirectPartials::default(),
-            },
-            ArmMuscle::Millard(_) => self.muscle_dynamics(
-                activation,
-                fiber_length,
-                muscle_tendon_length,
-                lengthening_speed,
-            ),
+        let fiber = match self {
+            ArmMuscle::Millard(m) if m.is_rigid_tendon() => {
+                return self.muscle_dynamics(
+                    activation,
+                    fiber_length,
+                    muscle_tendon_length,
+                    lengthening_speed,
+                )
+            }
+            ArmMuscle::Thelen(m) => m.fiber_values(activation, fiber_length, muscle_tendon_length),
+            ArmMuscle::Millard(m) => m.fiber_values(activation, fiber_length, muscle_tendon_length),
+        };
+        MuscleDynamics {
+            fiber,
+            direct: DirectPartials::default(),
         }
     }
 

@@ -275,6 +275,16 @@ pub(super) struct Curve {
 impl Curve {
     /// y(x) and dy/dx (`SmoothSegmentedFunction::calcValueAndDerivative`).
     pub(super) fn eval(&self, x: f64) -> (f64, f64) {
+        self.evaluate::<true>(x)
+    }
+
+    /// y(x) alone (`calcValue`), bit for bit [`Curve::eval`]'s.
+    pub(super) fn value(&self, x: f64) -> f64 {
+        self.evaluate::<false>(x).0
+    }
+
+    /// y(x), and dy/dx where `SLOPE` (NaN otherwise inside [x0, x1]).
+    fn evaluate<const SLOPE: bool>(&self, x: f64) -> (f64, f64) {
         if x < self.x0 {
             return (self.y0 + self.dydx0 * (x - self.x0), self.dydx0);
         }
@@ -294,7 +304,11 @@ impl Curve {
         let u = Self::solve_u(x, &self.x_powers[idx], &self.u_tables[idx]);
         // The derivatives in the Bernstein form: the power basis cancels where dx/du is small.
         let (px, py) = (&self.x[idx], &self.y[idx]);
-        (bezier(u, py, 0), bezier(u, py, 1) / bezier(u, px, 1))
+        let y = bezier(u, py, 0);
+        if !SLOPE {
+            return (y, f64::NAN);
+        }
+        (y, bezier(u, py, 1) / bezier(u, px, 1))
     }
 
     /// `SegmentedQuinticBezierToolkit::calcU`: x(u) = x by Newton's method to |x(u) - x| ≤ UTOL,

@@ -71,9 +71,9 @@ impl MillardMuscle {
         }
         macro_rules! multipliers {
             () => {
-                fal = self.active_force_length.eval(lce_n).0;
-                fpe = self.fiber_force_length.eval(lce_n).0;
-                fse = self.tendon_force_length.eval(tl_n).0;
+                fal = self.active_force_length.value(lce_n);
+                fpe = self.fiber_force_length.value(lce_n);
+                fse = self.tendon_force_length.value(tl_n);
             };
         }
         macro_rules! fiber_force {

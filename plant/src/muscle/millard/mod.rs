@@ -441,6 +441,37 @@ impl MillardMuscle {
         fiber_length: f64,
         muscle_tendon_length: f64,
     ) -> FiberDynamics {
+        self.fiber::<true>(activation, fiber_length, muscle_tendon_length)
+    }
+
+    /// [`Self::fiber_dynamics`]' values (bit for bit) without its partials (left 0; a rigid
+    /// tendon's computed), for an evaluation that needs only the rates and forces: the curves'
+    /// slopes are then only evaluated where the damped velocity's Newton iteration needs them.
+    pub fn fiber_values(
+        &self,
+        activation: f64,
+        fiber_length: f64,
+        muscle_tendon_length: f64,
+    ) -> FiberDynamics {
+        self.fiber::<false>(activation, fiber_length, muscle_tendon_length)
+    }
+
+    /// A curve's value and, where `PARTIALS`, its slope (0 otherwise).
+    fn curve<const PARTIALS: bool>(curve: &Curve, x: f64) -> (f64, f64) {
+        if PARTIALS {
+            curve.eval(x)
+        } else {
+            (curve.value(x), 0.0)
+        }
+    }
+
+    /// The fibre at (a, l_m, l_mt), its partials computed where `PARTIALS`.
+    fn fiber<const PARTIALS: bool>(
+        &self,
+        activation: f64,
+        fiber_length: f64,
+        muscle_tendon_length: f64,
+    ) -> FiberDynamics {
         if self.rigid {
             return self
                 .rigid_tendon_dynamics(activation, muscle_tendon_length, 0.0)
@@ -454,10 +485,10 @@ impl MillardMuscle {
         let (cos_phi, sin_phi, dphi) = self.pennation(lce).cos_sin_slope();
         let tl = muscle_tendon_length - lce * cos_phi;
         let tl_n = tl / ls;
-        let (fpe, dfpe) = self.fiber_force_length.eval(lce_n);
-        let (fal, dfal) = self.active_force_length.eval(lce_n);
+        let (fpe, dfpe) = Self::curve::<PARTIALS>(&self.fiber_force_length, lce_n);
+        let (fal, dfal) = Self::curve::<PARTIALS>(&self.active_force_length, lce_n);
         // calcFiberVelocityInfo
-        let (fse, dfse) = self.tendon_force_length.eval(tl_n);
+        let (fse, dfse) = Self::curve::<PARTIALS>(&self.tendon_force_length, tl_n);
         let beta = self.damping;
 
         // ∂l_t/∂l_m and the tendon force's partials.
@@ -469,6 +500,7 @@ impl MillardMuscle {
         // ṽ, f_V and ∂ṽ/∂(â, l_m, l_mt).
         let (dlce_n, fv, dv) = if self.damped {
             match self.damped_velocity(f0, a, fal, fpe, fse, beta, cos_phi) {
+                Some((v, fv, _)) if !PARTIALS => (v, fv, [0.0; 3]),
                 Some((v, fv, dfv)) => {
                     // g = F0 (a f_L f_V + f_PE + β ṽ) cos α - F0 f_T
                     let dg_dv = f0 * (a * fal * dfv + beta) * cos_phi;
@@ -485,20 +517,24 @@ impl MillardMuscle {
         } else {
             // calcUndampedFiberForceVelocityMultiplier and the inverse curve.
             let fv_req = (fse / cos_phi - fpe) / (a * fal);
-            let (v, dinv) = self.force_velocity_inverse.eval(fv_req);
-            let afl = a * fal;
-            let dreq_da = -fv_req / a;
-            let dreq_dlce = (dfse_dtl * dtl_dlce / cos_phi
-                + fse * sin_phi * dphi / (cos_phi * cos_phi)
-                - dfpe / lopt)
-                / afl
-                - fv_req * dfal / (lopt * fal);
-            let dreq_dlmt = dfse_dtl / cos_phi / afl;
-            (
-                v,
-                fv_req,
-                [dinv * dreq_da, dinv * dreq_dlce, dinv * dreq_dlmt],
-            )
+            let (v, dinv) = Self::curve::<PARTIALS>(&self.force_velocity_inverse, fv_req);
+            if PARTIALS {
+                let afl = a * fal;
+                let dreq_da = -fv_req / a;
+                let dreq_dlce = (dfse_dtl * dtl_dlce / cos_phi
+                    + fse * sin_phi * dphi / (cos_phi * cos_phi)
+                    - dfpe / lopt)
+                    / afl
+                    - fv_req * dfal / (lopt * fal);
+                let dreq_dlmt = dfse_dtl / cos_phi / afl;
+                (
+                    v,
+                    fv_req,
+                    [dinv * dreq_da, dinv * dreq_dlce, dinv * dreq_dlmt],
+                )
+            } else {
+                (v, fv_req, [0.0; 3])
+            }
         };
         let velocity = if self.damped {
             dlce_n * lopt * vmax
@@ -571,7 +607,7 @@ impl MillardMuscle {
         let mut err: f64 = 1.0e10;
         let mut iter = 0;
         let fv0 = (fse / cos_phi.max(0.01) - fpe) / (a.max(0.01) * fal.max(0.01));
-        let mut v = self.force_velocity_inverse.eval(fv0).0;
+        let mut v = self.force_velocity_inverse.value(fv0);
         v = v.clamp(-1.0, 1.0);
         let (mut fv, mut dfv) = (fv0, f64::NAN);
         while err.abs() > tol && iter < max_iter {
@@ -742,6 +778,50 @@ mod tests {
             }
         }
         points
+    }
+
+    /// `fiber_values` is `fiber_dynamics` without the partials, bit for bit, damped and undamped,
+    /// clamped or not; a curve's `value` is its `eval`'s.
+    #[test]
+    fn the_values_are_those_of_the_whole_fibre() {
+        let values = |d: &FiberDynamics| {
+            [
+                d.fiber_velocity,
+                d.tendon_force,
+                d.active_fiber_force,
+                d.passive_fiber_force,
+                d.cos_pennation,
+                d.sin_pennation,
+                d.tendon_length,
+            ]
+            .map(f64::to_bits)
+        };
+        for m in [tug(), delt1(0.1), delt1(0.0)] {
+            let short = m.minimum_fiber_length() * 0.9;
+            let clamped = (0.3, short, short + m.parameters().tendon_slack_length);
+            for (a, lm, lmt) in sample_points(&m).into_iter().chain([clamped]) {
+                let (whole, only) = (m.fiber_dynamics(a, lm, lmt), m.fiber_values(a, lm, lmt));
+                assert_eq!(values(&only), values(&whole), "at {a} {lm} {lmt}");
+                let partials = [
+                    only.d_velocity_d_activation,
+                    only.d_velocity_d_fiber_length,
+                    only.d_velocity_d_mt_length,
+                    only.d_force_d_fiber_length,
+                    only.d_force_d_mt_length,
+                ];
+                assert_eq!(partials, [0.0; 5]);
+            }
+            for k in 0..=300 {
+                let x = -0.5 + 2.5 * k as f64 / 300.0;
+                for curve in [
+                    &m.active_force_length,
+                    &m.fiber_force_length,
+                    &m.tendon_force_length,
+                ] {
+                    assert_eq!(curve.value(x).to_bits(), curve.eval(x).0.to_bits());
+                }
+            }
+        }
     }
 
     #[test]
