@@ -178,3 +178,56 @@ impl ArmMuscle {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::muscle::millard::{MillardMuscle, MillardParameters};
+    use crate::muscle::thelen::{ThelenMuscle, ThelenParameters};
+
+    /// `muscle_values` gives `muscle_dynamics`' rates and forces, bit for bit, for every kind of
+    /// muscle; a rigid tendon's whole dynamics.
+    #[test]
+    fn the_values_are_those_of_the_whole_dynamics() {
+        let thelen = ThelenParameters::with_defaults(500.0, 0.1, 0.2, 0.1);
+        let millard = |damping: f64, rigid: bool| {
+            let mut p = MillardParameters::with_defaults(800.0, 0.1, 0.2, 0.1);
+            p.fiber_damping = damping;
+            p.ignore_tendon_compliance = rigid;
+            ArmMuscle::Millard(Box::new(MillardMuscle::new(p).unwrap()))
+        };
+        let muscles = [
+            ArmMuscle::Thelen(ThelenMuscle::new(thelen).unwrap()),
+            millard(0.1, false),
+            millard(0.0, false),
+            millard(0.0, true),
+        ];
+        for muscle in &muscles {
+            for (a, l_m, strain, speed) in [
+                (0.05, 0.09, 0.01, -0.1),
+                (0.5, 0.1, 0.03, 0.0),
+                (0.9, 0.11, 0.02, 0.2),
+            ] {
+                let l_mt = l_m * 0.995 + 0.2 * (1.0 + strain);
+                let whole = muscle.muscle_dynamics(a, l_m, l_mt, speed);
+                let only = muscle.muscle_values(a, l_m, l_mt, speed);
+                let f = |d: &MuscleDynamics| {
+                    [
+                        d.fiber.fiber_velocity,
+                        d.fiber.tendon_force,
+                        d.fiber.active_fiber_force,
+                        d.fiber.passive_fiber_force,
+                        d.fiber.tendon_length,
+                    ]
+                    .map(f64::to_bits)
+                };
+                assert_eq!(f(&only), f(&whole));
+                if muscle.is_rigid_tendon() {
+                    assert_eq!(format!("{only:?}"), format!("{whole:?}"));
+                } else {
+                    assert_eq!(format!("{:?}", only.direct), format!("{:?}", whole.direct));
+                }
+            }
+        }
+    }
+}

@@ -278,6 +278,14 @@ impl Curve {
         self.evaluate::<true>(x)
     }
 
+    /// The x where the curve's segments start and end, in order (tests probe them).
+    #[cfg(test)]
+    pub(super) fn segment_ends(&self) -> Vec<f64> {
+        let mut ends: Vec<f64> = self.x.iter().map(|p| p[0]).collect();
+        ends.extend(self.x.last().map(|p| p[5]));
+        ends
+    }
+
     /// y(x) alone (`calcValue`), bit for bit [`Curve::eval`]'s.
     pub(super) fn value(&self, x: f64) -> f64 {
         self.evaluate::<false>(x).0

@@ -494,13 +494,17 @@ impl MillardMuscle {
         // ∂l_t/∂l_m and the tendon force's partials.
         let dtl_dlce = lce * sin_phi * dphi - cos_phi;
         let dfse_dtl = dfse / ls;
-        let d_force_d_fiber_length = f0 * dfse_dtl * dtl_dlce * dlce;
-        let d_force_d_mt_length = f0 * dfse_dtl;
+        let (d_force_d_fiber_length, d_force_d_mt_length) = if PARTIALS {
+            (f0 * dfse_dtl * dtl_dlce * dlce, f0 * dfse_dtl)
+        } else {
+            (0.0, 0.0)
+        };
 
         // ṽ, f_V and ∂ṽ/∂(â, l_m, l_mt).
         let (dlce_n, fv, dv) = if self.damped {
             match self.damped_velocity(f0, a, fal, fpe, fse, beta, cos_phi) {
                 Some((v, fv, _)) if !PARTIALS => (v, fv, [0.0; 3]),
+                None if !PARTIALS => (f64::NAN, f64::NAN, [0.0; 3]),
                 Some((v, fv, dfv)) => {
                     // g = F0 (a f_L f_V + f_PE + β ṽ) cos α - F0 f_T
                     let dg_dv = f0 * (a * fal * dfv + beta) * cos_phi;
@@ -797,8 +801,16 @@ mod tests {
             .map(f64::to_bits)
         };
         for m in [tug(), delt1(0.1), delt1(0.0)] {
-            let short = m.minimum_fiber_length() * 0.9;
-            let clamped = (0.3, short, short + m.parameters().tendon_slack_length);
+            // Below l_min with a slack tendon: the fibre is clamped (no velocity).
+            let l = m.minimum_fiber_length();
+            let cos = m.pennation(l).cos_sin_slope().0;
+            let clamped = (
+                0.3,
+                0.9 * l,
+                l * cos + 0.99 * m.parameters().tendon_slack_length,
+            );
+            let (a, lm, lmt) = clamped;
+            assert_eq!(m.fiber_dynamics(a, lm, lmt).fiber_velocity, 0.0);
             for (a, lm, lmt) in sample_points(&m).into_iter().chain([clamped]) {
                 let (whole, only) = (m.fiber_dynamics(a, lm, lmt), m.fiber_values(a, lm, lmt));
                 assert_eq!(values(&only), values(&whole), "at {a} {lm} {lmt}");
@@ -809,18 +821,37 @@ mod tests {
                     only.d_force_d_fiber_length,
                     only.d_force_d_mt_length,
                 ];
-                assert_eq!(partials, [0.0; 5]);
+                assert_eq!(partials.map(f64::to_bits), [0.0f64.to_bits(); 5]);
             }
-            for k in 0..=300 {
-                let x = -0.5 + 2.5 * k as f64 / 300.0;
-                for curve in [
-                    &m.active_force_length,
-                    &m.fiber_force_length,
-                    &m.tendon_force_length,
-                ] {
-                    assert_eq!(curve.value(x).to_bits(), curve.eval(x).0.to_bits());
+            let curves = [
+                &m.active_force_length,
+                &m.fiber_force_length,
+                &m.tendon_force_length,
+                &m.force_velocity,
+                &m.force_velocity_inverse,
+            ];
+            for curve in curves {
+                // Across the curve, at its segments' ends and beyond it.
+                let ends = curve.segment_ends();
+                let (lo, hi) = (ends[0] - 1.0, ends[ends.len() - 1] + 1.0);
+                let across = (0..=300).map(|k| lo + (hi - lo) * k as f64 / 300.0);
+                for x in across.chain(ends).chain([f64::NAN, f64::INFINITY]) {
+                    assert_eq!(
+                        curve.value(x).to_bits(),
+                        curve.eval(x).0.to_bits(),
+                        "at {x}"
+                    );
                 }
             }
+        }
+        // A rigid tendon's dynamics, partials included, either way.
+        let mut p = MillardParameters::with_defaults(1000.0, 0.1, 0.2, 0.0);
+        p.ignore_tendon_compliance = true;
+        let rigid = MillardMuscle::new(p).unwrap();
+        for (a, lm, lmt) in sample_points(&rigid) {
+            let whole = rigid.fiber_dynamics(a, lm, lmt);
+            let only = rigid.fiber_values(a, lm, lmt);
+            assert_eq!(format!("{only:?}"), format!("{whole:?}"));
         }
     }
 
