@@ -211,17 +211,7 @@ mod tests {
                 let l_mt = l_m * 0.995 + 0.2 * (1.0 + strain);
                 let whole = muscle.muscle_dynamics(a, l_m, l_mt, speed);
                 let only = muscle.muscle_values(a, l_m, l_mt, speed);
-                let f = |d: &MuscleDynamics| {
-                    [
-                        d.fiber.fiber_velocity,
-                        d.fiber.tendon_force,
-                        d.fiber.active_fiber_force,
-                        d.fiber.passive_fiber_force,
-                        d.fiber.tendon_length,
-                    ]
-                    .map(f64::to_bits)
-                };
-                assert_eq!(f(&only), f(&whole));
+                assert_eq!(only.fiber.value_bits(), whole.fiber.value_bits());
                 if muscle.is_rigid_tendon() {
                     assert_eq!(format!("{only:?}"), format!("{whole:?}"));
                 } else {

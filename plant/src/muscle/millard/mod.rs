@@ -788,18 +788,6 @@ mod tests {
     /// clamped or not; a curve's `value` is its `eval`'s.
     #[test]
     fn the_values_are_those_of_the_whole_fibre() {
-        let values = |d: &FiberDynamics| {
-            [
-                d.fiber_velocity,
-                d.tendon_force,
-                d.active_fiber_force,
-                d.passive_fiber_force,
-                d.cos_pennation,
-                d.sin_pennation,
-                d.tendon_length,
-            ]
-            .map(f64::to_bits)
-        };
         for m in [tug(), delt1(0.1), delt1(0.0)] {
             // Below l_min with a slack tendon: the fibre is clamped (no velocity).
             let l = m.minimum_fiber_length();
@@ -813,15 +801,8 @@ mod tests {
             assert_eq!(m.fiber_dynamics(a, lm, lmt).fiber_velocity, 0.0);
             for (a, lm, lmt) in sample_points(&m).into_iter().chain([clamped]) {
                 let (whole, only) = (m.fiber_dynamics(a, lm, lmt), m.fiber_values(a, lm, lmt));
-                assert_eq!(values(&only), values(&whole), "at {a} {lm} {lmt}");
-                let partials = [
-                    only.d_velocity_d_activation,
-                    only.d_velocity_d_fiber_length,
-                    only.d_velocity_d_mt_length,
-                    only.d_force_d_fiber_length,
-                    only.d_force_d_mt_length,
-                ];
-                assert_eq!(partials.map(f64::to_bits), [0.0f64.to_bits(); 5]);
+                assert_eq!(only.value_bits(), whole.value_bits(), "at {a} {lm} {lmt}");
+                assert_eq!(only.partial_bits(), [0.0f64.to_bits(); 5]);
             }
             let curves = [
                 &m.active_force_length,

@@ -211,6 +211,35 @@ pub struct FiberDynamics {
 }
 
 impl FiberDynamics {
+    /// The values' bits (velocity, forces, pennation, tendon length), which the values-only
+    /// evaluations must reproduce.
+    #[cfg(test)]
+    pub(crate) fn value_bits(&self) -> [u64; 7] {
+        [
+            self.fiber_velocity,
+            self.tendon_force,
+            self.active_fiber_force,
+            self.passive_fiber_force,
+            self.cos_pennation,
+            self.sin_pennation,
+            self.tendon_length,
+        ]
+        .map(f64::to_bits)
+    }
+
+    /// The partials' bits.
+    #[cfg(test)]
+    pub(crate) fn partial_bits(&self) -> [u64; 5] {
+        [
+            self.d_velocity_d_activation,
+            self.d_velocity_d_fiber_length,
+            self.d_velocity_d_mt_length,
+            self.d_force_d_fiber_length,
+            self.d_force_d_mt_length,
+        ]
+        .map(f64::to_bits)
+    }
+
     /// α [rad] (`getPennationAngle`).
     pub fn pennation_angle(&self) -> f64 {
         self.sin_pennation.atan2(self.cos_pennation)
@@ -841,18 +870,6 @@ mod tests {
     /// (the sample points visit each region of the force-velocity inverse) and clamped.
     #[test]
     fn the_values_are_those_of_the_whole_fibre() {
-        let values = |d: &FiberDynamics| {
-            [
-                d.fiber_velocity,
-                d.tendon_force,
-                d.active_fiber_force,
-                d.passive_fiber_force,
-                d.cos_pennation,
-                d.sin_pennation,
-                d.tendon_length,
-            ]
-            .map(f64::to_bits)
-        };
         for m in [tri_long(), plain()] {
             let lmin = m.minimum_fiber_length();
             let ls = m.parameters.tendon_slack_length;
@@ -863,15 +880,8 @@ mod tests {
             ];
             for (a, lm, lmt) in sample_points(&m).into_iter().chain(clamped) {
                 let (whole, only) = (m.fiber_dynamics(a, lm, lmt), m.fiber_values(a, lm, lmt));
-                assert_eq!(values(&only), values(&whole), "at {a} {lm} {lmt}");
-                let partials = [
-                    only.d_velocity_d_activation,
-                    only.d_velocity_d_fiber_length,
-                    only.d_velocity_d_mt_length,
-                    only.d_force_d_fiber_length,
-                    only.d_force_d_mt_length,
-                ];
-                assert_eq!(partials, [0.0; 5]);
+                assert_eq!(only.value_bits(), whole.value_bits(), "at {a} {lm} {lmt}");
+                assert_eq!(only.partial_bits(), [0.0f64.to_bits(); 5]);
             }
         }
     }
