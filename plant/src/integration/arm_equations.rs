@@ -151,8 +151,9 @@ impl EvaluationCache {
         self.valid && self.partials && self.generation == generation && same_bits(&self.y, y)
     }
 
-    /// The whole evaluation at `y` with the held inputs into `point`.
-    fn evaluate(
+    /// The evaluation at `y` with the held inputs into `point`: the whole one where
+    /// `PARTIALS`, else the rates and forces only (a Newton iterate's).
+    fn evaluate<const PARTIALS: bool>(
         &mut self,
         plant: &ArmPlant,
         inputs: &HeldInputs,
@@ -161,13 +162,19 @@ impl EvaluationCache {
         let split = inputs.read_into(&mut self.inputs);
         let (u, tau) = self.inputs.split_at(split);
         self.valid = false;
-        plant.evaluate_into(y, u, tau, &mut self.point)?;
+        plant.evaluate_with::<PARTIALS>(y, u, tau, &mut self.point)?;
+        self.keep(inputs, y, PARTIALS);
+        Ok(())
+    }
+
+    /// Marks `point` as the evaluation at `y` with the inputs of this generation (already in
+    /// `inputs`).
+    fn keep(&mut self, inputs: &HeldInputs, y: &[f64], partials: bool) {
         self.y.clear();
         self.y.extend_from_slice(y);
         self.generation = inputs.generation.load(Ordering::Relaxed);
         self.valid = true;
-        self.partials = true;
-        Ok(())
+        self.partials = partials;
     }
 }
 
@@ -200,6 +207,20 @@ square_op!(
 );
 
 impl ArmRhs {
+    /// ẋ at x into `out` from the evaluation there (whole where `PARTIALS`), kept for a
+    /// Jacobian at x; on error `out` is NaN and the error kept.
+    fn rate<const PARTIALS: bool>(&self, x: &[f64], out: &mut [f64]) {
+        self.calls.set(self.calls.get() + 1);
+        let mut last = self.last.borrow_mut();
+        match last.evaluate::<PARTIALS>(&self.plant, &self.inputs, x) {
+            Ok(()) => self.plant.derivatives_from(&last.point, x, out),
+            Err(e) => {
+                out.fill(f64::NAN);
+                self.keep_error(e);
+            }
+        }
+    }
+
     fn keep_error(&self, e: PlantError) {
         self.error.borrow_mut().get_or_insert(e);
     }
@@ -237,7 +258,7 @@ impl ArmRhs {
         let last = &mut *last;
         let mut result = Ok(());
         if !last.is_whole_at(y, generation) {
-            result = last.evaluate(&self.plant, &self.inputs, y);
+            result = last.evaluate::<true>(&self.plant, &self.inputs, y);
         }
         let tau = &last.inputs[self.plant.n_muscles()..];
         let result = result.and_then(|()| {
@@ -278,28 +299,8 @@ impl ArmRhs {
 
 impl NonLinearOp for ArmRhs {
     fn call_inplace(&self, x: &Vect, _t: f64, y: &mut Vect) {
-        self.calls.set(self.calls.get() + 1);
-        let (x, out) = (x.inner().as_slice(), y.inner_mut().as_mut_slice());
-        let mut last = self.last.borrow_mut();
-        let last = &mut *last;
-        let split = self.inputs.read_into(&mut last.inputs);
-        let (u, tau) = last.inputs.split_at(split);
-        last.valid = false;
         // A Newton iterate's evaluation: the rates and forces, no partials.
-        match self.plant.evaluate_values_into(x, u, tau, &mut last.point) {
-            Ok(()) => {
-                self.plant.derivatives_from(&last.point, x, out);
-                last.y.clear();
-                last.y.extend_from_slice(x);
-                last.generation = self.inputs.generation.load(Ordering::Relaxed);
-                last.valid = true;
-                last.partials = false;
-            }
-            Err(e) => {
-                out.fill(f64::NAN);
-                self.keep_error(e);
-            }
-        }
+        self.rate::<false>(x.inner().as_slice(), y.inner_mut().as_mut_slice());
     }
 }
 
@@ -385,25 +386,13 @@ impl ArmEquations {
         std::mem::swap(&mut last.point, point);
         // The inputs it was made with, which the Jacobian at x reads (τ_ext).
         self.rhs.inputs.read_into(&mut last.inputs);
-        last.y.clear();
-        last.y.extend_from_slice(x);
-        last.generation = self.rhs.inputs.generation.load(Ordering::Relaxed);
-        last.valid = true;
-        last.partials = true;
+        last.keep(&self.rhs.inputs, x, true);
     }
 
     /// ẋ into `dx` from the whole evaluation at x with the held inputs, kept for the Jacobian
     /// that the step's start asks for next; on error `dx` is NaN and the error kept.
     pub(crate) fn start_at(&self, x: &[f64], dx: &mut [f64]) {
-        self.rhs.calls.set(self.rhs.calls.get() + 1);
-        let mut last = self.rhs.last.borrow_mut();
-        match last.evaluate(&self.rhs.plant, &self.rhs.inputs, x) {
-            Ok(()) => self.rhs.plant.derivatives_from(&last.point, x, dx),
-            Err(e) => {
-                dx.fill(f64::NAN);
-                self.rhs.keep_error(e);
-            }
-        }
+        self.rhs.rate::<true>(x, dx);
     }
 
     /// Where the posture part of the Jacobian the next call may reuse was taken.

@@ -130,7 +130,7 @@ impl ArmPlant {
     }
 
     /// The evaluation, the muscles' partials computed where `PARTIALS`.
-    fn evaluate_with<const PARTIALS: bool>(
+    pub(crate) fn evaluate_with<const PARTIALS: bool>(
         &self,
         x: &[f64],
         u: &[f64],
@@ -155,11 +155,7 @@ impl ArmPlant {
         out.direct_partials.clear();
         for (j, muscle) in self.muscles.iter().enumerate() {
             let (l_mt, speed) = (out.geometry.lengths[j], out.lengthening_speeds[j]);
-            let d = if PARTIALS {
-                muscle.muscle_dynamics(a[j], l_m[j], l_mt, speed)
-            } else {
-                muscle.muscle_values(a[j], l_m[j], l_mt, speed)
-            };
+            let d = muscle.dynamics::<PARTIALS>(a[j], l_m[j], l_mt, speed);
             out.fibers.push(d.fiber);
             out.direct_partials.push(d.direct);
         }

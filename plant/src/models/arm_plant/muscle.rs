@@ -74,6 +74,39 @@ impl ArmMuscle {
         muscle_tendon_length: f64,
         lengthening_speed: f64,
     ) -> MuscleDynamics {
+        self.dynamics::<true>(
+            activation,
+            fiber_length,
+            muscle_tendon_length,
+            lengthening_speed,
+        )
+    }
+
+    /// [`ArmMuscle::muscle_dynamics`]' rates and forces (bit for bit) where the partials are
+    /// not needed: a compliant tendon's are left 0 (a rigid tendon's computed).
+    pub fn muscle_values(
+        &self,
+        activation: f64,
+        fiber_length: f64,
+        muscle_tendon_length: f64,
+        lengthening_speed: f64,
+    ) -> MuscleDynamics {
+        self.dynamics::<false>(
+            activation,
+            fiber_length,
+            muscle_tendon_length,
+            lengthening_speed,
+        )
+    }
+
+    /// The muscle's dynamics, a compliant tendon's partials computed where `PARTIALS`.
+    pub(super) fn dynamics<const PARTIALS: bool>(
+        &self,
+        activation: f64,
+        fiber_length: f64,
+        muscle_tendon_length: f64,
+        lengthening_speed: f64,
+    ) -> MuscleDynamics {
         match self {
             ArmMuscle::Millard(m) if m.is_rigid_tendon() => {
                 let r =
@@ -88,36 +121,9 @@ impl ArmMuscle {
                 }
             }
             _ => MuscleDynamics {
-                fiber: self.fiber_dynamics(activation, fiber_length, muscle_tendon_length),
+                fiber: self.fiber::<PARTIALS>(activation, fiber_length, muscle_tendon_length),
                 direct: DirectPartials::default(),
             },
-        }
-    }
-
-    /// [`ArmMuscle::muscle_dynamics`]' rates and forces (bit for bit) where the partials are
-    /// not needed: a compliant tendon's are left 0 (a rigid tendon's computed).
-    pub fn muscle_values(
-        &self,
-        activation: f64,
-        fiber_length: f64,
-        muscle_tendon_length: f64,
-        lengthening_speed: f64,
-    ) -> MuscleDynamics {
-        let fiber = match self {
-            ArmMuscle::Millard(m) if m.is_rigid_tendon() => {
-                return self.muscle_dynamics(
-                    activation,
-                    fiber_length,
-                    muscle_tendon_length,
-                    lengthening_speed,
-                )
-            }
-            ArmMuscle::Thelen(m) => m.fiber_values(activation, fiber_length, muscle_tendon_length),
-            ArmMuscle::Millard(m) => m.fiber_values(activation, fiber_length, muscle_tendon_length),
-        };
-        MuscleDynamics {
-            fiber,
-            direct: DirectPartials::default(),
         }
     }
 
@@ -129,13 +135,22 @@ impl ArmMuscle {
         fiber_length: f64,
         muscle_tendon_length: f64,
     ) -> FiberDynamics {
+        self.fiber::<true>(activation, fiber_length, muscle_tendon_length)
+    }
+
+    /// The fibre, its partials computed where `PARTIALS` (each model's `fiber_values` else).
+    fn fiber<const PARTIALS: bool>(
+        &self,
+        activation: f64,
+        fiber_length: f64,
+        muscle_tendon_length: f64,
+    ) -> FiberDynamics {
+        let (a, l, lmt) = (activation, fiber_length, muscle_tendon_length);
         match self {
-            ArmMuscle::Thelen(m) => {
-                m.fiber_dynamics(activation, fiber_length, muscle_tendon_length)
-            }
-            ArmMuscle::Millard(m) => {
-                m.fiber_dynamics(activation, fiber_length, muscle_tendon_length)
-            }
+            ArmMuscle::Thelen(m) if PARTIALS => m.fiber_dynamics(a, l, lmt),
+            ArmMuscle::Thelen(m) => m.fiber_values(a, l, lmt),
+            ArmMuscle::Millard(m) if PARTIALS => m.fiber_dynamics(a, l, lmt),
+            ArmMuscle::Millard(m) => m.fiber_values(a, l, lmt),
         }
     }
 
