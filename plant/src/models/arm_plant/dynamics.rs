@@ -40,9 +40,14 @@ pub struct ArmOutputs {
 /// A f_T, per coordinate, into `torques`.
 fn muscle_torques(geometry: &MuscleGeometry, fibers: &[FiberDynamics], torques: &mut [f64]) {
     torques.fill(0.0);
-    for (j, fiber) in fibers.iter().enumerate() {
-        for (c, t) in torques.iter_mut().enumerate() {
-            *t += geometry.moment_arms[(c, j)] * fiber.tendon_force;
+    let n = torques.len();
+    if n == 0 {
+        return;
+    }
+    // A column of the (column-major) moment arms is one muscle's.
+    for (arms, fiber) in geometry.moment_arms.as_slice().chunks_exact(n).zip(fibers) {
+        for (t, r) in torques.iter_mut().zip(arms) {
+            *t += r * fiber.tendon_force;
         }
     }
 }
@@ -146,11 +151,13 @@ impl ArmPlant {
         out.activation_rates
             .extend((0..m).map(|j| self.muscles[j].activation_rate(u[j], a[j])));
         out.lengthening_speeds.clear();
-        out.lengthening_speeds.extend((0..m).map(|j| {
-            -(0..n)
-                .map(|c| out.geometry.moment_arms[(c, j)] * qd[c])
-                .sum::<f64>()
-        }));
+        if n == 0 {
+            out.lengthening_speeds.resize(m, 0.0);
+        } else {
+            let arms = out.geometry.moment_arms.as_slice().chunks_exact(n);
+            out.lengthening_speeds
+                .extend(arms.map(|arms| -arms.iter().zip(qd).map(|(r, v)| r * v).sum::<f64>()));
+        }
         out.fibers.clear();
         out.direct_partials.clear();
         for (j, muscle) in self.muscles.iter().enumerate() {

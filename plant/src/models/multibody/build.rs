@@ -43,20 +43,19 @@ impl Multibody {
                 &Placement::identity(),
             );
             node_of_segment[i] = Some(nodes.len());
-            nodes.push(Node {
-                parent: node_of_segment[p],
-                offset: Placement {
+            nodes.push(Node::new(
+                node_of_segment[p],
+                Placement {
                     rotation: nalgebra::Matrix3::identity(),
                     translation: Vector3::from(joint.origin),
                 },
-                primitive: Primitive {
+                Primitive {
                     kind: MotionKind::Rotation,
                     axis: Vector3::from(joint.axis).normalize(),
                     drive: Drive::identity(coordinate),
                 },
-                inertia: (segment.mass > 0.0 || segment.inertia.iter().any(|&i| i != 0.0))
-                    .then_some(body),
-            });
+                (segment.mass > 0.0 || segment.inertia.iter().any(|&i| i != 0.0)).then_some(body),
+            ));
         }
         let names: Vec<String> = model
             .coordinate_names()
@@ -183,16 +182,16 @@ impl Multibody {
                             }
                             MotionKind::Translation => axis.axis,
                         };
-                        nodes.push(Node {
-                            parent: node,
-                            offset: pending,
-                            primitive: Primitive {
+                        nodes.push(Node::new(
+                            node,
+                            pending,
+                            Primitive {
                                 kind,
                                 axis: direction,
                                 drive: drive.then(1.0, axis.function),
                             },
-                            inertia: None,
-                        });
+                            None,
+                        ));
                         node = Some(nodes.len() - 1);
                         pending = Placement::identity();
                     }

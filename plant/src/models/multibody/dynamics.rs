@@ -7,7 +7,7 @@ use std::cell::RefCell;
 use nalgebra::{Matrix3, Vector3};
 
 use super::spatial::{Force, Motion, SpatialInertia};
-use super::tree::{rotation_about, MotionKind};
+use super::tree::MotionKind;
 use super::Multibody;
 
 /// Per-node and per-coordinate arrays of one evaluation, kept between calls so that the hot calls
@@ -57,8 +57,10 @@ pub(super) fn with_posture_workspace<R>(f: impl FnOnce(&mut Workspace) -> R) -> 
 }
 
 impl Workspace {
-    /// Sizes the arrays for `nodes` nodes and `n` coordinates (no allocation once grown).
     fn prepare(&mut self, nodes: usize, n: usize) {
+        if self.rotation.len() == nodes && self.mass_matrix.len() == n * n {
+            return;
+        }
         self.rotation.resize(nodes, Matrix3::identity());
         self.position.resize(nodes, Vector3::zeros());
         self.axis.resize(nodes, Motion::zero());
@@ -71,6 +73,30 @@ impl Workspace {
         self.inertia.resize(nodes, SpatialInertia::default());
         self.composite.resize(nodes, SpatialInertia::default());
         self.mass_matrix.resize(n * n, 0.0);
+    }
+
+    /// Asserts that the arrays have `nodes` entries, which lets the passes index them
+    /// without a check per access.
+    #[inline(always)]
+    fn check_sizes(&self, nodes: usize) {
+        assert!(
+            [
+                self.rotation.len(),
+                self.position.len(),
+                self.axis.len(),
+                self.slope.len(),
+                self.curvature.len(),
+                self.rate.len(),
+                self.velocity.len(),
+                self.acceleration.len(),
+                self.force.len(),
+                self.inertia.len(),
+                self.composite.len(),
+            ]
+            .iter()
+            .all(|&len| len == nodes),
+            "the workspace is prepared for the model"
+        );
     }
 }
 
@@ -86,46 +112,50 @@ impl Multibody {
     /// inertias.
     pub(super) fn positions(&self, q: &[f64], w: &mut Workspace) {
         w.prepare(self.nodes.len(), self.n_coordinates());
+        w.check_sizes(self.nodes.len());
         for (i, node) in self.nodes.iter().enumerate() {
             let c = node.primitive.drive.coordinate;
             let [theta, slope, curvature] = node.primitive.drive.evaluate(q[c]);
-            // A root is placed in ground directly (multiplying by the identity is exact).
-            let (placed, origin) = match node.parent {
-                Some(p) => (
-                    w.rotation[p] * node.offset.rotation,
-                    w.position[p] + w.rotation[p] * node.offset.translation,
-                ),
-                None => (node.offset.rotation, node.offset.translation),
-            };
-            let direction = placed * node.primitive.axis;
-            let (rotation, position, axis) = match node.primitive.kind {
-                MotionKind::Rotation => (
-                    placed * rotation_about(&node.primitive.axis, theta),
-                    origin,
-                    Motion {
-                        angular: direction,
-                        linear: origin.cross(&direction),
-                    },
-                ),
+            let turn = &node.turn;
+            // The node's orientation in its parent's frame, and where its origin moves there.
+            let (local, moved) = match node.primitive.kind {
+                MotionKind::Rotation => (turn.rotation(theta), node.offset.translation),
                 MotionKind::Translation => (
-                    placed,
-                    origin + direction * theta,
-                    Motion {
-                        angular: Vector3::zeros(),
-                        linear: direction,
-                    },
+                    node.offset.rotation,
+                    node.offset.translation + turn.direction * theta,
                 ),
+            };
+            // A root is placed in ground directly.
+            let (rotation, position, direction) = match node.parent {
+                Some(p) => {
+                    let parent = &w.rotation[p];
+                    (
+                        parent * local,
+                        w.position[p] + parent * moved,
+                        parent * turn.direction,
+                    )
+                }
+                None => (local, moved, turn.direction),
+            };
+            w.axis[i] = match node.primitive.kind {
+                MotionKind::Rotation => Motion {
+                    angular: direction,
+                    linear: position.cross(&direction),
+                },
+                MotionKind::Translation => Motion {
+                    angular: Vector3::zeros(),
+                    linear: direction,
+                },
             };
             w.rotation[i] = rotation;
             w.position[i] = position;
-            w.axis[i] = axis;
             w.slope[i] = slope;
             w.curvature[i] = curvature;
             w.inertia[i] = match &node.inertia {
                 Some(body) => SpatialInertia::of_body(
                     body.mass,
                     position + rotation * body.centre_of_mass,
-                    rotation * body.about_centre * rotation.transpose(),
+                    rotated(&rotation, &body.about_centre),
                 ),
                 None => SpatialInertia::default(),
             };
@@ -158,6 +188,7 @@ impl Multibody {
             angular: Vector3::zeros(),
             linear: -self.gravity,
         };
+        w.check_sizes(self.nodes.len());
         for (i, node) in self.nodes.iter().enumerate() {
             let parent = node.parent.map_or(ground, |p| w.acceleration[p]);
             let c = node.primitive.drive.coordinate;
@@ -184,6 +215,7 @@ impl Multibody {
     /// `w.mass_matrix`.
     pub(super) fn composite_rigid_body(&self, w: &mut Workspace) {
         let n = self.n_coordinates();
+        w.check_sizes(self.nodes.len());
         w.composite.copy_from_slice(&w.inertia);
         w.mass_matrix.fill(0.0);
         for (i, node) in self.nodes.iter().enumerate().rev() {
@@ -206,6 +238,23 @@ impl Multibody {
     }
 }
 
+/// `R S Rᵀ` of a symmetric `S`: its upper triangle computed, the lower one mirrored.
+fn rotated(r: &Matrix3<f64>, s: &Matrix3<f64>) -> Matrix3<f64> {
+    let rs = r * s;
+    let entry = |i: usize, j: usize| {
+        rs[(i, 0)] * r[(j, 0)] + rs[(i, 1)] * r[(j, 1)] + rs[(i, 2)] * r[(j, 2)]
+    };
+    let (xx, xy, xz, yy, yz, zz) = (
+        entry(0, 0),
+        entry(0, 1),
+        entry(0, 2),
+        entry(1, 1),
+        entry(1, 2),
+        entry(2, 2),
+    );
+    Matrix3::new(xx, xy, xz, xy, yy, yz, xz, yz, zz)
+}
+
 /// A pivot below this fraction of its diagonal entry means M is not positive definite (to
 /// rounding).
 const PIVOT_TOLERANCE: f64 = 1e-13;
@@ -213,6 +262,19 @@ const PIVOT_TOLERANCE: f64 = 1e-13;
 /// Overwrites the symmetric `n × n` matrix `a` (row by row) with its Cholesky factor L in its
 /// lower triangle (a = L Lᵀ); `Err((k, pivot))` at the first pivot that is not positive.
 pub(super) fn cholesky_factor(n: usize, a: &mut [f64]) -> Result<(), (usize, f64)> {
+    // The usual few coordinates with their loops unrolled (the same operations).
+    match n {
+        1 => factor_in(1, a),
+        2 => factor_in(2, a),
+        3 => factor_in(3, a),
+        4 => factor_in(4, a),
+        _ => factor_in(n, a),
+    }
+}
+
+#[inline(always)]
+fn factor_in(n: usize, a: &mut [f64]) -> Result<(), (usize, f64)> {
+    let a = &mut a[..n * n];
     for j in 0..n {
         let mut d = a[j * n + j];
         for k in 0..j {
@@ -237,6 +299,18 @@ pub(super) fn cholesky_factor(n: usize, a: &mut [f64]) -> Result<(), (usize, f64
 
 /// `b` becomes L⁻ᵀ L⁻¹ b for the factor L of [`cholesky_factor`] in `l`.
 pub(super) fn cholesky_substitute(n: usize, l: &[f64], b: &mut [f64]) {
+    match n {
+        1 => substitute_in(1, l, b),
+        2 => substitute_in(2, l, b),
+        3 => substitute_in(3, l, b),
+        4 => substitute_in(4, l, b),
+        _ => substitute_in(n, l, b),
+    }
+}
+
+#[inline(always)]
+fn substitute_in(n: usize, l: &[f64], b: &mut [f64]) {
+    let (l, b) = (&l[..n * n], &mut b[..n]);
     for i in 0..n {
         let mut s = b[i];
         for k in 0..i {
@@ -264,6 +338,35 @@ mod tests {
         cholesky_factor(n, a)?;
         cholesky_substitute(n, a, b);
         Ok(())
+    }
+
+    #[test]
+    fn rotated_is_r_s_r_transposed() {
+        let r = super::super::tree::rotation_about(&Vector3::new(0.6, 0.0, 0.8), 1.1);
+        let s = Matrix3::new(0.4, 0.01, -0.02, 0.01, 0.3, 0.03, -0.02, 0.03, 0.2);
+        let error = (rotated(&r, &s) - r * s * r.transpose()).abs().max();
+        assert!(error < 1e-16, "{error:e}");
+    }
+
+    /// The unrolled factorisations of a few coordinates are the loops' own, bit for bit.
+    #[test]
+    fn small_and_general_cholesky_agree_bit_for_bit() {
+        for n in 1..=5 {
+            let mut a: Vec<f64> = (0..n * n)
+                .map(|k| {
+                    let (i, j) = (k / n, k % n);
+                    let diagonal = if i == j { n as f64 } else { 0.0 };
+                    diagonal + 0.1 / (1.0 + (i + j) as f64)
+                })
+                .collect();
+            let (mut general, mut b, mut b_general) = (a.clone(), vec![0.3; n], vec![0.3; n]);
+            cholesky_factor(n, &mut a).unwrap();
+            factor_in(n, &mut general).unwrap();
+            assert_eq!(a, general);
+            cholesky_substitute(n, &a, &mut b);
+            substitute_in(n, &a, &mut b_general);
+            assert_eq!(b, b_general);
+        }
     }
 
     #[test]

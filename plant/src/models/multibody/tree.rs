@@ -176,6 +176,61 @@ pub(super) struct Node {
     pub(super) offset: Placement,
     pub(super) primitive: Primitive,
     pub(super) inertia: Option<BodyInertia>,
+    /// `offset` and `primitive` combined, for the kinematics pass.
+    pub(super) turn: Turn,
+}
+
+impl Node {
+    pub(super) fn new(
+        parent: Option<usize>,
+        offset: Placement,
+        primitive: Primitive,
+        inertia: Option<BodyInertia>,
+    ) -> Self {
+        Self {
+            turn: Turn::of(&offset, &primitive),
+            parent,
+            offset,
+            primitive,
+            inertia,
+        }
+    }
+}
+
+/// A node's offset rotation `E` and primitive axis `a` combined, so that a pose costs one
+/// product with the parent's orientation: by Rodrigues' formula
+/// `E Rot(a, θ) = E a aᵀ + cos θ (E - E a aᵀ) + sin θ E [a]×` for a rotation (`E` alone for a
+/// translation), and the axis in the parent's frame is `E a`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) struct Turn {
+    /// `E a`
+    pub(super) direction: Vector3<f64>,
+    /// `E a aᵀ`
+    pub(super) along: Matrix3<f64>,
+    /// `E - E a aᵀ`
+    pub(super) across: Matrix3<f64>,
+    /// `E [a]×`
+    pub(super) cross: Matrix3<f64>,
+}
+
+impl Turn {
+    fn of(offset: &Placement, primitive: &Primitive) -> Self {
+        let (e, a) = (offset.rotation, primitive.axis);
+        let direction = e * a;
+        let along = direction * a.transpose();
+        Self {
+            direction,
+            along,
+            across: e - along,
+            cross: e * a.cross_matrix(),
+        }
+    }
+
+    /// `E Rot(a, θ)`, for a rotation primitive.
+    pub(super) fn rotation(&self, theta: f64) -> Matrix3<f64> {
+        let (sin, cos) = theta.sin_cos();
+        self.along + self.across * cos + self.cross * sin
+    }
 }
 
 /// Adds `body` to a node's inertia.
@@ -219,6 +274,28 @@ pub(super) fn without_massless_leaves(nodes: Vec<Node>) -> Vec<Node> {
 mod tests {
     use super::*;
     use crate::models::opensim::function::{CubicSpline, SplineEnds};
+
+    /// The combined offset and rotation is the product it replaces, to rounding.
+    #[test]
+    fn a_turn_is_the_offset_times_the_rotation() {
+        let offset = Placement {
+            rotation: rotation_about(&Vector3::new(0.36, 0.48, 0.8), 0.7),
+            translation: Vector3::new(0.1, -0.2, 0.3),
+        };
+        let axis = Vector3::new(-0.3, 0.5, 0.7).normalize();
+        let primitive = Primitive {
+            kind: MotionKind::Rotation,
+            axis,
+            drive: Drive::identity(0),
+        };
+        let turn = Node::new(None, offset, primitive, None).turn;
+        assert!((turn.direction - offset.rotation * axis).norm() < 1e-15);
+        for theta in [-2.5, -0.3, 0.0, 0.4, 3.0] {
+            let product = offset.rotation * rotation_about(&axis, theta);
+            let error = (turn.rotation(theta) - product).abs().max();
+            assert!(error < 1e-15, "θ = {theta}: {error:e}");
+        }
+    }
 
     #[test]
     fn drive_derivatives_follow_the_chain_rule() {
