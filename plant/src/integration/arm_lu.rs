@@ -126,6 +126,8 @@ struct Factors {
     coupling: Vec<f64>,
     /// The factorisation met a zero pivot.
     singular: bool,
+    /// The entries outside the pattern of the last shape.
+    mask: PatternMask,
 }
 
 /// The linear solver of the arm plant's Newton systems (see the module docs).
@@ -147,9 +149,55 @@ pub struct ArmLu {
     transpose: RefCell<Option<Lu>>,
 }
 
+/// Whether entry (r, c) may be nonzero in the Newton matrix of n coordinates and m muscles
+/// (rows and columns ordered q, q̇, a, l_m).
+fn in_pattern(n: usize, m: usize, r: usize, c: usize) -> bool {
+    let p = 2 * n;
+    let speed_row = (n..p).contains(&r);
+    if c < n {
+        // A q column: its own q row, the q̇ rows and the fibre rows.
+        r == c || speed_row || r >= p + m
+    } else if c < p {
+        // A q̇ column: dq/dt = q̇, the q̇ rows and the fibre rows.
+        r == c - n || speed_row || r >= p + m
+    } else if c < p + m {
+        // An activation column: the q̇ rows, its own activation and fibre rows.
+        speed_row || r == c || r == c + m
+    } else {
+        // A fibre column: the q̇ rows and its own fibre row.
+        speed_row || r == c
+    }
+}
+
+/// The entries outside the pattern of one shape, as masks of an f64's bits but the sign (so
+/// that ±0 pass): a matrix fits where no masked bit is set.
+#[derive(Debug, Clone, Default)]
+struct PatternMask {
+    /// (size, n) the mask is for.
+    shape: (usize, usize),
+    /// Column-major, one per entry: all bits but the sign outside the pattern, 0 inside.
+    bits: Vec<u64>,
+}
+
+impl PatternMask {
+    fn for_shape(&mut self, size: usize, n: usize) -> &[u64] {
+        if self.shape != (size, n) || self.bits.len() != size * size {
+            let m = (size - 2 * n) / 2;
+            self.shape = (size, n);
+            self.bits = (0..size * size)
+                .map(|k| match in_pattern(n, m, k % size, k / size) {
+                    true => 0,
+                    false => !0 >> 1,
+                })
+                .collect();
+        }
+        &self.bits
+    }
+}
+
 /// n and m if the column-major N x N matrix `a` has the arm's pattern, with muscle diagonals
 /// safely away from zero.
-fn arm_pattern(a: &[f64], size: usize) -> Option<(usize, usize)> {
+fn arm_pattern(a: &[f64], size: usize, mask: &mut PatternMask) -> Option<(usize, usize)> {
     let at = |r: usize, c: usize| a[c * size + r];
     // Row 0 is [1, 0 .., -c at q̇_0, 0 ..]: its one off-diagonal entry is column n.
     let mut off = (1..size).filter(|&c| at(0, c) != 0.0);
@@ -158,37 +206,15 @@ fn arm_pattern(a: &[f64], size: usize) -> Option<(usize, usize)> {
         return None;
     }
     let m = (size - 2 * n) / 2;
-    let (p, activation, fibre) = (2 * n, |j: usize| 2 * n + j, |j: usize| 2 * n + m + j);
-    // Whether rows `rows` of `column` are zero, except row `except`.
-    let zero = |column: &[f64], rows: std::ops::Range<usize>, except: usize| {
-        let all_zero = |r: &[f64]| r.iter().all(|&v| v == 0.0);
-        if rows.contains(&except) {
-            all_zero(&column[rows.start..except]) && all_zero(&column[except + 1..rows.end])
-        } else {
-            all_zero(&column[rows])
-        }
-    };
-    let none = usize::MAX;
-    for (c, column) in a.chunks_exact(size).enumerate() {
-        let fits = if c < n {
-            // A q column: its own q row, the q̇ rows and the fibre rows.
-            zero(column, 0..n, c) && zero(column, p..p + m, none)
-        } else if c < p {
-            // A q̇ column: dq/dt = q̇, the q̇ rows and the fibre rows.
-            zero(column, 0..n, c - n) && zero(column, p..p + m, none)
-        } else if c < p + m {
-            // An activation column: the q̇ rows, its own activation and fibre rows.
-            zero(column, 0..n, none)
-                && zero(column, p..p + m, c)
-                && zero(column, p + m..size, c + m)
-        } else {
-            // A fibre column: the q̇ rows and its own fibre row.
-            zero(column, 0..n, none) && zero(column, p..p + m, none) && zero(column, p + m..size, c)
-        };
-        if !fits {
-            return None;
-        }
+    // Every entry at once, without an early exit, so that the loop vectorises.
+    let outside = a
+        .iter()
+        .zip(mask.for_shape(size, n))
+        .fold(0, |bits, (v, mask)| bits | (v.to_bits() & mask));
+    if outside != 0 {
+        return None;
     }
+    let (activation, fibre) = (|j: usize| 2 * n + j, |j: usize| 2 * n + m + j);
     let safe = |v: f64| v.is_finite() && v.abs() >= SMALLEST_MUSCLE_PIVOT;
     (0..m)
         .all(|j| safe(at(activation(j), activation(j))) && safe(at(fibre(j), fibre(j))))
@@ -198,7 +224,7 @@ fn arm_pattern(a: &[f64], size: usize) -> Option<(usize, usize)> {
 impl Factors {
     /// Factorises the column-major `size` x `size` matrix `a`.
     fn factor(&mut self, a: &[f64], size: usize) {
-        self.form = match arm_pattern(a, size) {
+        self.form = match arm_pattern(a, size, &mut self.mask) {
             Some((n, m)) => Form::Structured { n, m },
             None => Form::Dense,
         };
@@ -502,6 +528,34 @@ mod tests {
                     error <= 1e-12 * expected.amax(),
                     "n {n}, m {m}, transposed {transposed}: {error:e}"
                 );
+            }
+        }
+    }
+
+    /// Any one entry outside the pattern, and only such an entry, makes the factorisation
+    /// dense (with the mask kept from the shape before); -0 counts as zero.
+    #[test]
+    fn each_entry_outside_the_pattern_is_found() {
+        let (n, m) = (2, 3);
+        let base = arm_matrix(n, m, 8);
+        let size = base.nrows();
+        let mut factors = Factors::default();
+        for r in 0..size {
+            for c in 0..size {
+                let mut a = base.clone();
+                let inside = in_pattern(n, m, r, c);
+                assert!(inside || base[(r, c)] == 0.0, "the arm's entry ({r}, {c})");
+                if a[(r, c)] == 0.0 {
+                    a[(r, c)] = 1e-300;
+                }
+                factors.factor(a.as_slice(), size);
+                let structured = matches!(factors.form, Form::Structured { .. });
+                assert_eq!(structured, inside, "entry ({r}, {c})");
+                if !inside {
+                    a[(r, c)] = -0.0;
+                    factors.factor(a.as_slice(), size);
+                    assert_eq!(factors.form, Form::Structured { n, m }, "-0 at ({r}, {c})");
+                }
             }
         }
     }
