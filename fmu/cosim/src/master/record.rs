@@ -38,6 +38,8 @@ pub(super) struct Recorder {
     /// With `kept`: the values of each String column (its index among the columns).
     pub(super) kept_strings: Vec<(usize, Vec<String>)>,
     pub(super) last_row: Vec<f64>,
+    /// Each column's slot in the store when every column is a Real one.
+    real_slots: Option<Vec<usize>>,
     field: String,
 }
 
@@ -80,7 +82,15 @@ impl Recorder {
                 .collect(),
             false => Vec::new(),
         };
+        let real_slots = columns
+            .iter()
+            .map(|c| match c {
+                Column::Real(s) => Some(*s),
+                _ => None,
+            })
+            .collect();
         Ok(Recorder {
+            real_slots,
             kept_strings,
             last_row: vec![0.0; columns.len() + 1],
             kept: settings.keep_results.then(|| {
@@ -132,8 +142,18 @@ impl Recorder {
     ) -> Result<()> {
         use std::fmt::Write as _;
         self.last_row[0] = time;
-        for i in 0..self.columns.len() {
-            self.last_row[i + 1] = self.value(self.columns[i], reals, ints);
+        match &self.real_slots {
+            // Every column a Real of the store: a gather.
+            Some(slots) => {
+                for (v, &s) in self.last_row[1..].iter_mut().zip(slots) {
+                    *v = reals[s];
+                }
+            }
+            None => {
+                for i in 0..self.columns.len() {
+                    self.last_row[i + 1] = self.value(self.columns[i], reals, ints);
+                }
+            }
         }
         if let Some(kept) = &mut self.kept {
             for (column, &v) in kept.iter_mut().zip(&self.last_row) {
