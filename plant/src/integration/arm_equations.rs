@@ -77,12 +77,12 @@ impl HeldInputs {
 
 /// How far a rotational coordinate may move from where the posture part of the Jacobian was
 /// taken before a call takes it anew [rad]. Newton's iterations stop at a tolerance, so how
-/// stale the Jacobian is shows in the digits the tolerance leaves: arm26's exported plant
-/// (surrogate paths, rtol = atol = 1e-5) ends with a largest angle error against OpenSim's
-/// tight run of 7.8e-6 rad at 0.005 rad, 8.6e-6 at 0.01 and 7.3e-6 when every call takes a
-/// whole Jacobian (OpenSim's own at accuracy 1e-5: 8.4e-6), for 15 % fewer instructions
-/// per step than the last.
-pub(crate) const POSTURE_SHIFT: f64 = 0.005;
+/// stale the Jacobian is shows in the digits the tolerance leaves: arm26's exported plant at
+/// rtol = atol = 1e-5 under the benchmark's excitations has a largest angle error against
+/// OpenSim's tight run of 2.66e-6 rad with surrogate paths and 4.10e-6 with exact ones at
+/// 0.01 and 0.02 rad, 2.74e-6 and 3.31e-6 at 0.005, and 7.77e-6 and 9.22e-6 at 0.04 (OpenSim's
+/// own at accuracy 1e-5: 8.43e-6); 0.01 takes 3 % fewer instructions per step than 0.005.
+pub(crate) const POSTURE_SHIFT: f64 = 0.01;
 /// The same for a translational coordinate [m].
 pub(crate) const TRANSLATION_SHIFT: f64 = 5e-4;
 /// How far a rotational coordinate's speed may change [rad/s].

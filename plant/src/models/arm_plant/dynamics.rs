@@ -172,16 +172,20 @@ impl ArmPlant {
         out.limit_torques.resize(n, 0.0);
         self.limits.add_torques(q, qd, &mut out.limit_torques);
         out.accelerations.resize(n, 0.0);
-        self.rigid_accelerations(q, qd, &out.muscle_torques, tau_ext, &mut out.accelerations)
+        let limits = Some(&out.limit_torques[..]);
+        let qdd = &mut out.accelerations;
+        self.rigid_accelerations(q, qd, &out.muscle_torques, tau_ext, limits, qdd)
     }
 
-    /// q̈ for muscle torques `muscle` and external torques at (q, q̇), the limits added.
+    /// q̈ for muscle torques `muscle` and external torques at (q, q̇), with the limits'
+    /// torques `limits` at (q, q̇) (computed where `None`).
     fn rigid_accelerations(
         &self,
         q: &[f64],
         qd: &[f64],
         muscle: &[f64],
         tau_ext: &[f64],
+        limits: Option<&[f64]>,
         qdd: &mut [f64],
     ) -> Result<(), PlantError> {
         let mut stack = [0.0; 16];
@@ -195,7 +199,11 @@ impl ArmPlant {
         for (t, (a, b)) in tau.iter_mut().zip(muscle.iter().zip(tau_ext)) {
             *t = a + b;
         }
-        self.limits.add_torques(q, qd, tau);
+        match limits {
+            // The same sum as add_torques makes.
+            Some(limits) => tau.iter_mut().zip(limits).for_each(|(t, l)| *t += l),
+            None => self.limits.add_torques(q, qd, tau),
+        }
         self.dynamics
             .forward_dynamics(q, qd, tau, qdd)
             .map_err(|e| PlantError::InvalidState {
@@ -266,7 +274,7 @@ impl ArmPlant {
                 *t += geometry.moment_arms[(c, j)] * force;
             }
         }
-        self.rigid_accelerations(q, qd, torques, tau_ext, qdd)
+        self.rigid_accelerations(q, qd, torques, tau_ext, None, qdd)
     }
 }
 
