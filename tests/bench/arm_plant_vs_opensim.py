@@ -5,8 +5,9 @@ arm26 (6 Thelen muscles, 2 coordinates) for 1 s under the smooth excitations of
 tests/opensim/forward_reference.py: OpenSim's Manager at integrator accuracy 1e-5 (its wall time
 of `integrate`, and of the run with a 1 ms reporter), against the exported plant FMU run by cosim
 at 1 ms communication steps (the FMU's doSteps timed from outside by cosim's timer, and the whole
-run), each the least of five runs, with its largest angle error against OpenSim at accuracy
-1e-10. The plant runs with
+run), each the least of five runs interleaved with the other side's (one of each per round:
+the host's speed drifts over the benchmark's seconds), with its largest angle error against
+OpenSim at accuracy 1e-10. The plant runs with
 the exact paths and with the path surrogate (`--path-surrogate`), at rtol = atol = 1e-5 and at its
 defaults (1e-6). Then the shipped forearm (ArmPlant.fmu, 18
 muscles, 4 coordinates) per 1 ms doStep under the demo's excitation pattern, and the MoBL forearm
@@ -79,20 +80,31 @@ def arm26(work):
     surrogate = export(work, "Arm26s_Plant", "--path-surrogate")
     excitations = fr.excitation_functions(ARM26_MUSCLES)
     tight = fr.simulate(fr.ARM26, excitations, accuracy=fr.TIGHT_ACCURACY)
-    opensim = fr.timing(fr.ARM26, excitations, accuracy=1e-5, reference=tight, repeats=REPEATS)
     samples = fr.input_array(excitations, sample="midpoint")
     inputs = work / "arm26_excitations.csv"
     write_inputs(inputs, {name: samples[name] for name in samples.dtype.names})
+    configurations = [(p, t) for p in (("exact", exact), ("surrogate", surrogate))
+                      for t in (1e-5, 1e-6)]
+    # The two sides interleaved, one run of each in every round, the least of the rounds taken
+    # on each side: the host's speed drifts over a benchmark's seconds, and so both sides meet
+    # the same drift.
+    opensim_runs, plant_runs = [], {c: [] for c in configurations}
+    for _ in range(REPEATS):
+        opensim_runs.append(fr.timing(fr.ARM26, excitations, accuracy=1e-5, reference=tight))
+        for (paths, fmu), tolerance in configurations:
+            params = dict(tight["start_values"], rtol=tolerance, atol=tolerance)
+            plant_runs[((paths, fmu), tolerance)].append(
+                plant_run(fmu, inputs, params, 1.0, repeats=1))
+    opensim = opensim_runs[0]
+    reference_seconds = min(r["bare_wall_seconds"] for r in opensim_runs)
+    reporter_seconds = min(r["wall_seconds"] for r in opensim_runs)
     print("arm26, 1 s at 1 ms steps (6 Thelen muscles), errors against OpenSim at accuracy "
-          f"{fr.TIGHT_ACCURACY:g}:")
-    print(f"  OpenSim 4.6, accuracy 1e-5: integrate {opensim['bare_wall_seconds'] * 1e3:7.1f} ms "
-          f"({opensim['steps']} steps), with a 1 ms reporter {opensim['wall_seconds'] * 1e3:7.1f} "
+          f"{fr.TIGHT_ACCURACY:g}, each side the least of {REPEATS} interleaved runs:")
+    print(f"  OpenSim 4.6, accuracy 1e-5: integrate {reference_seconds * 1e3:7.1f} ms "
+          f"({opensim['steps']} steps), with a 1 ms reporter {reporter_seconds * 1e3:7.1f} "
           f"ms; angle error {opensim['max_error']:.2e} rad")
-    reference_seconds = opensim["bare_wall_seconds"]
-    for (paths, fmu), tolerance in [(p, t) for p in (("exact", exact), ("surrogate", surrogate))
-                                    for t in (1e-5, 1e-6)]:
-        params = dict(tight["start_values"], rtol=tolerance, atol=tolerance)
-        steps, wall, before, r = plant_run(fmu, inputs, params, 1.0)
+    for ((paths, fmu), tolerance), runs in plant_runs.items():
+        steps, wall, before, r = min(runs, key=lambda run: run[1])
         error = max(np.max(np.abs(r[f"q_{c}"] - tight[f"q_{c}"])) for c in tight["coordinates"])
         print(f"  plant, {paths} paths, rtol = atol = {tolerance:g}: whole run {wall * 1e3:7.1f} ms (doSteps "
               f"{steps * 1e3:7.1f} ms, {steps * 1e6 / 1000:6.1f} us each; before the step loop "

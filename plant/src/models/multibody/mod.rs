@@ -36,6 +36,11 @@
 //! S_i = [s_i; x_i × s_i]   (rotation, x_i = x_p + R_p t_i on the axis)     S_i = [0; s_i]   (translation)
 //! ```
 //!
+//! **Poses.** A node's offset rotation `E` and its axis `a` are combined when the tree is built
+//! (`tree::Turn`): by Rodrigues' formula `E Rot(a, θ) = E a aᵀ + cos θ (E - E a aᵀ) + sin θ
+//! E [a]×`, so a pose costs one product with the parent's orientation, `R_i = R_p E Rot(a, θ)`;
+//! a body's inertia in ground, `R I_c Rᵀ`, is computed on its upper triangle.
+//!
 //! **Inverse dynamics** (recursive Newton-Euler, `dynamics`), parents before children, with the
 //! ground at rest and accelerating at `[0; -g]` (which gives every body its weight):
 //!
