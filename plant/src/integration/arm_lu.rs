@@ -532,29 +532,34 @@ mod tests {
         }
     }
 
-    /// Any one entry outside the pattern, and only such an entry, makes the factorisation
-    /// dense (with the mask kept from the shape before); -0 counts as zero.
+    /// Any one entry outside the pattern (tiny, NaN or infinite), and only such an entry,
+    /// makes the factorisation dense; -0 counts as zero. One factorisation serves shapes in
+    /// turn, so its mask is made anew for each.
     #[test]
     fn each_entry_outside_the_pattern_is_found() {
-        let (n, m) = (2, 3);
-        let base = arm_matrix(n, m, 8);
-        let size = base.nrows();
         let mut factors = Factors::default();
-        for r in 0..size {
-            for c in 0..size {
-                let mut a = base.clone();
-                let inside = in_pattern(n, m, r, c);
-                assert!(inside || base[(r, c)] == 0.0, "the arm's entry ({r}, {c})");
-                if a[(r, c)] == 0.0 {
-                    a[(r, c)] = 1e-300;
-                }
-                factors.factor(a.as_slice(), size);
-                let structured = matches!(factors.form, Form::Structured { .. });
-                assert_eq!(structured, inside, "entry ({r}, {c})");
-                if !inside {
-                    a[(r, c)] = -0.0;
-                    factors.factor(a.as_slice(), size);
-                    assert_eq!(factors.form, Form::Structured { n, m }, "-0 at ({r}, {c})");
+        for (n, m, seed) in [(2, 3, 8), (1, 2, 9), (2, 3, 10)] {
+            let base = arm_matrix(n, m, seed);
+            let size = base.nrows();
+            for r in 0..size {
+                for c in 0..size {
+                    let inside = in_pattern(n, m, r, c);
+                    assert!(inside || base[(r, c)] == 0.0, "the arm's entry ({r}, {c})");
+                    for stray in [1e-300, f64::NAN, f64::INFINITY] {
+                        let mut a = base.clone();
+                        if a[(r, c)] == 0.0 {
+                            a[(r, c)] = stray;
+                        }
+                        factors.factor(a.as_slice(), size);
+                        let structured = matches!(factors.form, Form::Structured { .. });
+                        assert_eq!(structured, inside, "{stray} at ({r}, {c}) of n {n}, m {m}");
+                    }
+                    if !inside {
+                        let mut a = base.clone();
+                        a[(r, c)] = -0.0;
+                        factors.factor(a.as_slice(), size);
+                        assert_eq!(factors.form, Form::Structured { n, m }, "-0 at ({r}, {c})");
+                    }
                 }
             }
         }

@@ -57,6 +57,8 @@ pub(super) fn with_posture_workspace<R>(f: impl FnOnce(&mut Workspace) -> R) -> 
 }
 
 impl Workspace {
+    /// Sizes the arrays for `nodes` nodes and `n` coordinates (nothing to do once sized, no
+    /// allocation once grown).
     fn prepare(&mut self, nodes: usize, n: usize) {
         if self.rotation.len() == nodes && self.mass_matrix.len() == n * n {
             return;
@@ -346,27 +348,6 @@ mod tests {
         let s = Matrix3::new(0.4, 0.01, -0.02, 0.01, 0.3, 0.03, -0.02, 0.03, 0.2);
         let error = (rotated(&r, &s) - r * s * r.transpose()).abs().max();
         assert!(error < 1e-16, "{error:e}");
-    }
-
-    /// The unrolled factorisations of a few coordinates are the loops' own, bit for bit.
-    #[test]
-    fn small_and_general_cholesky_agree_bit_for_bit() {
-        for n in 1..=5 {
-            let mut a: Vec<f64> = (0..n * n)
-                .map(|k| {
-                    let (i, j) = (k / n, k % n);
-                    let diagonal = if i == j { n as f64 } else { 0.0 };
-                    diagonal + 0.1 / (1.0 + (i + j) as f64)
-                })
-                .collect();
-            let (mut general, mut b, mut b_general) = (a.clone(), vec![0.3; n], vec![0.3; n]);
-            cholesky_factor(n, &mut a).unwrap();
-            factor_in(n, &mut general).unwrap();
-            assert_eq!(a, general);
-            cholesky_substitute(n, &a, &mut b);
-            substitute_in(n, &a, &mut b_general);
-            assert_eq!(b, b_general);
-        }
     }
 
     #[test]

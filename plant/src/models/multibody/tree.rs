@@ -168,7 +168,9 @@ impl BodyInertia {
 }
 
 /// A frame of the tree: placed by `offset` in its parent node's frame (the ground's for `None`),
-/// then moved by `primitive`; what is attached to it has `inertia`.
+/// then moved by `primitive`; what is attached to it has `inertia`. Made by [`Node::new`], which
+/// derives `turn` from `offset` and `primitive`: those two are not changed afterwards (only
+/// `parent` is renumbered and `inertia` attached).
 #[derive(Debug, Clone)]
 pub(super) struct Node {
     /// The parent node, earlier in the list; `None` for the ground.
