@@ -4,9 +4,11 @@ computed muscle control (CMC) on the same motion, both measured in this run (iss
 1. arm26 tracking ../shared/models/opensim/arm26_InverseKinematics.mot for 1 s: plant and
    controller exported from arm26.osim (with the path surrogate), run by cosim (Python package,
    in this process) at 1 ms, Gauss-Seidel; the whole call as a user sees it, timed around
-   cosim.run: the first in the process (the FMUs extracted and loaded) and the median of repeated
-   ones (five before CMC runs and five after, as the host's speed drifts), with their parts (instantiation to the end, the step loop, each FMU's doSteps summed,
-   timed from outside the FMU), against CMCTool.run() on the CMC setup of
+   cosim.run: the first in the process (the FMUs extracted and loaded) and the least and median
+   of repeated ones (five before CMC's first run, five between its two runs, five after: the
+   host's speed drifts over CMC's seconds), with their parts (instantiation to the end, the step
+   loop, each FMU's doSteps summed, timed from outside the FMU), against CMCTool.run() (its
+   least and median of two runs; one from a cache) on the CMC setup of
    ../shared/models/opensim/reference (kp 100, kv 20, no reserves), each with its largest
    tracking error after 0.2 s. Goal: at least 1000x faster than CMC; moonshot 10 000x.
 2. The shipped forearm with the exoskeleton, examples/exo_closed_loop/elbow_x0.5.ssd (4 s, BRA and
@@ -77,32 +79,44 @@ def arm26(cmc_cache):
         ours, coordinates, _, _, _ = ex.run_ours(ex.ROOT / "target/release/cosim", folder, SHARED)
         system, reference = folder / "arm26_cmc.ssd", folder / "arm26_reference.csv"
         first, before = timed_runs(system, 1.0, reference)
-        cmc = None
+        # CMC twice (once from a cache), with as many repeated calls of ours between and after:
+        # the host's speed drifts over CMC's seconds, so each side's least and median come from
+        # runs spread over the same stretch of time.
+        cmcs, between = [], []
         if cmc_reference.have_opensim():
-            cmc = cmc_reference.run_cmc(SHARED, cache=cmc_cache, isolate=True)
-        # As many repeated calls again after CMC: the host's speed drifts over CMC's seconds.
+            cmcs.append(cmc_reference.run_cmc(SHARED, cache=cmc_cache, isolate=True))
+            _, between = timed_runs(system, 1.0, reference)
+            if not cmcs[0]["cached"]:
+                cmcs.append(cmc_reference.run_cmc(SHARED, isolate=True))
         _, after = timed_runs(system, 1.0, reference)
-    repeated = median(before + after)
+    runs = before + between + after
+    repeated = median(runs)
+    least = min(runs, key=lambda r: r[0])
+    cmc = cmcs[0] if cmcs else None
     result = repeated[2]
     desired = cmc_reference.desired_trajectory(result["time"], shared_dir=SHARED)
     late = result["time"] >= 0.2
     error = max(float(np.max(np.abs(result[f"plant.q_{c}"][late] - desired["q"][c][late])))
                 for c in coordinates)
     print("arm26 tracking its IK motion for 1 s at 1 ms (plant and controller FMUs, surrogate paths):")
+    groups = ", ".join(f"{name} {median(g)[0] * 1e3:.1f} ms"
+                       for name, g in (("before CMC", before), ("between", between),
+                                       ("after", after)) if g)
     print(f"  ours, cosim.run timed from outside: first call {first[0] * 1e3:.1f} ms ({parts(first[1])}); "
-          f"repeated (median of {2 * REPEATS}, half before CMC, half after) {repeated[0] * 1e3:.1f} ms "
-          f"({parts(repeated[1])}); medians before CMC {median(before)[0] * 1e3:.1f} ms, after "
-          f"{median(after)[0] * 1e3:.1f} ms; "
+          f"repeated (median of {len(runs)}) {repeated[0] * 1e3:.1f} ms ({parts(repeated[1])}), "
+          f"least {least[0] * 1e3:.1f} ms; medians {groups}; "
           f"max tracking error after 0.2 s {error:.2e} rad")
     if cmc is None:
         print("  OpenSim is not installed: no CMC reference")
         return
     note = " (from the cache: timed when it was made)" if cmc["cached"] else ""
-    print(f"  OpenSim 4.6 CMC: CMCTool.run() {cmc['wall_time']:.2f} s{note}; max tracking error "
-          f"after 0.2 s {cmc['max_tracking_error_overall']:.2e} rad")
-    print(f"  CMC / ours: first call {cmc['wall_time'] / first[0]:.0f}x, repeated "
-          f"{cmc['wall_time'] / repeated[0]:.0f}x, step loop {cmc['wall_time'] / repeated[1]['loop']:.0f}x"
-          "   (goal 1000x, moonshot 10 000x)")
+    times = sorted(c["wall_time"] for c in cmcs)
+    cmc_least, cmc_median = times[0], float(np.median(times))
+    print(f"  OpenSim 4.6 CMC: CMCTool.run() {', '.join(f'{t:.2f}' for t in times)} s{note}; max "
+          f"tracking error after 0.2 s {cmc['max_tracking_error_overall']:.2e} rad")
+    print(f"  CMC / ours: least over least {cmc_least / least[0]:.0f}x, median over median "
+          f"{cmc_median / repeated[0]:.0f}x, first call {cmc_least / first[0]:.0f}x, step loop "
+          f"{cmc_median / repeated[1]['loop']:.0f}x   (goal 1000x, moonshot 10 000x)")
 
 
 def forearm():
