@@ -181,7 +181,7 @@ struct PatternMask {
 
 impl PatternMask {
     fn for_shape(&mut self, size: usize, n: usize) -> &[u64] {
-        if self.shape != (size, n) || self.bits.len() != size * size {
+        if self.shape != (size, n) {
             let m = (size - 2 * n) / 2;
             self.shape = (size, n);
             self.bits = (0..size * size)

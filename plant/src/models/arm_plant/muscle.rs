@@ -138,7 +138,7 @@ impl ArmMuscle {
         self.fiber::<true>(activation, fiber_length, muscle_tendon_length)
     }
 
-    /// The fibre, its partials computed where `PARTIALS` (each model's `fiber_values` else).
+    /// The fibre, its partials computed where `PARTIALS` (each model's own generic body).
     fn fiber<const PARTIALS: bool>(
         &self,
         activation: f64,
@@ -147,10 +147,8 @@ impl ArmMuscle {
     ) -> FiberDynamics {
         let (a, l, lmt) = (activation, fiber_length, muscle_tendon_length);
         match self {
-            ArmMuscle::Thelen(m) if PARTIALS => m.fiber_dynamics(a, l, lmt),
-            ArmMuscle::Thelen(m) => m.fiber_values(a, l, lmt),
-            ArmMuscle::Millard(m) if PARTIALS => m.fiber_dynamics(a, l, lmt),
-            ArmMuscle::Millard(m) => m.fiber_values(a, l, lmt),
+            ArmMuscle::Thelen(m) => m.fiber::<PARTIALS>(a, l, lmt),
+            ArmMuscle::Millard(m) => m.fiber::<PARTIALS>(a, l, lmt),
         }
     }
 

@@ -564,7 +564,7 @@ impl ThelenMuscle {
     }
 
     /// The fibre at (a, l_m, l_mt), its partials computed where `PARTIALS`.
-    fn fiber<const PARTIALS: bool>(
+    pub(crate) fn fiber<const PARTIALS: bool>(
         &self,
         activation: f64,
         fiber_length: f64,
