@@ -33,6 +33,7 @@ use diffsol::{
     OdeEquationsRef, Op, UnitCallable, Vector, VectorCommon,
 };
 
+use super::arm_simulation::CarriedStart;
 use super::{Mat, Vect};
 use crate::error::PlantError;
 use crate::models::arm_plant::{ArmOutputs, ArmPlant, JacobianPosture};
@@ -41,6 +42,10 @@ use crate::models::arm_plant::{ArmOutputs, ArmPlant, JacobianPosture};
 pub(crate) struct HeldInputs {
     values: Vec<AtomicU64>,
     muscles: usize,
+    /// The time from which an evaluation computes the muscles' partials (the bits of an f64):
+    /// the last stage of a call's last step, whose Newton iterates leave the evaluation the next
+    /// call's Jacobian is taken at ([`ArmEquations::start_carried`]).
+    partials_from: AtomicU64,
     /// Counts the calls, so a cached Jacobian knows the inputs it was made with.
     generation: AtomicU64,
 }
@@ -52,8 +57,18 @@ impl HeldInputs {
                 .map(|_| AtomicU64::new(0))
                 .collect(),
             muscles,
+            partials_from: AtomicU64::new(f64::INFINITY.to_bits()),
             generation: AtomicU64::new(0),
         }
+    }
+
+    /// Evaluations at t >= `time` compute the muscles' partials.
+    pub(crate) fn set_partials_from(&self, time: f64) {
+        self.partials_from.store(time.to_bits(), Ordering::Relaxed);
+    }
+
+    fn partials_at(&self, t: f64) -> bool {
+        t >= f64::from_bits(self.partials_from.load(Ordering::Relaxed))
     }
 
     pub(crate) fn set(&self, u: &[f64], tau_ext: &[f64]) {
@@ -178,6 +193,17 @@ impl EvaluationCache {
     }
 }
 
+/// A call's start from a carried derivative ([`ArmEquations::start_carried`]): the Jacobian
+/// asked for at `state` in generation `generation` is taken at `point`, the last evaluation's
+/// state, where `active`.
+#[derive(Default)]
+struct StandIn {
+    active: bool,
+    generation: u64,
+    state: Vec<f64>,
+    point: Vec<f64>,
+}
+
 /// dx/dt = f(x) with the call's inputs.
 pub(crate) struct ArmRhs {
     plant: Arc<ArmPlant>,
@@ -186,6 +212,7 @@ pub(crate) struct ArmRhs {
     /// Per coordinate: how far it and its speed may move while the posture part is reused.
     posture_shifts: Vec<(f64, f64)>,
     last: RefCell<EvaluationCache>,
+    stand_in: RefCell<StandIn>,
     /// The first error of an evaluation since the last `take_error`.
     error: RefCell<Option<PlantError>>,
     calls: Cell<usize>,
@@ -254,6 +281,15 @@ impl ArmRhs {
         cache.valid = true;
         cache.matrix.clear();
         cache.matrix.resize(n * n, 0.0);
+        let stand_in = self.stand_in.borrow();
+        let y = if stand_in.active
+            && stand_in.generation == generation
+            && same_bits(&stand_in.state, y)
+        {
+            &stand_in.point[..]
+        } else {
+            y
+        };
         let mut last = self.last.borrow_mut();
         let last = &mut *last;
         let mut result = Ok(());
@@ -298,9 +334,15 @@ impl ArmRhs {
 }
 
 impl NonLinearOp for ArmRhs {
-    fn call_inplace(&self, x: &Vect, _t: f64, y: &mut Vect) {
-        // A Newton iterate's evaluation: the rates and forces, no partials.
-        self.rate::<false>(x.inner().as_slice(), y.inner_mut().as_mut_slice());
+    fn call_inplace(&self, x: &Vect, t: f64, y: &mut Vect) {
+        // A Newton iterate's evaluation: the rates and forces, and the partials only at the
+        // call's end, which the next call's Jacobian reads.
+        let (x, y) = (x.inner().as_slice(), y.inner_mut().as_mut_slice());
+        if self.inputs.partials_at(t) {
+            self.rate::<true>(x, y);
+        } else {
+            self.rate::<false>(x, y);
+        }
     }
 }
 
@@ -363,6 +405,7 @@ impl ArmEquations {
         Self {
             rhs: ArmRhs {
                 last: RefCell::new(EvaluationCache::new(&plant)),
+                stand_in: RefCell::new(StandIn::default()),
                 plant,
                 inputs,
                 cache: RefCell::new(JacobianCache::default()),
@@ -381,6 +424,7 @@ impl ArmEquations {
     /// evaluation the right-hand side keeps (as if it had made it at x); `point` gets the
     /// storage of the one it kept before (exchanged, not copied).
     pub(crate) fn start_from(&self, x: &[f64], point: &mut ArmOutputs, dx: &mut [f64]) {
+        self.rhs.stand_in.borrow_mut().active = false;
         self.rhs.plant.derivatives_from(point, x, dx);
         let mut last = self.rhs.last.borrow_mut();
         std::mem::swap(&mut last.point, point);
@@ -392,7 +436,78 @@ impl ArmEquations {
     /// ẋ into `dx` from the whole evaluation at x with the held inputs, kept for the Jacobian
     /// that the step's start asks for next; on error `dx` is NaN and the error kept.
     pub(crate) fn start_at(&self, x: &[f64], dx: &mut [f64]) {
+        self.rhs.stand_in.borrow_mut().active = false;
         self.rhs.rate::<true>(x, dx);
+    }
+
+    /// ẋ into `dx` from `carried` ([`CarriedStart`]: the last call's final stage derivative,
+    /// with its external torques, which the held ones equal) with the activation rates made for
+    /// the held excitations at x; the Jacobian diffsol asks for at x next is taken at the
+    /// carried point, the last evaluation's state, whose evaluation (re-made if another
+    /// replaced it, as after a restore) is completed with the partials and the held
+    /// excitations. On error `dx` is NaN and the error kept.
+    pub(crate) fn start_carried(&self, x: &[f64], carried: &CarriedStart, dx: &mut [f64]) {
+        let rhs = &self.rhs;
+        let (plant, inputs) = (&rhs.plant, &rhs.inputs);
+        let generation = inputs.generation.load(Ordering::Relaxed);
+        let mut last = rhs.last.borrow_mut();
+        let last = &mut *last;
+        if !(last.valid && same_bits(&last.y, &carried.point)) {
+            rhs.calls.set(rhs.calls.get() + 1);
+            if let Err(e) = last.evaluate::<true>(plant, inputs, &carried.point) {
+                dx.fill(f64::NAN);
+                rhs.keep_error(e);
+                return;
+            }
+        }
+        let split = inputs.read_into(&mut last.inputs);
+        let u = &last.inputs[..split];
+        // The muscles' values are the same bits with or without partials, and so is the point.
+        if last.partials {
+            plant.activation_rates_into(&carried.point, u, &mut last.point);
+        } else {
+            plant.complete_partials(&carried.point, u, &mut last.point);
+        }
+        last.keep(inputs, &carried.point, true);
+        let u = &last.inputs[..split];
+        dx.copy_from_slice(&carried.derivative);
+        let (n, m) = (plant.n_coordinates(), plant.n_muscles());
+        for (j, muscle) in plant.muscles().iter().enumerate() {
+            dx[2 * n + j] = muscle.activation_rate(u[j], x[2 * n + j]).0;
+        }
+        let mut stand_in = rhs.stand_in.borrow_mut();
+        stand_in.active = true;
+        stand_in.generation = generation;
+        stand_in.state.clear();
+        stand_in.state.extend_from_slice(x);
+        stand_in.point.clear();
+        stand_in.point.extend_from_slice(&carried.point);
+        debug_assert_eq!(dx.len(), 2 * n + 2 * m);
+    }
+
+    /// Evaluates at x with external torques `tau_ext` (whole, any excitations), as the last
+    /// evaluation: the carried point of a restored snapshot, which its next call's start then
+    /// makes for its excitations.
+    pub(crate) fn evaluate_at(&self, x: &[f64], tau_ext: &[f64]) -> Result<(), PlantError> {
+        let plant = &self.rhs.plant;
+        let mut last = self.rhs.last.borrow_mut();
+        let last = &mut *last;
+        last.valid = false;
+        let excitations = vec![0.0; plant.n_muscles()];
+        plant.evaluate_with::<true>(x, &excitations, tau_ext, &mut last.point)?;
+        last.y.clear();
+        last.y.extend_from_slice(x);
+        last.partials = true;
+        last.valid = true;
+        Ok(())
+    }
+
+    /// The state of the last evaluation into `point`, if it holds one.
+    pub(crate) fn last_point_into(&self, point: &mut Vec<f64>) -> bool {
+        let last = self.rhs.last.borrow();
+        point.clear();
+        point.extend_from_slice(&last.y);
+        last.valid
     }
 
     /// Where the posture part of the Jacobian the next call may reuse was taken.

@@ -3,9 +3,14 @@
 //! calls beside the problem it borrows (a `self_cell`, as [`super::simulation`] does).
 //!
 //! `advance_to(t_end, u, τ_ext)` integrates with the inputs held. Every call starts the solver as
-//! a fresh one starts, from (t, x, f(x, u), h) with h shortened to end at the call's end, so the
-//! whole integrator state is (t, x, h): a snapshot continues bit-identically to the run that was
-//! never interrupted. Step limits are explicit: at most [`MAX_STEPS_PER_CALL`] steps per call,
+//! a fresh one starts, from (t, x, ẋ, h) with h shortened to end at the call's end. Where the
+//! external torques are those of the last call, ẋ is the derivative of its last stage (with the
+//! activation rates made for the new excitations) and the call's Jacobian is taken at its last
+//! evaluation, a Newton iterate of that stage, so that the call evaluates nothing before its
+//! iterations ([`CarriedStart`]); otherwise ẋ = f(x, u) from a whole evaluation at x (the one
+//! [`ArmSimulation::outputs`] made, where it is at x with these torques). The whole integrator
+//! state is (t, x, h) and the carried start: a snapshot continues bit-identically to the run that
+//! was never interrupted. Step limits are explicit: at most [`MAX_STEPS_PER_CALL`] steps per call,
 //! none shorter than [`MIN_STEP`]. The absolute tolerance `atol` applies to q, q̇ and l_m in
 //! their units and to the activations; the relative one to all.
 //!
@@ -36,6 +41,10 @@ use crate::models::arm_plant::{ArmOutputs, ArmPlant};
 pub const MAX_STEPS_PER_CALL: usize = 100_000;
 /// The smallest step before the solver gives up [s].
 pub const MIN_STEP: f64 = 1e-12;
+/// The evaluations within this fraction of a call's length from its end compute the muscles'
+/// partials, for the next call's Jacobian: the last stage of the last step (ESDIRK34's other
+/// stages sit at least 0.128 of a step before its end).
+const PARTIALS_WINDOW: f64 = 1e-6;
 
 // Declared here so that the arm's files stay together (`arm_lu.rs` beside this one).
 #[path = "arm_lu.rs"]
@@ -46,12 +55,39 @@ type Lu = arm_lu::ArmLu;
 kept_esdirk_solver!(ArmEquations, Lu);
 
 /// What an arm simulation's state is saved as: the integrator's time, state, tolerances and
-/// step size (as for the single-joint plants), and where the posture part of the Jacobian the
-/// next call may reuse was taken (see [`super::arm_equations`]).
+/// step size (as for the single-joint plants), where the posture part of the Jacobian the
+/// next call may reuse was taken (see [`super::arm_equations`]), and what the next call starts
+/// from ([`CarriedStart`]; none before the first call and in snapshots that predate it).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ArmSnapshot {
     pub integrator: SingleJointSnapshot,
     pub jacobian_origin: Option<JacobianOrigin>,
+    #[serde(default)]
+    pub carried: Option<CarriedStart>,
+}
+
+/// What a call leaves the next one to start from: the derivative of the solver's last stage
+/// (ẋ at the state it reached, to Newton's tolerance: what diffsol's next step within one call
+/// starts from) and the state of the right-hand side's last evaluation (a Newton iterate of that
+/// stage, within Newton's tolerance of the state reached), where the next call's Jacobian is
+/// taken, both with the external torques of the call. A next call with other external torques
+/// starts afresh.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct CarriedStart {
+    pub derivative: Vec<f64>,
+    pub point: Vec<f64>,
+    pub tau_ext: Vec<f64>,
+}
+
+/// How a call's solver starts.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Start {
+    /// From the carried derivative and point ([`CarriedStart`]).
+    Carried,
+    /// From the evaluation kept by [`ArmSimulation::outputs`] at the state.
+    Kept,
+    /// From a whole evaluation at the state.
+    Fresh,
 }
 
 /// An arm plant's state over time.
@@ -67,8 +103,12 @@ pub struct ArmSimulation {
     atol: f64,
     step_size: Option<f64>,
     statistics: IntegratorStatistics,
-    /// The last evaluation [`ArmSimulation::outputs`] made, which the next call's first
-    /// right-hand side reuses where it is at the same state and external torques.
+    /// What the next call starts from, with the external torques it holds for.
+    carried: Option<CarriedStart>,
+    /// The call's end as it is reached, the storage of the next `carried`.
+    arriving: CarriedStart,
+    /// The last evaluation [`ArmSimulation::outputs`] made, which the next call starts from
+    /// where it is at the same state and external torques and nothing is carried for them.
     kept: RefCell<KeptEvaluation>,
 }
 
@@ -122,6 +162,8 @@ impl ArmSimulation {
             atol,
             step_size: None,
             statistics: IntegratorStatistics::default(),
+            carried: None,
+            arriving: CarriedStart::default(),
             kept: RefCell::new(KeptEvaluation {
                 valid: false,
                 state: Vec::new(),
@@ -171,8 +213,9 @@ impl ArmSimulation {
     /// Everything the plant computes at the current state with inputs (u, τ_ext).
     ///
     /// The evaluation is kept: the next [`ArmSimulation::advance_to`] from this state with the
-    /// same external torques starts from it (its activation rates recomputed for the call's
-    /// excitations), which is the evaluation it would make, bit for bit.
+    /// same external torques, where it carries nothing for them, starts from it (its activation
+    /// rates recomputed for the call's excitations), which is the evaluation it would make, bit
+    /// for bit.
     pub fn outputs(&self, u: &[f64], tau_ext: &[f64]) -> Result<ArmOutputs, PlantError> {
         self.outputs_with(u, tau_ext, ArmOutputs::clone)
     }
@@ -230,6 +273,7 @@ impl ArmSimulation {
                 first_step: None,
             },
             jacobian_origin: self.equations().jacobian_origin(),
+            carried: self.carried.clone(),
         }
     }
 
@@ -249,13 +293,12 @@ impl ArmSimulation {
         saved.check()?;
         if let Some(origin) = &snapshot.jacobian_origin {
             Self::check_state(&self.plant, &origin.state)?;
-            if let Some(c) = origin.tau_ext.iter().position(|v| !v.is_finite()) {
-                return Err(PlantError::InvalidState {
-                    name: format!("snapshot jacobian_origin tau_ext[{c}]"),
-                    value: origin.tau_ext[c],
-                    expected: "a finite torque".into(),
-                });
-            }
+            self.check_torques("jacobian_origin", &origin.tau_ext)?;
+        }
+        if let Some(carried) = &snapshot.carried {
+            Self::check_state(&self.plant, &carried.derivative)?;
+            Self::check_state(&self.plant, &carried.point)?;
+            self.check_torques("carried", &carried.tau_ext)?;
         }
         // Other tolerances need a new problem; it replaces the kept one only once the
         // posture part is restored in it.
@@ -276,6 +319,9 @@ impl ArmSimulation {
             .as_ref()
             .map_or_else(|| self.equations(), |s| &s.borrow_owner().eqn);
         equations.restore_jacobian_origin(snapshot.jacobian_origin.as_ref())?;
+        if let Some(carried) = &snapshot.carried {
+            equations.evaluate_at(&carried.point, &carried.tau_ext)?;
+        }
         if let Some(solvers) = rebuilt {
             self.solvers = Some(solvers);
             (self.rtol, self.atol) = (saved.rtol, saved.atol);
@@ -283,8 +329,29 @@ impl ArmSimulation {
         self.time = saved.time;
         self.state.clone_from(&saved.state);
         self.step_size = saved.step_size;
+        self.carried.clone_from(&snapshot.carried);
         self.kept.get_mut().valid = false;
         Ok(())
+    }
+
+    /// Checks that a snapshot's external torques `tau_ext` (of its part `what`) are finite and
+    /// one per coordinate.
+    fn check_torques(&self, what: &str, tau_ext: &[f64]) -> Result<(), PlantError> {
+        if tau_ext.len() != self.plant.n_coordinates() {
+            return Err(PlantError::DimensionMismatch {
+                what: format!("snapshot {what} tau_ext"),
+                expected: self.plant.n_coordinates(),
+                found: tau_ext.len(),
+            });
+        }
+        match tau_ext.iter().position(|v| !v.is_finite()) {
+            Some(c) => Err(PlantError::InvalidState {
+                name: format!("snapshot {what} tau_ext[{c}]"),
+                value: tau_ext[c],
+                expected: "a finite torque".into(),
+            }),
+            None => Ok(()),
+        }
     }
 
     /// Integrates to `t_end` with excitations `u` and external torques `tau_ext` held.
@@ -297,14 +364,23 @@ impl ArmSimulation {
             return Ok(());
         }
         self.inputs.set(u, tau_ext);
-        let kept = self.kept_is_at(u, tau_ext);
-        let mut result = self.integrate(t_end, kept);
+        // The last stage of the call's last step (c = 1) evaluates at t_end up to rounding.
+        (self.inputs).set_partials_from(t_end - PARTIALS_WINDOW * (t_end - self.time));
+        let carries = (self.carried.as_ref()).is_some_and(|c| same_bits(&c.tau_ext, tau_ext));
+        let start = if carries {
+            Start::Carried
+        } else if self.kept_is_at(u, tau_ext) {
+            Start::Kept
+        } else {
+            Start::Fresh
+        };
+        let mut result = self.integrate(t_end, start);
         if result.is_err() {
             // Once more from a fresh solver and a fresh step-size estimate: a step size carried
             // into a sudden change (a stop engaging, an input jump) can starve the first try.
             self.forget_solver();
             let kept = self.step_size.take();
-            result = self.integrate(t_end, false);
+            result = self.integrate(t_end, Start::Fresh);
             if result.is_err() {
                 self.step_size = kept;
             }
@@ -314,7 +390,7 @@ impl ArmSimulation {
             .as_ref()
             .and_then(|s| s.borrow_owner().eqn.take_error());
         match (result, error) {
-            (Ok(h), None) => self.finish_call(t_end, h),
+            (Ok(h), None) => self.finish_call(t_end, h, tau_ext),
             (Ok(_), Some(e)) | (Err(_), Some(e)) => {
                 self.forget_solver();
                 Err(solver_error(self.time, e))
@@ -332,28 +408,31 @@ impl ArmSimulation {
         }
     }
 
-    /// ESDIRK34 from (t, x, f(x, u), h) to `t_end`, f(x, u) from the kept evaluation where
-    /// `from_kept` (it is at x, made for the call's inputs); returns the step size it reached.
-    fn integrate(&mut self, t_end: f64, from_kept: bool) -> Result<f64, PlantError> {
+    /// ESDIRK34 from (t, x, f(x, u), h) to `t_end`, f(x, u) made as `start` says; returns the
+    /// step size it reached, with where it ended in `arriving`.
+    fn integrate(&mut self, t_end: f64, start: Start) -> Result<f64, PlantError> {
         let kept = self.kept.get_mut();
         let tableau = self.esdirk34;
         let (time, state, step_size) = (self.time, &self.state, self.step_size);
-        let reached = &mut self.reached;
+        let (reached, arriving, carried) = (&mut self.reached, &mut self.arriving, &self.carried);
         let solvers = self.solvers.as_mut().expect("the solvers are kept");
         let (h, after, before) = solvers.with_dependent_mut(|problem, esdirk| {
             let solver = kept_solver(problem, esdirk, tableau, time)?;
             let before = solver.get_statistics().clone();
-            let mut start = solver.state_clone();
+            let mut initial = solver.state_clone();
             {
-                let mut s = start.as_mut();
+                let mut s = initial.as_mut();
                 s.y.inner_mut().as_mut_slice().copy_from_slice(state);
-                if from_kept {
-                    kept.valid = false;
-                    problem
-                        .eqn
-                        .start_from(state, &mut kept.point, s.dy.inner_mut().as_mut_slice());
-                } else {
-                    problem.eqn.start_at(state, s.dy.inner_mut().as_mut_slice());
+                let dy = s.dy.inner_mut().as_mut_slice();
+                match (start, carried) {
+                    (Start::Carried, Some(carried)) => {
+                        problem.eqn.start_carried(state, carried, dy);
+                    }
+                    (Start::Kept, _) => {
+                        kept.valid = false;
+                        problem.eqn.start_from(state, &mut kept.point, dy);
+                    }
+                    _ => problem.eqn.start_at(state, dy),
                 }
                 *s.t = time;
                 match step_size {
@@ -368,12 +447,16 @@ impl ArmSimulation {
                 }
                 *s.h = s.h.min(t_end - time);
             }
-            solver.set_state(start);
+            solver.set_state(initial);
             solver.config_mut().maximum_number_timesteps =
                 before.number_of_steps + MAX_STEPS_PER_CALL;
             run_to_stop(solver, t_end, time)?;
             let s = solver.state();
             reached.copy_from_slice(s.y.inner().as_slice());
+            arriving.derivative.clear();
+            arriving
+                .derivative
+                .extend_from_slice(s.dy.inner().as_slice());
             Ok((s.h, solver.get_statistics().clone(), before))
         })?;
         let op = solvers.borrow_owner().eqn.rhs().statistics();
@@ -381,7 +464,7 @@ impl ArmSimulation {
         Ok(h)
     }
 
-    fn finish_call(&mut self, t_end: f64, h: f64) -> Result<(), PlantError> {
+    fn finish_call(&mut self, t_end: f64, h: f64, tau_ext: &[f64]) -> Result<(), PlantError> {
         if let Some(i) = self.reached.iter().position(|v| !v.is_finite()) {
             self.forget_solver();
             return Err(solver_error(
@@ -392,6 +475,18 @@ impl ArmSimulation {
         self.state.copy_from_slice(&self.reached);
         self.step_size = Some(h);
         self.time = t_end;
+        let arriving = &mut self.arriving;
+        let evaluated = (self.solvers.as_ref())
+            .is_some_and(|s| s.borrow_owner().eqn.last_point_into(&mut arriving.point));
+        let finite = arriving.derivative.iter().all(|v| v.is_finite());
+        if evaluated && finite {
+            arriving.tau_ext.clear();
+            arriving.tau_ext.extend_from_slice(tau_ext);
+            let carried = self.carried.get_or_insert_with(CarriedStart::default);
+            std::mem::swap(carried, arriving);
+        } else {
+            self.carried = None;
+        }
         Ok(())
     }
 }
@@ -441,6 +536,51 @@ mod tests {
         (0..m)
             .map(|j| 0.3 + 0.25 * (0.02 * k as f64 + j as f64).sin())
             .collect()
+    }
+
+    /// With the external torques held from call to call, a call starts from what the last one
+    /// carried and evaluates nothing before its Newton iterations; with torques that change
+    /// every call, each starts from a whole evaluation. Both stay within the tolerances of a
+    /// tight run.
+    #[test]
+    fn calls_with_unchanged_torques_start_from_the_carried_derivative() {
+        let (plant, x0) = forearm_at_rest();
+        let (n, m) = (plant.n_coordinates(), plant.n_muscles());
+        let calls = 60;
+        let run = |tolerance: f64, changing: bool| {
+            let mut sim =
+                ArmSimulation::new(plant.clone(), &x0, 0.0, tolerance, tolerance).unwrap();
+            for k in 0..calls {
+                let scale = if changing { 1e-3 * k as f64 } else { 0.0 };
+                let tau: Vec<f64> = (0..n).map(|c| scale * (c as f64 + 1.0)).collect();
+                sim.advance_to((k + 1) as f64 * 1e-3, &excitations(m, k), &tau)
+                    .unwrap();
+            }
+            let s = sim.statistics();
+            (
+                s.rhs_evaluations - s.newton_iterations,
+                sim.state().to_vec(),
+            )
+        };
+        let (held, held_state) = run(1e-6, false);
+        let (changing, changing_state) = run(1e-6, true);
+        assert!(
+            held < calls / 10,
+            "{held} evaluations besides the iterations"
+        );
+        assert!(
+            changing >= calls,
+            "{changing} evaluations besides the iterations"
+        );
+        for (state, tight) in [
+            (held_state, run(1e-10, false).1),
+            (changing_state, run(1e-10, true).1),
+        ] {
+            let q_error = (0..n)
+                .map(|c| (state[c] - tight[c]).abs())
+                .fold(0.0, f64::max);
+            assert!(q_error < 1e-6, "angle error {q_error:e}");
+        }
     }
 
     /// The kept evaluation of `outputs` changes nothing: runs that read the outputs after every
@@ -571,7 +711,7 @@ mod tests {
         assert_eq!(run(&mut other), first, "restored through serde");
         let forgotten = ArmSnapshot {
             jacobian_origin: None,
-            ..saved
+            ..saved.clone()
         };
         let mut forged = forgotten.clone();
         forged.jacobian_origin = first[0].1.clone().map(|mut o| {
@@ -582,6 +722,24 @@ mod tests {
             other.restore(&forged).is_err(),
             "a non-finite origin is refused"
         );
+        let carried = saved.carried.clone().expect("calls carry their end");
+        for (what, forge) in [
+            (
+                "a non-finite derivative",
+                (|c: &mut CarriedStart| c.derivative[0] = f64::NAN) as fn(&mut CarriedStart),
+            ),
+            ("a point of another length", |c| c.point.truncate(3)),
+            ("torques of another length", |c| c.tau_ext.push(0.0)),
+            ("infinite torques", |c| c.tau_ext[0] = f64::INFINITY),
+        ] {
+            let mut bad = carried.clone();
+            forge(&mut bad);
+            let forged = ArmSnapshot {
+                carried: Some(bad),
+                ..saved.clone()
+            };
+            assert!(other.restore(&forged).is_err(), "{what} is refused");
+        }
         other.restore(&forgotten).unwrap();
         let own = run(&mut other);
         assert_eq!(own[0].1.as_ref().map(|o| o.reuses), Some(0));

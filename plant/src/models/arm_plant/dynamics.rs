@@ -177,6 +177,37 @@ impl ArmPlant {
         self.rigid_accelerations(q, qd, &out.muscle_torques, tau_ext, limits, qdd)
     }
 
+    /// Makes `point`, an evaluation at x (with or without partials, any excitations), the whole
+    /// evaluation at x with excitations `u`: the activation rates for `u`, the muscles' dynamics
+    /// with their partials (their values bit for bit those already there, so the torques and
+    /// accelerations computed from them stand).
+    pub(crate) fn complete_partials(&self, x: &[f64], u: &[f64], point: &mut ArmOutputs) {
+        self.activation_rates_into(x, u, point);
+        let (n, m) = (self.n_coordinates(), self.n_muscles());
+        let (a, l_m) = (&x[2 * n..2 * n + m], &x[2 * n + m..]);
+        for (j, muscle) in self.muscles.iter().enumerate() {
+            let (l_mt, speed) = (point.geometry.lengths[j], point.lengthening_speeds[j]);
+            let d = muscle.dynamics::<true>(a[j], l_m[j], l_mt, speed);
+            point.fibers[j] = d.fiber;
+            point.direct_partials[j] = d.direct;
+        }
+    }
+
+    /// The activation rates of `point`, an evaluation at x, made for excitations `u` (the only
+    /// part of an evaluation that depends on them).
+    pub(crate) fn activation_rates_into(&self, x: &[f64], u: &[f64], point: &mut ArmOutputs) {
+        let n = self.n_coordinates();
+        let a = &x[2 * n..];
+        for (j, (rate, muscle)) in point
+            .activation_rates
+            .iter_mut()
+            .zip(&self.muscles)
+            .enumerate()
+        {
+            *rate = muscle.activation_rate(u[j], a[j]);
+        }
+    }
+
     /// q̈ for muscle torques `muscle` and external torques at (q, q̇), with the limits'
     /// torques `limits` at (q, q̇) (computed where `None`).
     fn rigid_accelerations(
