@@ -9,7 +9,8 @@ run), each the least of five runs interleaved with the other side's (one of each
 the host's speed drifts over the benchmark's seconds), with its largest angle error against
 OpenSim at accuracy 1e-10. The plant runs with
 the exact paths and with the path surrogate (`--path-surrogate`), at rtol = atol = 1e-5 and at its
-defaults (1e-6). Then the shipped forearm (ArmPlant.fmu, 18
+defaults (1e-6), recording every output; the surrogate at 1e-5 also recording the states alone
+(q, q', a, l_m: what OpenSim's Manager stores at each of its steps, and what a controller reads). Then the shipped forearm (ArmPlant.fmu, 18
 muscles, 4 coordinates) per 1 ms doStep under the demo's excitation pattern, and the MoBL forearm
 (../shared's MOBL_ARMS_41_forearm.osim: 50 Millard2012EquilibriumMuscles, PECM1's tendon rigid,
 4 free coordinates) exported with `cosim export plant --path-surrogate` (the export's fit timed),
@@ -53,7 +54,7 @@ def write_inputs(path, columns):
             out.write(",".join(repr(float(v)) for v in row) + "\n")
 
 
-def plant_run(fmu, inputs, params, t_end, repeats=REPEATS):
+def plant_run(fmu, inputs, params, t_end, repeats=REPEATS, record=None):
     """The least of `repeats` runs by the whole run's time (instantiation to the end; the first
     instantiation in a process also reads the FMU's model and surrogate files, a few ms the
     later ones find in the FMU's cache), as OpenSim's figures are the least of as many runs:
@@ -63,7 +64,7 @@ def plant_run(fmu, inputs, params, t_end, repeats=REPEATS):
     for _ in range(repeats):
         timings = {}
         result = cosim.run(fmu, t_end, step=STEP, input_file=inputs, params=params, threads=1,
-                           timings=timings)
+                           timings=timings, record=record)
         spent.append((timings[fmu.stem], timings["wall"], timings["wall"] - timings["loop"]))
     return min(spent, key=lambda r: r[1]) + (result,)
 
@@ -83,18 +84,24 @@ def arm26(work):
     samples = fr.input_array(excitations, sample="midpoint")
     inputs = work / "arm26_excitations.csv"
     write_inputs(inputs, {name: samples[name] for name in samples.dtype.names})
-    configurations = [(p, t) for p in (("exact", exact), ("surrogate", surrogate))
-                      for t in (1e-5, 1e-6)]
+    # Every output recorded, and the states alone (q, q', a, l_m: what OpenSim's Manager stores
+    # at each of its steps, and what a controller reads).
+    states = [f"{k}_{c}" for k in ("q", "qd") for c in tight["coordinates"]] + \
+        [f"{k}_{m}" for m in ARM26_MUSCLES for k in ("a", "l_m")]
+    configurations = [(p, t, r) for p in (("exact", exact), ("surrogate", surrogate))
+                      for t in (1e-5, 1e-6) for r in ("every output", "the states")
+                      if r == "every output" or (p[0], t) == ("surrogate", 1e-5)]
     # The two sides interleaved, one run of each in every round, the least of the rounds taken
     # on each side: the host's speed drifts over a benchmark's seconds, and so both sides meet
     # the same drift.
     opensim_runs, plant_runs = [], {c: [] for c in configurations}
     for _ in range(REPEATS):
         opensim_runs.append(fr.timing(fr.ARM26, excitations, accuracy=1e-5, reference=tight))
-        for (paths, fmu), tolerance in configurations:
+        for (paths, fmu), tolerance, recorded in configurations:
             params = dict(tight["start_values"], rtol=tolerance, atol=tolerance)
-            plant_runs[((paths, fmu), tolerance)].append(
-                plant_run(fmu, inputs, params, 1.0, repeats=1))
+            record = None if recorded == "every output" else states
+            plant_runs[((paths, fmu), tolerance, recorded)].append(
+                plant_run(fmu, inputs, params, 1.0, repeats=1, record=record))
     opensim = opensim_runs[0]
     reference_seconds = min(r["bare_wall_seconds"] for r in opensim_runs)
     reporter_seconds = min(r["wall_seconds"] for r in opensim_runs)
@@ -103,10 +110,11 @@ def arm26(work):
     print(f"  OpenSim 4.6, accuracy 1e-5: integrate {reference_seconds * 1e3:7.1f} ms "
           f"({opensim['steps']} steps), with a 1 ms reporter {reporter_seconds * 1e3:7.1f} "
           f"ms; angle error {opensim['max_error']:.2e} rad")
-    for ((paths, fmu), tolerance), runs in plant_runs.items():
+    for ((paths, fmu), tolerance, recorded), runs in plant_runs.items():
         steps, wall, before, r = min(runs, key=lambda run: run[1])
         error = max(np.max(np.abs(r[f"q_{c}"] - tight[f"q_{c}"])) for c in tight["coordinates"])
-        print(f"  plant, {paths} paths, rtol = atol = {tolerance:g}: whole run {wall * 1e3:7.1f} ms (doSteps "
+        print(f"  plant, {paths} paths, rtol = atol = {tolerance:g}, recording {recorded}: whole "
+              f"run {wall * 1e3:7.1f} ms (doSteps "
               f"{steps * 1e3:7.1f} ms, {steps * 1e6 / 1000:6.1f} us each; before the step loop "
               f"{before * 1e3:5.1f} ms); angle error "
               f"{error:.2e} rad; OpenSim's integrate / plant's whole run = "

@@ -97,6 +97,8 @@ impl HeldInputs {
 /// OpenSim's tight run of 2.66e-6 rad with surrogate paths and 4.10e-6 with exact ones at
 /// 0.01 and 0.02 rad, 2.74e-6 and 3.31e-6 at 0.005, and 7.77e-6 and 9.22e-6 at 0.04 (OpenSim's
 /// own at accuracy 1e-5: 8.43e-6); 0.01 takes 3 % fewer instructions per step than 0.005.
+/// (Measured with every call starting from a fresh evaluation; with the carried start of
+/// [`ArmEquations::start_carried`] the errors at 0.01 are 3.52e-6 and 4.96e-6.)
 pub(crate) const POSTURE_SHIFT: f64 = 0.01;
 /// The same for a translational coordinate [m].
 pub(crate) const TRANSLATION_SHIFT: f64 = 5e-4;
