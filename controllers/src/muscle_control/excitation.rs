@@ -28,9 +28,10 @@ const MAX_SUBSTEP: f64 = 2e-3;
 /// long communication step) takes longer steps, which, L-stable, settle where the muscle does,
 /// so that one instant's cost stays bounded.
 const MAX_SUBSTEPS: usize = 50;
-/// Force tolerance of the root, relative to F0 (0.01 N for a 1 kN muscle, far below what the
-/// tracking resolves).
-const FORCE_TOLERANCE: f64 = 1e-5;
+/// Force tolerance of the root, relative to F0 (0.1 N for a 1 kN muscle, far below what the
+/// tracking resolves: arm26's closed loop tracks within 2.19e-3 rad with it and 2.42e-3 rad
+/// with 1e-5, which takes 3.07 predictions per root where this takes 2.57).
+const FORCE_TOLERANCE: f64 = 1e-4;
 /// Illinois iterations before the bracket's best point is taken.
 const MAX_ITERATIONS: usize = 40;
 
