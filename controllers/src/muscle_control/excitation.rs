@@ -13,9 +13,12 @@
 //! divisions and stays stable on the stiff fibre dynamics). The predicted tendon force
 //! F(u) = f_T(a(T), l_m(T), l_mt(T)) grows with u: F(0) and F(1) are the forces the muscle can
 //! reach at t + T, and the excitation for a force between them is the root of F(u) = f, found
-//! by Newton's method on the prediction's sensitivity dF/du from the cubic Hermite guess through
-//! F(0), F(1) and their slopes, kept inside [0, 1] by the Illinois variant of regula falsi. A force outside [F(0), F(1)] gets
-//! the nearest end, reported as unreachable. A rigid tendon (Millard's
+//! by Newton's method on the prediction's sensitivity dF/du, kept inside [0, 1] by the Illinois
+//! variant of regula falsi. Its first guess is the cubic Hermite interpolant through F(0), F(1)
+//! and their slopes taken in a(T) rather than u: F(u) has a kink at u = a, where the activation
+//! switches between activating and deactivating, which F(a(T)) does not have; the excitation
+//! reaching that a(T) then comes from the activation steps alone. A force outside
+//! [F(0), F(1)] gets the nearest end, reported as unreachable. A rigid tendon (Millard's
 //! `ignore_tendon_compliance`) has no fibre state to integrate: its force at t + T follows a(T)
 //! and the path's length and lengthening speed then.
 
@@ -28,12 +31,14 @@ const MAX_SUBSTEP: f64 = 2e-3;
 /// long communication step) takes longer steps, which, L-stable, settle where the muscle does,
 /// so that one instant's cost stays bounded.
 const MAX_SUBSTEPS: usize = 50;
-/// Force tolerance of the root, relative to F0 (0.1 N for a 1 kN muscle, far below what the
-/// tracking resolves: arm26's closed loop tracks within 2.19e-3 rad with it and 2.42e-3 rad
-/// with 1e-5, which takes 3.07 predictions per root where this takes 2.57).
-const FORCE_TOLERANCE: f64 = 1e-4;
+/// Force tolerance of the root, relative to F0 (0.01 N for a 1 kN muscle, far below what the
+/// tracking resolves; at 1e-4 arm26's closed loop tracks within 2.19e-3 to 2.59e-3 rad, with
+/// the root's path, against 2.42e-3 here, for 1.3 % fewer instructions).
+const FORCE_TOLERANCE: f64 = 1e-5;
 /// Illinois iterations before the bracket's best point is taken.
 const MAX_ITERATIONS: usize = 40;
+/// Iterations on the activation steps alone for the first guess's a(T).
+const ACTIVATION_ITERATIONS: usize = 8;
 
 /// One muscle's state and path at the start of the horizon.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -60,6 +65,9 @@ pub struct ReachableForces {
     /// dF/du at u = 0 and 1 [N] where the prediction gives them (NaN otherwise): they shape
     /// the first guess of the excitation.
     pub slopes: [f64; 2],
+    /// a(T) and ∂a(T)/∂u at u = 0 and 1 where the prediction gives them (NaN otherwise), for
+    /// the same guess.
+    pub activations: [(f64, f64); 2],
 }
 
 /// The excitation chosen for a requested force.
@@ -107,6 +115,12 @@ impl<'a> ForcePrediction<'a> {
     /// F(u) and an approximation of dF/du (the sensitivities carried through the same steps,
     /// the steps' denominators held), for Newton's method.
     pub fn force_and_slope(&self, excitation: f64) -> (f64, f64) {
+        let (force, slope, _) = self.predict(excitation);
+        (force, slope)
+    }
+
+    /// [`Self::force_and_slope`], and a(T) with its sensitivity ∂a(T)/∂u.
+    fn predict(&self, excitation: f64) -> (f64, f64, (f64, f64)) {
         if self.muscle.is_rigid_tendon() {
             return self.rigid_force_and_slope(excitation);
         }
@@ -148,12 +162,12 @@ impl<'a> ForcePrediction<'a> {
         let (force, d_force) = self
             .muscle
             .tendon_force(l_m, length_at(self.substeps as f64 * h));
-        (force, d_force * sl)
+        (force, d_force * sl, (a, sa))
     }
 
     /// [`Self::force_and_slope`] for a rigid tendon: the force follows the activation and the
     /// path (its length and lengthening speed at the horizon's end), not a fibre state.
-    fn rigid_force_and_slope(&self, excitation: f64) -> (f64, f64) {
+    fn rigid_force_and_slope(&self, excitation: f64) -> (f64, f64, (f64, f64)) {
         let s = &self.start;
         let h = self.substep;
         let (mut a, mut sa) = (s.activation, 0.0);
@@ -169,7 +183,11 @@ impl<'a> ForcePrediction<'a> {
         let d = self
             .muscle
             .muscle_dynamics(a, s.fiber_length, length, speed);
-        (d.fiber.tendon_force, d.direct.d_force_d_activation * sa)
+        (
+            d.fiber.tendon_force,
+            d.direct.d_force_d_activation * sa,
+            (a, sa),
+        )
     }
 
     /// One linearly implicit Euler step of the activation from a with u held, and the change of
@@ -185,19 +203,91 @@ impl<'a> ForcePrediction<'a> {
 
     /// F(0) and F(1).
     pub fn reachable(&self) -> ReachableForces {
-        let (min, low) = self.force_and_slope(0.0);
-        let (max, high) = self.force_and_slope(1.0);
+        let (min, low, at_low) = self.predict(0.0);
+        let (max, high, at_high) = self.predict(1.0);
         ReachableForces {
             min,
             max,
             slopes: [low, high],
+            activations: [at_low, at_high],
         }
     }
 
     /// The excitation whose F(u) is `force`, given the ends `reach` of [`Self::reachable`].
     pub fn excitation_for(&self, force: f64, reach: ReachableForces) -> Excitation {
         let tolerance = FORCE_TOLERANCE * self.muscle.max_isometric_force();
-        solve_increasing(|u| self.force_and_slope(u), force, reach, tolerance)
+        let guess = || self.guess_by_activation(force, reach);
+        solve_increasing(|u| self.force_and_slope(u), force, reach, tolerance, guess)
+    }
+
+    /// a(T) with u held, and ∂a(T)/∂u: the activation part of [`Self::force_and_slope`]'s
+    /// steps.
+    fn activation_at_end(&self, excitation: f64) -> (f64, f64) {
+        let (mut a, mut sa) = (self.start.activation, 0.0);
+        for _ in 0..self.substeps {
+            let (da, dsa) = self.activation_step(excitation, a, sa);
+            a += da;
+            sa += dsa;
+        }
+        (a, sa)
+    }
+
+    /// The first guess of the excitation for `force`: F as a function of a(T) is smooth where
+    /// F(u) has a kink (at u = a, where the activation dynamics switch between activating and
+    /// deactivating), so the cubic Hermite interpolant is taken in a(T), through F(0), F(1) and
+    /// their slopes divided by ∂a(T)/∂u, and the excitation reaching that a(T) is found on the
+    /// activation steps alone. The Hermite guess in u where a(T) does not grow with u.
+    fn guess_by_activation(&self, force: f64, reach: ReachableForces) -> f64 {
+        let [(low, d_low), (high, d_high)] = reach.activations;
+        let width = high - low;
+        if !(width > 0.0 && d_low > 0.0 && d_high > 0.0) {
+            return first_guess(force, reach);
+        }
+        let in_activation = ReachableForces {
+            slopes: [
+                reach.slopes[0] / d_low * width,
+                reach.slopes[1] / d_high * width,
+            ],
+            ..reach
+        };
+        let target = low + first_guess(force, in_activation) * width;
+        // u = a holds the activation (ȧ = 0): a third point of a(T), where its kink is, so
+        // that Newton's method runs on one smooth branch.
+        let now = self.start.activation;
+        let (lo, hi) = if !(low < now && now < high) {
+            ((0.0, low), (1.0, high))
+        } else if target < now {
+            ((0.0, low), (now, now))
+        } else {
+            ((now, now), (1.0, high))
+        };
+        self.excitation_reaching(target, lo, hi)
+    }
+
+    /// The u in [0, 1] whose a(T) is `target`, between the ends `lo` and `hi` (u, a(T)):
+    /// Newton's method inside the bracket, bisection where its step leaves it.
+    fn excitation_reaching(&self, target: f64, mut lo: (f64, f64), mut hi: (f64, f64)) -> f64 {
+        let tolerance = 1e-5 * (hi.1 - lo.1);
+        let mut u = lo.0 + (target - lo.1) / (hi.1 - lo.1) * (hi.0 - lo.0);
+        for _ in 0..ACTIVATION_ITERATIONS {
+            let (a, slope) = self.activation_at_end(u);
+            let r = a - target;
+            if r.abs() <= tolerance || !r.is_finite() {
+                break;
+            }
+            if r < 0.0 {
+                lo = (u, a);
+            } else {
+                hi = (u, a);
+            }
+            let newton = u - r / slope;
+            u = if slope > 0.0 && newton > lo.0 && newton < hi.0 {
+                newton
+            } else {
+                0.5 * (lo.0 + hi.0)
+            };
+        }
+        u
     }
 }
 
@@ -220,6 +310,7 @@ pub fn resting_activation(
         min: resting_force(muscle, 0.0, length)?,
         max: resting_force(muscle, 1.0, length)?,
         slopes: [f64::NAN; 2],
+        activations: [(f64::NAN, f64::NAN); 2],
     };
     let tolerance = FORCE_TOLERANCE * muscle.max_isometric_force();
     // The equilibrium exists for every a in [0, 1] once it does at both ends.
@@ -229,7 +320,8 @@ pub fn resting_activation(
             f64::NAN,
         )
     };
-    Ok(solve_increasing(at, force, reach, tolerance))
+    let guess = || first_guess(force, reach);
+    Ok(solve_increasing(at, force, reach, tolerance, guess))
 }
 
 /// Where the cubic Hermite interpolant of F(0), F(1) and their slopes meets `force` (Newton on
@@ -260,15 +352,16 @@ fn first_guess(force: f64, reach: ReachableForces) -> f64 {
     }
 }
 
-/// The u in [0, 1] with F(u) = `force` for an increasing F with F(0), F(1) = `reach`: Newton's
-/// method where `f` gives a slope (u ↦ (F, dF/du), a NaN slope for none) and its step stays
-/// inside the bracket, else the Illinois variant of regula falsi; a force outside the reach
-/// gets the nearest end, reported.
+/// The u in [0, 1] with F(u) = `force` for an increasing F with F(0), F(1) = `reach`, from
+/// `guess()`: Newton's method where `f` gives a slope (u ↦ (F, dF/du), a NaN slope for none)
+/// and its step stays inside the bracket, else the Illinois variant of regula falsi; a force
+/// outside the reach gets the nearest end, reported.
 fn solve_increasing(
     f: impl Fn(f64) -> (f64, f64),
     force: f64,
     reach: ReachableForces,
     tolerance: f64,
+    guess: impl FnOnce() -> f64,
 ) -> Excitation {
     let end = |excitation, predicted_force, reachable| Excitation {
         excitation,
@@ -283,7 +376,7 @@ fn solve_increasing(
     }
     let (mut lo, mut hi) = ((0.0, reach.min - force), (1.0, reach.max - force));
     let mut last_side = 0i8;
-    let mut u = first_guess(force, reach);
+    let mut u = guess().clamp(0.0, 1.0);
     for _ in 0..MAX_ITERATIONS {
         let (value, slope) = f(u);
         let r = value - force;
@@ -394,6 +487,29 @@ mod tests {
                 "{e:?}"
             );
         }
+    }
+
+    /// The first guess, made in a(T), meets the force within a few tolerances on either side
+    /// of the kink at u = a (so a root takes one or two predictions), where a guess in u
+    /// through the same ends and slopes misses by much more.
+    #[test]
+    fn the_first_guess_lands_near_the_root_on_both_branches() {
+        let m = muscle();
+        let p = ForcePrediction::new(&m, start(&m, 0.3), 0.005);
+        let reach = p.reachable();
+        let tolerance = FORCE_TOLERANCE * 500.0;
+        let mut worst_in_u: f64 = 0.0;
+        for u in [0.05, 0.15, 0.25, 0.35, 0.5, 0.8] {
+            let target = p.force(u);
+            let guess = p.guess_by_activation(target, reach);
+            let miss = (p.force(guess) - target).abs();
+            assert!(
+                miss <= 20.0 * tolerance,
+                "u = {u}: F(guess) misses by {miss} N"
+            );
+            worst_in_u = worst_in_u.max((p.force(first_guess(target, reach)) - target).abs());
+        }
+        assert!(worst_in_u > 100.0 * tolerance, "{worst_in_u}");
     }
 
     #[test]

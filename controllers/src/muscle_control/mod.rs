@@ -286,6 +286,7 @@ impl MuscleController {
                     min: resting_force(&muscles[j], 0.0, l).map_err(no_rest(j))?,
                     max: resting_force(&muscles[j], 1.0, l).map_err(no_rest(j))?,
                     slopes: [f64::NAN; 2],
+                    activations: [(f64::NAN, f64::NAN); 2],
                 })
             })
             .collect::<Result<Vec<_>, ControllerError>>()?;
