@@ -33,7 +33,8 @@ const MAX_SUBSTEP: f64 = 2e-3;
 const MAX_SUBSTEPS: usize = 50;
 /// Force tolerance of the root, relative to F0 (0.01 N for a 1 kN muscle, far below what the
 /// tracking resolves; at 1e-4 arm26's closed loop tracks within 2.19e-3 to 2.59e-3 rad, with
-/// the root's path, against 2.42e-3 here, for 1.3 % fewer instructions).
+/// the root's path, against 2.42e-3 here, for 1.3 % fewer instructions with the first guess of
+/// [`ForcePrediction::excitation_for`]).
 const FORCE_TOLERANCE: f64 = 1e-5;
 /// Illinois iterations before the bracket's best point is taken.
 const MAX_ITERATIONS: usize = 40;
@@ -254,7 +255,8 @@ impl<'a> ForcePrediction<'a> {
         // u = a holds the activation (ȧ = 0): a third point of a(T), where its kink is, so
         // that Newton's method runs on one smooth branch.
         let now = self.start.activation;
-        let (lo, hi) = if !(low < now && now < high) {
+        let held = self.muscle.activation_rate(now, now).0 == 0.0;
+        let (lo, hi) = if !(held && 0.0 < now && now < 1.0 && low < now && now < high) {
             ((0.0, low), (1.0, high))
         } else if target < now {
             ((0.0, low), (now, now))
@@ -510,6 +512,27 @@ mod tests {
             worst_in_u = worst_in_u.max((p.force(first_guess(target, reach)) - target).abs());
         }
         assert!(worst_in_u > 100.0 * tolerance, "{worst_in_u}");
+    }
+
+    /// A start activation where u = a does not hold it (below the minimum activation, at or
+    /// beyond the ends) gives no third point: the guess stays inside [0, 1].
+    #[test]
+    fn the_first_guess_stays_inside_the_excitations_range() {
+        let m = muscle();
+        for a in [-0.03, 0.0, 0.005, 1.0, 1.04] {
+            let s = MuscleStart {
+                activation: a,
+                ..start(&m, 0.3)
+            };
+            let p = ForcePrediction::new(&m, s, 0.005);
+            let reach = p.reachable();
+            let fractions = (0..=100).map(|k| 0.01 * k as f64);
+            for fraction in fractions.chain((1..20).map(|k| 2e-4 * k as f64)) {
+                let force = reach.min + fraction * (reach.max - reach.min);
+                let guess = p.guess_by_activation(force, reach);
+                assert!((0.0..=1.0).contains(&guess), "a = {a}: guess {guess}");
+            }
+        }
     }
 
     #[test]

@@ -124,6 +124,9 @@ struct JacobianCache {
     y: Vec<f64>,
     generation: u64,
     valid: bool,
+    /// Whether it was taken at a stand-in's point for `y` ([`StandIn`]): a fresh start at y
+    /// in the same generation (a retry) takes its own.
+    from_stand_in: bool,
     /// Column-major n_states x n_states (nalgebra's order).
     matrix: Vec<f64>,
     /// The posture part of the last Jacobian made whole, where it was taken.
@@ -135,9 +138,10 @@ fn same_bits(a: &[f64], b: &[f64]) -> bool {
     a.len() == b.len() && a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits())
 }
 
-/// The plant's last evaluation: a Newton iterate's (rates and forces only) or a whole one (a
-/// step's start, or the Jacobian's own), which the Jacobian asked for next at the same point
-/// reuses when it is whole; its storage is reused by the next evaluation.
+/// The plant's last evaluation: a Newton iterate's (rates and forces only, except at a call's
+/// end, [`HeldInputs::set_partials_from`]) or a whole one (a step's start, or the Jacobian's
+/// own), which the Jacobian asked for next at the same point reuses when it is whole; its
+/// storage is reused by the next evaluation.
 struct EvaluationCache {
     y: Vec<f64>,
     generation: u64,
@@ -268,9 +272,16 @@ impl ArmRhs {
 
     fn update_jacobian(&self, y: &[f64]) {
         let generation = self.inputs.generation.load(Ordering::Relaxed);
+        let stand_in = self.stand_in.borrow();
+        let standing_in =
+            stand_in.active && stand_in.generation == generation && same_bits(&stand_in.state, y);
         let mut cache = self.cache.borrow_mut();
         let cache = &mut *cache;
-        if cache.valid && cache.generation == generation && same_bits(&cache.y, y) {
+        if cache.valid
+            && cache.generation == generation
+            && same_bits(&cache.y, y)
+            && cache.from_stand_in == standing_in
+        {
             return;
         }
         // A call's first Jacobian may reuse the posture part; a second one in the same call
@@ -281,17 +292,10 @@ impl ArmRhs {
         cache.y.extend_from_slice(y);
         cache.generation = generation;
         cache.valid = true;
+        cache.from_stand_in = standing_in;
         cache.matrix.clear();
         cache.matrix.resize(n * n, 0.0);
-        let stand_in = self.stand_in.borrow();
-        let y = if stand_in.active
-            && stand_in.generation == generation
-            && same_bits(&stand_in.state, y)
-        {
-            &stand_in.point[..]
-        } else {
-            y
-        };
+        let y = if standing_in { &stand_in.point[..] } else { y };
         let mut last = self.last.borrow_mut();
         let last = &mut *last;
         let mut result = Ok(());
@@ -454,7 +458,10 @@ impl ArmEquations {
         let generation = inputs.generation.load(Ordering::Relaxed);
         let mut last = rhs.last.borrow_mut();
         let last = &mut *last;
-        if !(last.valid && same_bits(&last.y, &carried.point)) {
+        let m = plant.n_muscles();
+        let same_torques = last.inputs.len() == m + carried.tau_ext.len()
+            && same_bits(&last.inputs[m..], &carried.tau_ext);
+        if !(last.valid && same_torques && same_bits(&last.y, &carried.point)) {
             rhs.calls.set(rhs.calls.get() + 1);
             if let Err(e) = last.evaluate::<true>(plant, inputs, &carried.point) {
                 dx.fill(f64::NAN);
@@ -473,7 +480,7 @@ impl ArmEquations {
         last.keep(inputs, &carried.point, true);
         let u = &last.inputs[..split];
         dx.copy_from_slice(&carried.derivative);
-        let (n, m) = (plant.n_coordinates(), plant.n_muscles());
+        let n = plant.n_coordinates();
         for (j, muscle) in plant.muscles().iter().enumerate() {
             dx[2 * n + j] = muscle.activation_rate(u[j], x[2 * n + j]).0;
         }
@@ -499,6 +506,8 @@ impl ArmEquations {
         plant.evaluate_with::<true>(x, &excitations, tau_ext, &mut last.point)?;
         last.y.clear();
         last.y.extend_from_slice(x);
+        last.inputs.clear();
+        last.inputs.extend(excitations.iter().chain(tau_ext));
         last.partials = true;
         last.valid = true;
         Ok(())
@@ -573,4 +582,60 @@ impl OdeEquations for ArmEquations {
     }
     fn set_params(&mut self, _p: &Vect) {}
     fn get_params(&self, _p: &mut Vect) {}
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::models::musculoskeletal::Musculoskeletal;
+    use diffsol::MatrixCommon;
+
+    fn jacobian_at(equations: &ArmEquations, x: &[f64]) -> Vec<f64> {
+        let n = x.len();
+        let mut matrix = Mat::zeros(n, n, NalgebraContext::default());
+        let state = Vect::from_vec(x.to_vec(), NalgebraContext::default());
+        equations.rhs().jacobian_inplace(&state, 0.0, &mut matrix);
+        matrix.inner().as_slice().to_vec()
+    }
+
+    /// A call that starts from a carried derivative takes its Jacobian at the carried point; a
+    /// fresh start at the same state in the same call (the retry after a failed attempt) takes
+    /// its own at the state, not the stand-in's.
+    #[test]
+    fn a_fresh_start_after_a_carried_one_takes_its_own_jacobian() {
+        let plant = Arc::new(ArmPlant::new(Musculoskeletal::forearm()).unwrap());
+        let (n, m) = (plant.n_coordinates(), plant.n_muscles());
+        let q0 = plant.dynamics().default_coordinates();
+        let x = plant
+            .equilibrium_state(&q0, &vec![0.0; n], &vec![0.2; m])
+            .unwrap();
+        // A nearby point, as a Newton iterate of the last stage is.
+        let mut point = x.clone();
+        point[0] += 1e-3;
+        point[2 * n] += 1e-3;
+        let (u, tau) = (vec![0.3; m], vec![0.0; n]);
+        let inputs = Arc::new(HeldInputs::new(m, n));
+        inputs.set(&u, &tau);
+        let carried = CarriedStart {
+            derivative: vec![0.0; x.len()],
+            point: point.clone(),
+            tau_ext: tau.clone(),
+        };
+        let equations = ArmEquations::new(plant.clone(), inputs.clone(), x.clone());
+        equations.evaluate_at(&point, &tau).unwrap();
+        let mut dx = vec![0.0; x.len()];
+        equations.start_carried(&x, &carried, &mut dx);
+        let at_point = jacobian_at(&equations, &x);
+        equations.start_at(&x, &mut dx);
+        let at_state = jacobian_at(&equations, &x);
+        // The same Jacobians from equations that never stood in.
+        let fresh = |y: &[f64]| {
+            let other = ArmEquations::new(plant.clone(), inputs.clone(), x.clone());
+            other.start_at(y, &mut vec![0.0; x.len()]);
+            jacobian_at(&other, y)
+        };
+        assert_eq!(at_state, fresh(&x));
+        assert_ne!(at_point, at_state);
+        assert!(equations.take_error().is_none());
+    }
 }

@@ -43,7 +43,9 @@ pub const MAX_STEPS_PER_CALL: usize = 100_000;
 pub const MIN_STEP: f64 = 1e-12;
 /// The evaluations within this fraction of a call's length from its end compute the muscles'
 /// partials, for the next call's Jacobian: the last stage of the last step (ESDIRK34's other
-/// stages sit at least 0.128 of a step before its end).
+/// stages sit at least 0.128 of a step before its end; a last step shorter than 1e-5 of the
+/// call brings them in too). Where rounding puts the last stage outside the window (t above
+/// about 1e4 call lengths), the next call computes the partials itself, bit for bit the same.
 const PARTIALS_WINDOW: f64 = 1e-6;
 
 // Declared here so that the arm's files stay together (`arm_lu.rs` beside this one).
@@ -69,9 +71,10 @@ pub struct ArmSnapshot {
 /// What a call leaves the next one to start from: the derivative of the solver's last stage
 /// (ẋ at the state it reached, to Newton's tolerance: what diffsol's next step within one call
 /// starts from) and the state of the right-hand side's last evaluation (a Newton iterate of that
-/// stage, within Newton's tolerance of the state reached), where the next call's Jacobian is
-/// taken, both with the external torques of the call. A next call with other external torques
-/// starts afresh.
+/// stage, within Newton's tolerance of the state reached, or that state itself where diffsol
+/// refreshed its Jacobian after the last step), where the next call's Jacobian is taken, both
+/// with the external torques of the call. A next call with other external torques starts
+/// afresh.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct CarriedStart {
     pub derivative: Vec<f64>,
@@ -318,10 +321,12 @@ impl ArmSimulation {
         let equations = rebuilt
             .as_ref()
             .map_or_else(|| self.equations(), |s| &s.borrow_owner().eqn);
-        equations.restore_jacobian_origin(snapshot.jacobian_origin.as_ref())?;
+        // The carried point first: its evaluation only replaces a cache, so a refused snapshot
+        // leaves the posture part as it was.
         if let Some(carried) = &snapshot.carried {
             equations.evaluate_at(&carried.point, &carried.tau_ext)?;
         }
+        equations.restore_jacobian_origin(snapshot.jacobian_origin.as_ref())?;
         if let Some(solvers) = rebuilt {
             self.solvers = Some(solvers);
             (self.rtol, self.atol) = (saved.rtol, saved.atol);
@@ -408,8 +413,8 @@ impl ArmSimulation {
         }
     }
 
-    /// ESDIRK34 from (t, x, f(x, u), h) to `t_end`, f(x, u) made as `start` says; returns the
-    /// step size it reached, with where it ended in `arriving`.
+    /// ESDIRK34 from (t, x, ẋ, h) to `t_end`, ẋ made as `start` says (f(x, u), or the carried
+    /// derivative); returns the step size it reached, with where it ended in `arriving`.
     fn integrate(&mut self, t_end: f64, start: Start) -> Result<f64, PlantError> {
         let kept = self.kept.get_mut();
         let tableau = self.esdirk34;

@@ -26,8 +26,8 @@ pub struct SavedState<S> {
 
 const STATE_MAGIC: &[u8; 8] = b"MSKFMUST";
 /// Raised whenever a model's snapshot layout changes (3: ElbowPlant's learned first step;
-/// 4: where ArmPlant's Jacobian posture part was taken).
-const STATE_FORMAT_VERSION: u32 = 4;
+/// 4: where ArmPlant's Jacobian posture part was taken; 5: ArmPlant's carried start).
+const STATE_FORMAT_VERSION: u32 = 5;
 const STATE_HEADER_LEN: usize = 8 + 4 + 8 + 8;
 
 fn fnv1a64(bytes: &[u8]) -> u64 {
