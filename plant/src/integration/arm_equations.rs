@@ -153,6 +153,10 @@ struct EvaluationCache {
     point: ArmOutputs,
     /// The held inputs [u, τ_ext] of the evaluation, read with it.
     inputs: Vec<f64>,
+    /// Whether `point`'s accelerations are for other external torques than `inputs` holds (a
+    /// carried point kept for a call with other torques): a posture part taken there
+    /// re-evaluates it first.
+    stale_accelerations: bool,
 }
 
 impl EvaluationCache {
@@ -164,6 +168,7 @@ impl EvaluationCache {
             partials: false,
             point: plant.empty_outputs(),
             inputs: Vec::new(),
+            stale_accelerations: false,
         }
     }
 
@@ -188,9 +193,32 @@ impl EvaluationCache {
         Ok(())
     }
 
+    /// The whole evaluation at `y` with external torques `tau_ext` and any excitations (zero:
+    /// only the activation rates depend on them), kept with those inputs.
+    fn evaluate_with_torques(
+        &mut self,
+        plant: &ArmPlant,
+        y: &[f64],
+        tau_ext: &[f64],
+    ) -> Result<(), PlantError> {
+        self.valid = false;
+        self.inputs.clear();
+        self.inputs.resize(plant.n_muscles(), 0.0);
+        self.inputs.extend_from_slice(tau_ext);
+        let (u, tau) = self.inputs.split_at(plant.n_muscles());
+        plant.evaluate_with::<true>(y, u, tau, &mut self.point)?;
+        self.y.clear();
+        self.y.extend_from_slice(y);
+        self.partials = true;
+        self.stale_accelerations = false;
+        self.valid = true;
+        Ok(())
+    }
+
     /// Marks `point` as the evaluation at `y` with the inputs of this generation (already in
     /// `inputs`).
     fn keep(&mut self, inputs: &HeldInputs, y: &[f64], partials: bool) {
+        self.stale_accelerations = false;
         self.y.clear();
         self.y.extend_from_slice(y);
         self.generation = inputs.generation.load(Ordering::Relaxed);
@@ -302,10 +330,16 @@ impl ArmRhs {
         if !last.is_whole_at(y, generation) {
             result = last.evaluate::<true>(&self.plant, &self.inputs, y);
         }
+        let reuse = (cache.origin.as_ref())
+            .is_some_and(|origin| first_of_call && self.posture_holds(origin, y));
+        if result.is_ok() && !reuse && last.stale_accelerations {
+            // The posture part's differences start from q̈ at y with the held torques.
+            result = last.evaluate::<true>(&self.plant, &self.inputs, y);
+        }
         let tau = &last.inputs[self.plant.n_muscles()..];
         let result = result.and_then(|()| {
             match cache.origin.as_mut() {
-                Some(origin) if first_of_call && self.posture_holds(origin, y) => {
+                Some(origin) if reuse => {
                     origin.reuses += 1;
                 }
                 _ => {
@@ -447,29 +481,45 @@ impl ArmEquations {
     }
 
     /// ẋ into `dx` from `carried` ([`CarriedStart`]: the last call's final stage derivative,
-    /// with its external torques, which the held ones equal) with the activation rates made for
-    /// the held excitations at x; the Jacobian diffsol asks for at x next is taken at the
-    /// carried point, the last evaluation's state, whose evaluation (re-made if another
-    /// replaced it, as after a restore) is completed with the partials and the held
-    /// excitations. On error `dx` is NaN and the error kept.
+    /// with its external torques) with the activation rates made for the held excitations at x
+    /// and, where the held external torques differ from the carried ones by Δτ, q̈ + M(q)⁻¹ Δτ;
+    /// the Jacobian diffsol asks for at x next is taken at the carried point, the last
+    /// evaluation's state, whose evaluation (re-made with the carried torques if another
+    /// replaced it, as after a restore) gets the partials and the activation rates for the held
+    /// excitations (its q̈, for the carried torques, is re-made with the held ones if a posture
+    /// part is taken there). On error `dx` is NaN and the error kept.
     pub(crate) fn start_carried(&self, x: &[f64], carried: &CarriedStart, dx: &mut [f64]) {
         let rhs = &self.rhs;
         let (plant, inputs) = (&rhs.plant, &rhs.inputs);
         let generation = inputs.generation.load(Ordering::Relaxed);
         let mut last = rhs.last.borrow_mut();
         let last = &mut *last;
-        let m = plant.n_muscles();
+        let (n, m) = (plant.n_coordinates(), plant.n_muscles());
         let same_torques = last.inputs.len() == m + carried.tau_ext.len()
             && same_bits(&last.inputs[m..], &carried.tau_ext);
+        let mut result = Ok(());
         if !(last.valid && same_torques && same_bits(&last.y, &carried.point)) {
             rhs.calls.set(rhs.calls.get() + 1);
-            if let Err(e) = last.evaluate::<true>(plant, inputs, &carried.point) {
-                dx.fill(f64::NAN);
-                rhs.keep_error(e);
-                return;
-            }
+            result = last.evaluate_with_torques(plant, &carried.point, &carried.tau_ext);
         }
         let split = inputs.read_into(&mut last.inputs);
+        dx.copy_from_slice(&carried.derivative);
+        // External torques other than the carried ones: q̈ at x made for them. The point's
+        // accelerations, which only a posture part taken there reads, are re-made if it is.
+        let (_, tau) = last.inputs.split_at(split);
+        let torques_changed = !same_bits(tau, &carried.tau_ext);
+        if result.is_ok() && torques_changed {
+            let mut change: Vec<f64> = (tau.iter().zip(&carried.tau_ext))
+                .map(|(new, old)| new - old)
+                .collect();
+            result = plant.add_torque_response(&x[..n], &mut change, &mut dx[n..2 * n]);
+        }
+        if let Err(e) = result {
+            last.valid = false;
+            dx.fill(f64::NAN);
+            rhs.keep_error(e);
+            return;
+        }
         let u = &last.inputs[..split];
         // The muscles' values are the same bits with or without partials, and so is the point.
         if last.partials {
@@ -478,9 +528,8 @@ impl ArmEquations {
             plant.complete_partials(&carried.point, u, &mut last.point);
         }
         last.keep(inputs, &carried.point, true);
+        last.stale_accelerations = torques_changed;
         let u = &last.inputs[..split];
-        dx.copy_from_slice(&carried.derivative);
-        let n = plant.n_coordinates();
         for (j, muscle) in plant.muscles().iter().enumerate() {
             dx[2 * n + j] = muscle.activation_rate(u[j], x[2 * n + j]).0;
         }
@@ -498,19 +547,8 @@ impl ArmEquations {
     /// evaluation: the carried point of a restored snapshot, which its next call's start then
     /// makes for its excitations.
     pub(crate) fn evaluate_at(&self, x: &[f64], tau_ext: &[f64]) -> Result<(), PlantError> {
-        let plant = &self.rhs.plant;
         let mut last = self.rhs.last.borrow_mut();
-        let last = &mut *last;
-        last.valid = false;
-        let excitations = vec![0.0; plant.n_muscles()];
-        plant.evaluate_with::<true>(x, &excitations, tau_ext, &mut last.point)?;
-        last.y.clear();
-        last.y.extend_from_slice(x);
-        last.inputs.clear();
-        last.inputs.extend(excitations.iter().chain(tau_ext));
-        last.partials = true;
-        last.valid = true;
-        Ok(())
+        last.evaluate_with_torques(&self.rhs.plant, x, tau_ext)
     }
 
     /// The state of the last evaluation into `point`, if it holds one.

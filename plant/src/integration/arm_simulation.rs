@@ -3,12 +3,14 @@
 //! calls beside the problem it borrows (a `self_cell`, as [`super::simulation`] does).
 //!
 //! `advance_to(t_end, u, τ_ext)` integrates with the inputs held. Every call starts the solver as
-//! a fresh one starts, from (t, x, ẋ, h) with h shortened to end at the call's end. Where the
-//! external torques are those of the last call, ẋ is the derivative of its last stage (with the
-//! activation rates made for the new excitations) and the call's Jacobian is taken at its last
-//! evaluation, a Newton iterate of that stage, so that the call evaluates nothing before its
-//! iterations ([`CarriedStart`]); otherwise ẋ = f(x, u) from a whole evaluation at x (the one
-//! [`ArmSimulation::outputs`] made, where it is at x with these torques). The whole integrator
+//! a fresh one starts, from (t, x, ẋ, h) with h shortened to end at the call's end. After a
+//! call that succeeded, ẋ is the derivative of its last stage, with the activation rates made
+//! for the new excitations and, where the external torques changed by Δτ, q̈ + M(q)⁻¹ Δτ (q̈
+//! is affine in τ_ext), and the call's Jacobian is taken at the last evaluation, a Newton
+//! iterate of that stage, so that the call evaluates nothing before its iterations
+//! ([`CarriedStart`]). The first call (and the retry of a failed attempt) starts from
+//! ẋ = f(x, u), a whole evaluation at x (the one [`ArmSimulation::outputs`] made, where it is
+//! at x with these torques). The whole integrator
 //! state is (t, x, h) and the carried start: a snapshot continues bit-identically to the run that
 //! was never interrupted. Step limits are explicit: at most [`MAX_STEPS_PER_CALL`] steps per call,
 //! none shorter than [`MIN_STEP`]. The absolute tolerance `atol` applies to q, q̇ and l_m in
@@ -59,7 +61,8 @@ kept_esdirk_solver!(ArmEquations, Lu);
 /// What an arm simulation's state is saved as: the integrator's time, state, tolerances and
 /// step size (as for the single-joint plants), where the posture part of the Jacobian the
 /// next call may reuse was taken (see [`super::arm_equations`]), and what the next call starts
-/// from ([`CarriedStart`]; none before the first call and in snapshots that predate it).
+/// from ([`CarriedStart`]; none before the first call, and none read from a self-describing
+/// format such as JSON that predates it).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ArmSnapshot {
     pub integrator: SingleJointSnapshot,
@@ -73,8 +76,8 @@ pub struct ArmSnapshot {
 /// starts from) and the state of the right-hand side's last evaluation (a Newton iterate of that
 /// stage, within Newton's tolerance of the state reached, or that state itself where diffsol
 /// refreshed its Jacobian after the last step), where the next call's Jacobian is taken, both
-/// with the external torques of the call. A next call with other external torques starts
-/// afresh.
+/// with the external torques of the call, for which a next call with other torques makes q̈
+/// again.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct CarriedStart {
     pub derivative: Vec<f64>,
@@ -111,7 +114,7 @@ pub struct ArmSimulation {
     /// The call's end as it is reached, the storage of the next `carried`.
     arriving: CarriedStart,
     /// The last evaluation [`ArmSimulation::outputs`] made, which the next call starts from
-    /// where it is at the same state and external torques and nothing is carried for them.
+    /// where it is at the same state and external torques and nothing is carried.
     kept: RefCell<KeptEvaluation>,
 }
 
@@ -216,9 +219,9 @@ impl ArmSimulation {
     /// Everything the plant computes at the current state with inputs (u, τ_ext).
     ///
     /// The evaluation is kept: the next [`ArmSimulation::advance_to`] from this state with the
-    /// same external torques, where it carries nothing for them, starts from it (its activation
-    /// rates recomputed for the call's excitations), which is the evaluation it would make, bit
-    /// for bit.
+    /// same external torques, where nothing is carried (the first call), starts from it (its
+    /// activation rates recomputed for the call's excitations), which is the evaluation it
+    /// would make, bit for bit.
     pub fn outputs(&self, u: &[f64], tau_ext: &[f64]) -> Result<ArmOutputs, PlantError> {
         self.outputs_with(u, tau_ext, ArmOutputs::clone)
     }
@@ -371,8 +374,7 @@ impl ArmSimulation {
         self.inputs.set(u, tau_ext);
         // The last stage of the call's last step (c = 1) evaluates at t_end up to rounding.
         (self.inputs).set_partials_from(t_end - PARTIALS_WINDOW * (t_end - self.time));
-        let carries = (self.carried.as_ref()).is_some_and(|c| same_bits(&c.tau_ext, tau_ext));
-        let start = if carries {
+        let start = if self.carried.is_some() {
             Start::Carried
         } else if self.kept_is_at(u, tau_ext) {
             Start::Kept
@@ -543,12 +545,12 @@ mod tests {
             .collect()
     }
 
-    /// With the external torques held from call to call, a call starts from what the last one
-    /// carried and evaluates nothing before its Newton iterations; with torques that change
-    /// every call, each starts from a whole evaluation. Both stay within the tolerances of a
+    /// A call starts from what the last one carried and evaluates nothing before its Newton
+    /// iterations, with the external torques held from call to call and with torques that
+    /// change every call (q̈ then made for the change). Both stay within the tolerances of a
     /// tight run.
     #[test]
-    fn calls_with_unchanged_torques_start_from_the_carried_derivative() {
+    fn calls_start_from_the_carried_derivative() {
         let (plant, x0) = forearm_at_rest();
         let (n, m) = (plant.n_coordinates(), plant.n_muscles());
         let calls = 60;
@@ -556,7 +558,7 @@ mod tests {
             let mut sim =
                 ArmSimulation::new(plant.clone(), &x0, 0.0, tolerance, tolerance).unwrap();
             for k in 0..calls {
-                let scale = if changing { 1e-3 * k as f64 } else { 0.0 };
+                let scale = if changing { 0.05 * k as f64 } else { 0.0 };
                 let tau: Vec<f64> = (0..n).map(|c| scale * (c as f64 + 1.0)).collect();
                 sim.advance_to((k + 1) as f64 * 1e-3, &excitations(m, k), &tau)
                     .unwrap();
@@ -574,7 +576,7 @@ mod tests {
             "{held} evaluations besides the iterations"
         );
         assert!(
-            changing >= calls,
+            changing < calls / 10,
             "{changing} evaluations besides the iterations"
         );
         for (state, tight) in [
@@ -586,6 +588,42 @@ mod tests {
                 .fold(0.0, f64::max);
             assert!(q_error < 1e-6, "angle error {q_error:e}");
         }
+    }
+
+    /// With external torques that change every call (each start then carried with q̈ made for
+    /// the change, and the posture part re-taken within the run), a snapshot restored in place
+    /// or through serde into a new simulation continues bit for bit.
+    #[test]
+    fn a_restore_continues_bit_for_bit_with_torques_changing_every_call() {
+        let (plant, x0) = forearm_at_rest();
+        let (n, m) = (plant.n_coordinates(), plant.n_muscles());
+        let tau_at = |k: usize| -> Vec<f64> {
+            (0..n)
+                .map(|c| 0.4 * (0.7 * k as f64 + c as f64).sin())
+                .collect()
+        };
+        let step = |sim: &mut ArmSimulation, k: usize| {
+            sim.advance_to((k + 1) as f64 * 1e-3, &excitations(m, k), &tau_at(k))
+                .unwrap();
+            sim.state().iter().map(|v| v.to_bits()).collect::<Vec<_>>()
+        };
+        let mut sim = ArmSimulation::new(plant.clone(), &x0, 0.0, 1e-6, 1e-6).unwrap();
+        for k in 0..17 {
+            step(&mut sim, k);
+        }
+        let saved = sim.snapshot();
+        assert!(saved.carried.is_some());
+        let first: Vec<_> = (17..60).map(|k| step(&mut sim, k)).collect();
+        sim.restore(&saved).unwrap();
+        let again: Vec<_> = (17..60).map(|k| step(&mut sim, k)).collect();
+        assert_eq!(again, first, "restored in place");
+        let text = serde_json::to_string(&saved).unwrap();
+        let mut other = ArmSimulation::new(plant.clone(), &x0, 0.0, 1e-6, 1e-6).unwrap();
+        other
+            .restore(&serde_json::from_str(&text).unwrap())
+            .unwrap();
+        let other_run: Vec<_> = (17..60).map(|k| step(&mut other, k)).collect();
+        assert_eq!(other_run, first, "restored through serde");
     }
 
     /// The kept evaluation of `outputs` changes nothing: runs that read the outputs after every

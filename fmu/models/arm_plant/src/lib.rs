@@ -54,8 +54,8 @@ Outputs r_<c>_<m>, f_<m>, v_m_<m>, l_mt_<m>, qdd_<c> and tau_muscle_<c> are comp
 at the end of the step with the step's inputs. Inputs outside their ranges (u in [0, 1]) or
 NaN are refused by name. A failed step returns fmi2Discard and leaves the state at the start of
 the step; fmi2SetFMUstate continues bit-identically (ESDIRK34 restarts every doStep from
-(t, x, f, h), f the last doStep's final stage derivative where the external torques are held,
-and the saved state holds what the restart reads).
+(t, x, f, h), f the last doStep's final stage derivative with q̈ made for the new external
+torques, and the saved state holds what the restart reads).
 Exported with --path-surrogate, the path lengths and moment arms come from a surrogate fitted
 once at export to the exact geometry (plant/src/models/path_surrogate/: tensor-product cubic
 stencils per muscle over the coordinates it spans), kept in resources/path_surrogate.bin.";

@@ -193,6 +193,25 @@ impl ArmPlant {
         }
     }
 
+    /// `qdd` + M(q)⁻¹ `delta`: accelerations at q made for external torques changed by `delta`
+    /// (q̈ is affine in τ_ext, with M(q)⁻¹ as its slope).
+    pub(crate) fn add_torque_response(
+        &self,
+        q: &[f64],
+        delta: &mut [f64],
+        qdd: &mut [f64],
+    ) -> Result<(), PlantError> {
+        self.dynamics
+            .with_posture(q, |posture| posture.solve_mass_matrix(delta))
+            .map_err(|e| PlantError::InvalidState {
+                name: "q".into(),
+                value: f64::NAN,
+                expected: e.message,
+            })?;
+        qdd.iter_mut().zip(delta.iter()).for_each(|(a, d)| *a += d);
+        Ok(())
+    }
+
     /// The activation rates of `point`, an evaluation at x, made for excitations `u` (the only
     /// part of an evaluation that depends on them).
     pub(crate) fn activation_rates_into(&self, x: &[f64], u: &[f64], point: &mut ArmOutputs) {
