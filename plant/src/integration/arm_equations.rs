@@ -151,7 +151,8 @@ struct EvaluationCache {
     /// and forces (a Newton iterate's).
     partials: bool,
     point: ArmOutputs,
-    /// The held inputs [u, τ_ext] of the evaluation, read with it.
+    /// The held inputs [u, τ_ext] of the evaluation, read with it (the accelerations excepted
+    /// while `stale_accelerations`).
     inputs: Vec<f64>,
     /// Whether `point`'s accelerations are for other external torques than `inputs` holds (a
     /// carried point kept for a call with other torques): a posture part taken there
@@ -485,7 +486,7 @@ impl ArmEquations {
     /// and, where the held external torques differ from the carried ones by Δτ, q̈ + M(q)⁻¹ Δτ;
     /// the Jacobian diffsol asks for at x next is taken at the carried point, the last
     /// evaluation's state, whose evaluation (re-made with the carried torques if another
-    /// replaced it, as after a restore) gets the partials and the activation rates for the held
+    /// replaced it, as after a failed call or a refused restore) gets the partials and the activation rates for the held
     /// excitations (its q̈, for the carried torques, is re-made with the held ones if a posture
     /// part is taken there). On error `dx` is NaN and the error kept.
     pub(crate) fn start_carried(&self, x: &[f64], carried: &CarriedStart, dx: &mut [f64]) {
@@ -498,7 +499,8 @@ impl ArmEquations {
         let same_torques = last.inputs.len() == m + carried.tau_ext.len()
             && same_bits(&last.inputs[m..], &carried.tau_ext);
         let mut result = Ok(());
-        if !(last.valid && same_torques && same_bits(&last.y, &carried.point)) {
+        let reusable = last.valid && !last.stale_accelerations && same_torques;
+        if !(reusable && same_bits(&last.y, &carried.point)) {
             rhs.calls.set(rhs.calls.get() + 1);
             result = last.evaluate_with_torques(plant, &carried.point, &carried.tau_ext);
         }
@@ -509,10 +511,17 @@ impl ArmEquations {
         let (_, tau) = last.inputs.split_at(split);
         let torques_changed = !same_bits(tau, &carried.tau_ext);
         if result.is_ok() && torques_changed {
-            let mut change: Vec<f64> = (tau.iter().zip(&carried.tau_ext))
-                .map(|(new, old)| new - old)
-                .collect();
-            result = plant.add_torque_response(&x[..n], &mut change, &mut dx[n..2 * n]);
+            let (mut stack, mut heap) = ([0.0; 16], Vec::new());
+            let change: &mut [f64] = if n <= stack.len() {
+                &mut stack[..n]
+            } else {
+                heap.resize(n, 0.0);
+                &mut heap
+            };
+            for (d, (new, old)) in change.iter_mut().zip(tau.iter().zip(&carried.tau_ext)) {
+                *d = new - old;
+            }
+            result = plant.add_torque_response(&x[..n], change, &mut dx[n..2 * n]);
         }
         if let Err(e) = result {
             last.valid = false;

@@ -7,8 +7,10 @@
 //! call that succeeded, ẋ is the derivative of its last stage, with the activation rates made
 //! for the new excitations and, where the external torques changed by Δτ, q̈ + M(q)⁻¹ Δτ (q̈
 //! is affine in τ_ext), and the call's Jacobian is taken at the last evaluation, a Newton
-//! iterate of that stage, so that the call evaluates nothing before its iterations
-//! ([`CarriedStart`]). The first call (and the retry of a failed attempt) starts from
+//! iterate of that stage, so that the call evaluates nothing before its iterations (but the
+//! point again with the new torques where it takes a posture part of the Jacobian there;
+//! [`CarriedStart`]). Where nothing is carried (the first call, a restored snapshot without
+//! it, the retry of a failed attempt, a call whose end left no evaluation) a call starts from
 //! ẋ = f(x, u), a whole evaluation at x (the one [`ArmSimulation::outputs`] made, where it is
 //! at x with these torques). The whole integrator
 //! state is (t, x, h) and the carried start: a snapshot continues bit-identically to the run that
@@ -546,9 +548,9 @@ mod tests {
     }
 
     /// A call starts from what the last one carried and evaluates nothing before its Newton
-    /// iterations, with the external torques held from call to call and with torques that
-    /// change every call (q̈ then made for the change). Both stay within the tolerances of a
-    /// tight run.
+    /// iterations (counted: the Jacobian's own evaluations are not), with the external torques
+    /// held from call to call and with torques that change every call (q̈ then made for the
+    /// change). Both stay within the tolerances of a tight run.
     #[test]
     fn calls_start_from_the_carried_derivative() {
         let (plant, x0) = forearm_at_rest();
@@ -660,8 +662,9 @@ mod tests {
     }
 
     /// Outputs read with the next call's inputs (an importer that sets its inputs, reads an
-    /// output, then steps) are the evaluation that call starts from: with external torques
-    /// changing every call, the run is bit for bit the one that never read them.
+    /// output, then steps; the first call starts from that evaluation, the later ones from what
+    /// the last one carried): with external torques changing every call, the run is bit for bit
+    /// the one that never read them.
     #[test]
     fn outputs_read_with_the_next_inputs_change_no_bit() {
         let (plant, x0) = forearm_at_rest();
