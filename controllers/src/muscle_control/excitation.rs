@@ -170,14 +170,8 @@ impl<'a> ForcePrediction<'a> {
     /// path (its length and lengthening speed at the horizon's end), not a fibre state.
     fn rigid_force_and_slope(&self, excitation: f64) -> (f64, f64, (f64, f64)) {
         let s = &self.start;
-        let h = self.substep;
-        let (mut a, mut sa) = (s.activation, 0.0);
-        for _ in 0..self.substeps {
-            let (da, dsa) = self.activation_step(excitation, a, sa);
-            a += da;
-            sa += dsa;
-        }
-        let end = self.substeps as f64 * h;
+        let (a, sa) = self.activation_at_end(excitation);
+        let end = self.substeps as f64 * self.substep;
         let length =
             s.length + end * (s.lengthening_speed + 0.5 * end * s.lengthening_acceleration);
         let speed = s.lengthening_speed + end * s.lengthening_acceleration;

@@ -511,17 +511,8 @@ impl ArmEquations {
         let (_, tau) = last.inputs.split_at(split);
         let torques_changed = !same_bits(tau, &carried.tau_ext);
         if result.is_ok() && torques_changed {
-            let (mut stack, mut heap) = ([0.0; 16], Vec::new());
-            let change: &mut [f64] = if n <= stack.len() {
-                &mut stack[..n]
-            } else {
-                heap.resize(n, 0.0);
-                &mut heap
-            };
-            for (d, (new, old)) in change.iter_mut().zip(tau.iter().zip(&carried.tau_ext)) {
-                *d = new - old;
-            }
-            result = plant.add_torque_response(&x[..n], change, &mut dx[n..2 * n]);
+            let qdd = &mut dx[n..2 * n];
+            result = plant.add_torque_response(&x[..n], tau, &carried.tau_ext, qdd);
         }
         if let Err(e) = result {
             last.valid = false;
@@ -549,7 +540,6 @@ impl ArmEquations {
         stand_in.state.extend_from_slice(x);
         stand_in.point.clear();
         stand_in.point.extend_from_slice(&carried.point);
-        debug_assert_eq!(dx.len(), 2 * n + 2 * m);
     }
 
     /// Evaluates at x with external torques `tau_ext` (whole, any excitations), as the last

@@ -37,6 +37,27 @@ pub struct ArmOutputs {
     pub accelerations: Vec<f64>,
 }
 
+/// `f` on n zeros, on the stack for the coordinates of any arm model (no allocation per
+/// evaluation), on the heap beyond.
+fn with_scratch<R>(n: usize, f: impl FnOnce(&mut [f64]) -> R) -> R {
+    let mut stack = [0.0; 16];
+    if n <= stack.len() {
+        f(&mut stack[..n])
+    } else {
+        f(&mut vec![0.0; n])
+    }
+}
+
+/// A posture where the rigid-body dynamics breaks down (the mass matrix is not positive
+/// definite) as the plant's error.
+pub(super) fn multibody_error(e: crate::models::multibody::MultibodyError) -> PlantError {
+    PlantError::InvalidState {
+        name: "q".into(),
+        value: f64::NAN,
+        expected: e.message,
+    }
+}
+
 /// A f_T, per coordinate, into `torques`.
 fn muscle_torques(geometry: &MuscleGeometry, fibers: &[FiberDynamics], torques: &mut [f64]) {
     torques.fill(0.0);
@@ -193,23 +214,25 @@ impl ArmPlant {
         }
     }
 
-    /// `qdd` + M(q)⁻¹ `delta`: accelerations at q made for external torques changed by `delta`
-    /// (q̈ is affine in τ_ext, with M(q)⁻¹ as its slope).
+    /// `qdd` + M(q)⁻¹ (`tau_new` − `tau_old`): accelerations at q made for other external
+    /// torques (q̈ is affine in τ_ext, with M(q)⁻¹ as its slope).
     pub(crate) fn add_torque_response(
         &self,
         q: &[f64],
-        delta: &mut [f64],
+        tau_new: &[f64],
+        tau_old: &[f64],
         qdd: &mut [f64],
     ) -> Result<(), PlantError> {
-        self.dynamics
-            .with_posture(q, |posture| posture.solve_mass_matrix(delta))
-            .map_err(|e| PlantError::InvalidState {
-                name: "q".into(),
-                value: f64::NAN,
-                expected: e.message,
-            })?;
-        qdd.iter_mut().zip(delta.iter()).for_each(|(a, d)| *a += d);
-        Ok(())
+        with_scratch(qdd.len(), |delta| {
+            for (d, (new, old)) in delta.iter_mut().zip(tau_new.iter().zip(tau_old)) {
+                *d = new - old;
+            }
+            self.dynamics
+                .with_posture(q, |posture| posture.solve_mass_matrix(delta))
+                .map_err(multibody_error)?;
+            qdd.iter_mut().zip(delta.iter()).for_each(|(a, d)| *a += d);
+            Ok(())
+        })
     }
 
     /// The activation rates of `point`, an evaluation at x, made for excitations `u` (the only
@@ -238,29 +261,19 @@ impl ArmPlant {
         limits: Option<&[f64]>,
         qdd: &mut [f64],
     ) -> Result<(), PlantError> {
-        let mut stack = [0.0; 16];
-        let mut heap;
-        let tau: &mut [f64] = if muscle.len() <= stack.len() {
-            &mut stack[..muscle.len()]
-        } else {
-            heap = vec![0.0; muscle.len()];
-            &mut heap
-        };
-        for (t, (a, b)) in tau.iter_mut().zip(muscle.iter().zip(tau_ext)) {
-            *t = a + b;
-        }
-        match limits {
-            // The same sum as add_torques makes.
-            Some(limits) => tau.iter_mut().zip(limits).for_each(|(t, l)| *t += l),
-            None => self.limits.add_torques(q, qd, tau),
-        }
-        self.dynamics
-            .forward_dynamics(q, qd, tau, qdd)
-            .map_err(|e| PlantError::InvalidState {
-                name: "q".into(),
-                value: f64::NAN,
-                expected: e.message,
-            })
+        with_scratch(muscle.len(), |tau| {
+            for (t, (a, b)) in tau.iter_mut().zip(muscle.iter().zip(tau_ext)) {
+                *t = a + b;
+            }
+            match limits {
+                // The same sum as add_torques makes.
+                Some(limits) => tau.iter_mut().zip(limits).for_each(|(t, l)| *t += l),
+                None => self.limits.add_torques(q, qd, tau),
+            }
+            (self.dynamics)
+                .forward_dynamics(q, qd, tau, qdd)
+                .map_err(multibody_error)
+        })
     }
 
     /// ẋ from an evaluation at x.

@@ -136,11 +136,7 @@ impl ArmPlant {
                 }
                 self.speed_differences(body, point, x, tau_ext, accelerations_by_speed);
             })
-            .map_err(|e| PlantError::InvalidState {
-                name: "q".into(),
-                value: f64::NAN,
-                expected: e.message,
-            })
+            .map_err(super::dynamics::multibody_error)
     }
 
     /// ∂q̈/∂q̇ at fixed forces at `point` into `out` (n x n), differenced at q's `body`.
