@@ -252,8 +252,11 @@ impl Musculoskeletal {
         match &self.source {
             BodySource::Arm(m) => Ok((m.moment_arms(q), m.actuator_moment_arms(q))),
             BodySource::OpenSim(m) => {
-                let all = m.moment_arms(&self.posture(q)).map_err(|e| e.to_string())?;
-                Ok((self.free_rows(&all), DMatrix::zeros(self.free.len(), 0)))
+                let all: Vec<usize> = (0..m.muscles().len()).collect();
+                let (_, arms) = m
+                    .lengths_and_moment_arms_about(&self.posture(q), &all, &self.free, false)
+                    .map_err(|e| e.to_string())?;
+                Ok((arms, DMatrix::zeros(self.free.len(), 0)))
             }
         }
     }
@@ -286,10 +289,11 @@ impl Musculoskeletal {
                 m.muscle_geometry_into(q, lengths.as_mut_slice(), moment_arms);
             }
             BodySource::OpenSim(m) => {
-                let (all_lengths, all) = m
-                    .lengths_and_moment_arms(&self.posture(q))
+                let all: Vec<usize> = (0..m.muscles().len()).collect();
+                let (all_lengths, arms) = m
+                    .lengths_and_moment_arms_about(&self.posture(q), &all, &self.free, false)
                     .map_err(|e| e.to_string())?;
-                *moment_arms = self.free_rows(&all);
+                *moment_arms = arms;
                 *lengths = DVector::from_vec(all_lengths);
             }
         }
@@ -325,17 +329,12 @@ impl Musculoskeletal {
                 Ok((lengths, arms.select_columns(muscles)))
             }
             BodySource::OpenSim(m) => {
-                let (lengths, all) = m
-                    .piece_lengths_and_moment_arms(&self.posture(q), muscles)
+                let (lengths, arms) = m
+                    .lengths_and_moment_arms_about(&self.posture(q), muscles, &self.free, true)
                     .map_err(|e| e.to_string())?;
-                Ok((DVector::from_vec(lengths), self.free_rows(&all)))
+                Ok((DVector::from_vec(lengths), arms))
             }
         }
-    }
-
-    /// The free coordinates' rows of `all` (one row per independent coordinate).
-    fn free_rows(&self, all: &DMatrix<f64>) -> DMatrix<f64> {
-        DMatrix::from_fn(self.free.len(), all.ncols(), |r, c| all[(self.free[r], c)])
     }
 
     fn check_posture(&self, q: &[f64]) -> Result<(), String> {

@@ -2,13 +2,13 @@
 //! points and wrap objects (`path`, with the wrap algorithms in [`wrap`]), its length,
 //! and moment arms.
 //!
-//! Moment arms follow OpenSim's `MomentArmSolver`: r = -dl/dq for each independent coordinate,
-//! with dependent coordinates moved through their couplings. They are computed as OpenSim's
+//! Moment arms follow OpenSim's `MomentArmSolver`: r = -dl/dq for each independent coordinate
+//! asked for, with dependent coordinates moved through their couplings. They are computed as OpenSim's
 //! virtual-work method does: the path found at the posture is held (its points fixed on their
 //! bodies, moving path points moving with their coordinate), and the rate of its length is the sum
 //! over straight segments of the unit direction dotted with the relative velocity of the segment
 //! ends, the body point velocities from central differences of the (smooth) kinematics with
-//! h = 1e-6. No derivative is taken through a wrap algorithm's branches. As in OpenSim's
+//! h = 1e-6 (each shifted pose composes again only the joints the shifted coordinate moves). No derivative is taken through a wrap algorithm's branches. As in OpenSim's
 //! `GeometryPath::addInEquivalentForces`, a segment with both ends on one body contributes
 //! nothing, even when an end is a moving path point (so OpenSim's moment arm, and this one, can
 //! differ from the length derivative where a moving point's neighbour is on its own body).
@@ -29,7 +29,7 @@ pub mod wrap;
 
 use nalgebra::{DMatrix, Matrix3, Rotation3, Unit, Vector3};
 
-use super::model::{GeometryPath, JointMotion, OsimModel, Transform, TransformAxis};
+use super::model::{GeometryPath, Joint, JointMotion, OsimModel, Transform, TransformAxis};
 use super::OsimError;
 use path::{Node, PathState};
 
@@ -47,46 +47,81 @@ impl OsimModel {
     fn pose(&self, coordinates: Vec<f64>) -> Pose {
         let mut bodies = vec![Transform::identity(); self.bodies.len()];
         for joint in &self.joints {
-            let motion = match &joint.motion {
-                JointMotion::Weld => Transform::identity(),
-                JointMotion::Pin(c) => Transform {
-                    rotation: *Rotation3::from_axis_angle(&Vector3::z_axis(), coordinates[*c])
-                        .matrix(),
-                    translation: Vector3::zeros(),
-                },
-                JointMotion::Custom(axes) => {
-                    let value = |a: &TransformAxis| {
-                        a.function
-                            .value(a.coordinate.map_or(0.0, |c| coordinates[c]))
-                    };
-                    let mut rotation = Matrix3::identity();
-                    for a in &axes[..3] {
-                        let angle = value(a);
-                        if angle != 0.0 {
-                            rotation *=
-                                *Rotation3::from_axis_angle(&Unit::new_normalize(a.axis), angle)
-                                    .matrix();
-                        }
-                    }
-                    let mut translation = Vector3::zeros();
-                    for a in &axes[3..] {
-                        translation += value(a) * a.axis;
-                    }
-                    Transform {
-                        rotation,
-                        translation,
-                    }
-                }
-            };
-            let parent = bodies[joint.parent.body].compose(&joint.parent.offset);
-            bodies[joint.child.body] = parent
-                .compose(&motion)
-                .compose(&joint.child.offset.inverse());
+            bodies[joint.child.body] = Self::child_frame(joint, &coordinates, &bodies);
         }
         Pose {
             coordinates,
             bodies,
         }
+    }
+
+    /// The pose at `coordinates` from `base`, the pose at coordinates that differ from them in
+    /// few places: only the joints that read a changed coordinate, or whose parent moved, are
+    /// composed again; the others keep `base`'s frames, which are what [`Self::pose`] would
+    /// compose from the same values. So this is [`Self::pose`] to the bit.
+    fn pose_from(&self, base: &Pose, coordinates: Vec<f64>) -> Pose {
+        let changed: Vec<bool> = coordinates
+            .iter()
+            .zip(&base.coordinates)
+            .map(|(a, b)| a.to_bits() != b.to_bits())
+            .collect();
+        let mut moved = vec![false; self.bodies.len()];
+        let mut bodies = base.bodies.clone();
+        for joint in &self.joints {
+            let reads_changed = match &joint.motion {
+                JointMotion::Weld => false,
+                JointMotion::Pin(c) => changed[*c],
+                JointMotion::Custom(axes) => axes
+                    .iter()
+                    .any(|a| a.coordinate.is_some_and(|c| changed[c])),
+            };
+            if reads_changed || moved[joint.parent.body] {
+                bodies[joint.child.body] = Self::child_frame(joint, &coordinates, &bodies);
+                moved[joint.child.body] = true;
+            }
+        }
+        Pose {
+            coordinates,
+            bodies,
+        }
+    }
+
+    /// A joint's child body frame in ground, from its parent's in `bodies`.
+    fn child_frame(joint: &Joint, coordinates: &[f64], bodies: &[Transform]) -> Transform {
+        let motion = match &joint.motion {
+            JointMotion::Weld => Transform::identity(),
+            JointMotion::Pin(c) => Transform {
+                rotation: *Rotation3::from_axis_angle(&Vector3::z_axis(), coordinates[*c]).matrix(),
+                translation: Vector3::zeros(),
+            },
+            JointMotion::Custom(axes) => {
+                let value = |a: &TransformAxis| {
+                    a.function
+                        .value(a.coordinate.map_or(0.0, |c| coordinates[c]))
+                };
+                let mut rotation = Matrix3::identity();
+                for a in &axes[..3] {
+                    let angle = value(a);
+                    if angle != 0.0 {
+                        rotation *=
+                            *Rotation3::from_axis_angle(&Unit::new_normalize(a.axis), angle)
+                                .matrix();
+                    }
+                }
+                let mut translation = Vector3::zeros();
+                for a in &axes[3..] {
+                    translation += value(a) * a.axis;
+                }
+                Transform {
+                    rotation,
+                    translation,
+                }
+            }
+        };
+        bodies[joint.parent.body]
+            .compose(&joint.parent.offset)
+            .compose(&motion)
+            .compose(&joint.child.offset.inverse())
     }
 
     pub fn muscle_lengths(&self, q_independent: &[f64]) -> Result<Vec<f64>, OsimError> {
@@ -140,7 +175,8 @@ impl OsimModel {
         q_independent: &[f64],
     ) -> Result<(Vec<f64>, DMatrix<f64>), OsimError> {
         let all: Vec<usize> = (0..self.paths.len()).collect();
-        self.path_geometry(q_independent, &all, false)
+        let every: Vec<usize> = (0..self.independent.len()).collect();
+        self.path_geometry(q_independent, &all, &every, false)
     }
 
     /// Per muscle, the number of pieces [`OsimModel::piece_lengths_and_moment_arms`] cuts its
@@ -164,15 +200,40 @@ impl OsimModel {
         q_independent: &[f64],
         muscles: &[usize],
     ) -> Result<(Vec<f64>, DMatrix<f64>), OsimError> {
-        self.path_geometry(q_independent, muscles, true)
+        let every: Vec<usize> = (0..self.independent.len()).collect();
+        self.path_geometry(q_independent, muscles, &every, true)
     }
 
-    /// Lengths and moment arms of the paths of `muscles`, per muscle, or per piece where
-    /// `split` (see [`OsimModel::piece_lengths_and_moment_arms`]).
+    /// Lengths and moment arms of the paths of `muscles` (whole, or per piece where `split`,
+    /// as [`OsimModel::piece_lengths_and_moment_arms`] gives them) about the independent
+    /// coordinates `coordinates` only (indices into the posture, one row each, in that order):
+    /// the rows [`OsimModel::lengths_and_moment_arms`] gives for them, to the bit, without the
+    /// poses of the others' differences.
+    ///
+    /// # Panics
+    /// If a muscle or coordinate index is not one of the model's.
+    pub fn lengths_and_moment_arms_about(
+        &self,
+        q_independent: &[f64],
+        muscles: &[usize],
+        coordinates: &[usize],
+        split: bool,
+    ) -> Result<(Vec<f64>, DMatrix<f64>), OsimError> {
+        assert!(
+            coordinates.iter().all(|&j| j < self.independent.len()),
+            "a coordinate index beyond the posture"
+        );
+        self.path_geometry(q_independent, muscles, coordinates, split)
+    }
+
+    /// Lengths and moment arms about `coordinates` (rows, in that order) of the paths of
+    /// `muscles`, per muscle, or per piece where `split` (see
+    /// [`OsimModel::piece_lengths_and_moment_arms`]).
     fn path_geometry(
         &self,
         q_independent: &[f64],
         muscles: &[usize],
+        coordinates: &[usize],
         split: bool,
     ) -> Result<(Vec<f64>, DMatrix<f64>), OsimError> {
         let paths: Vec<&GeometryPath> = muscles.iter().map(|&m| &self.paths[m]).collect();
@@ -204,13 +265,13 @@ impl OsimModel {
             let out = &mut lengths[first[m]..];
             self.add_segment_lengths(path, state, &pose, |s| piece(m, s), out);
         }
-        let mut arms = DMatrix::zeros(self.independent.len(), columns);
+        let mut arms = DMatrix::zeros(coordinates.len(), columns);
         let mut rates = Vec::new();
-        for j in 0..self.independent.len() {
+        for (row, &j) in coordinates.iter().enumerate() {
             let shifted = |delta: f64| -> Result<Pose, OsimError> {
                 let mut q = q_independent.to_vec();
                 q[j] += delta;
-                Ok(self.pose(self.all_coordinates(&q)?))
+                Ok(self.pose_from(&pose, self.all_coordinates(&q)?))
             };
             let plus = shifted(DERIVATIVE_STEP)?;
             let minus = shifted(-DERIVATIVE_STEP)?;
@@ -244,7 +305,7 @@ impl OsimModel {
                     rates[piece(m, s)] += direction.dot(&(velocity(b) - velocity(a)));
                 }
                 for (p, rate) in rates.iter().enumerate() {
-                    arms[(j, first[m] + p)] = -rate;
+                    arms[(row, first[m] + p)] = -rate;
                 }
             }
         }
