@@ -44,6 +44,31 @@ impl PathState {
     }
 }
 
+/// The wrap solutions of one path computation, by PathWrap and segment ends (their bits): a
+/// later pass that offers a PathWrap the same segment again (both ends fixed points, or tangent
+/// points that did not move) takes the solution it got, which is a function of those alone at
+/// one posture, instead of solving it again.
+#[derive(Default)]
+struct SolvedSegments(Vec<(usize, [u64; 6], WrapOutcome)>);
+
+impl SolvedSegments {
+    fn get_or_solve(
+        &mut self,
+        w: usize,
+        a: &Vector3<f64>,
+        b: &Vector3<f64>,
+        solve: impl FnOnce() -> WrapOutcome,
+    ) -> WrapOutcome {
+        let key = [a.x, a.y, a.z, b.x, b.y, b.z].map(f64::to_bits);
+        if let Some((_, _, outcome)) = self.0.iter().find(|(v, k, _)| *v == w && *k == key) {
+            return *outcome;
+        }
+        let outcome = solve();
+        self.0.push((w, key, outcome));
+        outcome
+    }
+}
+
 impl OsimModel {
     pub(super) fn point_location(point: &PathPoint, coordinates: &[f64]) -> Vector3<f64> {
         let local = match &point.kind {
@@ -164,10 +189,11 @@ impl OsimModel {
         let mut results = vec![WrapStatus::NoWrap; path.wraps.len()];
         let passes = if single { 1 } else { 8 };
         let mut last_length = f64::INFINITY;
+        let mut solved = SolvedSegments::default();
         for pass in 0..passes {
             for slot in 0..order.len() {
                 results[slot] = WrapStatus::NoWrap;
-                match self.apply_wrap(path, pose, &mut state, order[slot], single) {
+                match self.apply_wrap(path, pose, &mut state, order[slot], single, &mut solved) {
                     Some(status) => results[slot] = status,
                     None => break,
                 }
@@ -205,6 +231,7 @@ impl OsimModel {
         state: &mut PathState,
         w: usize,
         single: bool,
+        solved: &mut SolvedSegments,
     ) -> Option<WrapStatus> {
         state.remove_wrap(w);
         let pw = &path.wraps[w];
@@ -225,7 +252,9 @@ impl OsimModel {
             }
             let ga = self.node_ground(path, state, a, pose);
             let gb = self.node_ground(path, state, b, pose);
-            let outcome = self.wrap_segment(object, pw, &ga, &gb, pose, single);
+            let outcome = solved.get_or_solve(w, &ga, &gb, || {
+                self.wrap_segment(object, pw, &ga, &gb, pose, single)
+            });
             status = outcome.status;
             match outcome.status {
                 WrapStatus::Mandatory => {
