@@ -150,6 +150,7 @@ fn main() {
         probe_points: 5,
         random_probes: DEFAULT_RANDOM_PROBES,
         threads: 0,
+        exact_beyond: None,
     };
     let surrogate = PathSurrogate::fit(&body, &settings).expect("arm26's paths fit");
     let arm26 = ArmPlant::new(body)

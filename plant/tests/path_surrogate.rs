@@ -118,7 +118,7 @@ fn fit_and_report(
     let mut sink = 0.0;
     for _ in 0..reps {
         for q in &qs {
-            let (l, a) = surrogate.geometry(q);
+            let (l, a) = surrogate.geometry(body, q).unwrap();
             sink += l[0] + a[(0, 0)];
         }
     }
@@ -136,7 +136,7 @@ fn fit_and_report(
                 mid + 0.4 * (c.range[1] - c.range[0]) * (phase * (k + 1) as f64).sin()
             })
             .collect();
-        let (l, a) = surrogate.geometry(&q);
+        let (l, a) = surrogate.geometry(body, &q).unwrap();
         sink += l[0] + a[(0, 0)];
     }
     let trajectory_us = start.elapsed().as_secs_f64() / steps as f64 * 1e6;
@@ -230,7 +230,7 @@ fn a_fit_is_deterministic_and_serializable() {
     let c: PathSurrogate = serde_json::from_str(&json).unwrap();
     assert_eq!(a, c);
     let q = [0.4, 0.1, 0.2, -0.1];
-    assert_eq!(a.geometry(&q), c.geometry(&q));
+    assert_eq!(a.geometry(&body, &q), c.geometry(&body, &q));
     fn thread_safe<T: Clone + Send + Sync>() {}
     thread_safe::<PathSurrogate>();
 }
@@ -329,7 +329,7 @@ fn by_transitions(
             .map(|c| c.range[0] + (c.range[1] - c.range[0]) * rng.uniform())
             .collect();
         let (l, a) = body.muscle_geometry(&q).unwrap();
-        let (ls, as_) = s.geometry(&q);
+        let (ls, as_) = s.geometry(body, &q).unwrap();
         let mut cache = Cache::new();
         for m in 0..l.len() {
             let e_l = (l[m] - ls[m]).abs();
@@ -416,6 +416,11 @@ fn path_pieces_add_up_to_their_muscles() {
             let (l, a) = body.muscle_geometry(&q).unwrap();
             let (pl, pa) = body.piece_geometry(&q, &all).unwrap();
             let (sl, sa) = body.piece_geometry(&q, &some).unwrap();
+            let (wl, wa) = body.muscle_geometry_of(&q, &some).unwrap();
+            for (i, &m) in some.iter().enumerate() {
+                assert_eq!(wl[i].to_bits(), l[m].to_bits(), "{name} muscle {m} alone");
+                assert_eq!(wa.column(i), a.column(m), "{name} muscle {m} alone");
+            }
             let mut column = 0;
             let mut some_column = 0;
             for m in 0..n_muscles {
@@ -444,7 +449,76 @@ fn path_pieces_add_up_to_their_muscles() {
         assert!(body
             .piece_geometry(&vec![0.0; coordinates.len()], &[n_muscles])
             .is_err());
+        assert!(body
+            .muscle_geometry_of(&vec![0.0; coordinates.len()], &[n_muscles])
+            .is_err());
     }
+}
+
+/// With `exact_beyond`, the muscles on grids widened past it take their exact paths: their
+/// columns are `muscle_geometry`'s to the bit, the others' those of the fit that interpolates
+/// every muscle, and the fit samples fewer postures (the shipped forearm, on a budget of 300
+/// postures per grid that widens most of its grids).
+#[test]
+fn muscles_on_coarse_grids_take_their_exact_paths() {
+    let body = Musculoskeletal::forearm();
+    let n_muscles = body.muscle_names().len();
+    let interpolated = SurrogateSettings {
+        spacing: 0.3,
+        max_samples: 300,
+        ..SurrogateSettings::default()
+    };
+    let hybrid = SurrogateSettings {
+        exact_beyond: Some(1.5),
+        ..interpolated.clone()
+    };
+    let a = PathSurrogate::fit(&body, &interpolated).unwrap();
+    let b = PathSurrogate::fit(&body, &hybrid).unwrap();
+    assert!(a.exact_muscles().is_empty());
+    let exact = b.exact_muscles().to_vec();
+    println!(
+        "on their exact paths: {exact:?} of {n_muscles}; {} and {} postures sampled",
+        a.samples(),
+        b.samples()
+    );
+    assert!(!exact.is_empty() && exact.len() < n_muscles);
+    for &m in &exact {
+        assert_eq!(a.spanned(m), b.spanned(m));
+    }
+    assert!(b.samples() < a.samples());
+    let coordinates = body.free_coordinates();
+    let mut rng = SplitMix(5);
+    for _ in 0..50 {
+        let q: Vec<f64> = coordinates
+            .iter()
+            .map(|c| c.range[0] + (c.range[1] - c.range[0]) * rng.uniform())
+            .collect();
+        let (l, r) = body.muscle_geometry(&q).unwrap();
+        let (la, ra) = a.geometry(&body, &q).unwrap();
+        let (lb, rb) = b.geometry(&body, &q).unwrap();
+        for m in 0..n_muscles {
+            let (wl, wr) = if exact.contains(&m) {
+                (&l, &r)
+            } else {
+                (&la, &ra)
+            };
+            assert_eq!(lb[m].to_bits(), wl[m].to_bits(), "muscle {m}");
+            assert_eq!(rb.column(m), wr.column(m), "muscle {m}");
+        }
+    }
+    // A limit no grid reaches is the fit that interpolates every muscle.
+    let lenient = SurrogateSettings {
+        exact_beyond: Some(1e6),
+        ..interpolated.clone()
+    };
+    assert_eq!(PathSurrogate::fit(&body, &lenient).unwrap(), a);
+    let bad = SurrogateSettings {
+        exact_beyond: Some(0.5),
+        ..interpolated
+    };
+    assert!(PathSurrogate::fit(&body, &bad)
+        .unwrap_err()
+        .contains("exact_beyond"));
 }
 
 /// A path whose first point is off (a ConditionalPathPoint) numbers its pieces as the whole

@@ -6,13 +6,16 @@ exists): what is left is the moment arms (the paths through their wrapping surfa
 layer's own work.
 
 Cases: the shipped forearm (MuscleAllocator.fmu, 18 muscles, 8 actuators) and, where ../shared
-is present, the MoBL forearm exported from MOBL_ARMS_41_forearm.osim (50 muscles) twice: on the
-exact paths ("mobl") and with `--path-surrogate` ("mobl-sur", the moment arms interpolated from
-the surrogate fitted at export; the export takes about 11 s for the fit), run the same way: 2000
+is present, the MoBL forearm exported from MOBL_ARMS_41_forearm.osim (50 muscles) three times:
+on the exact paths ("mobl"), with `--path-surrogate` ("mobl-sur": the moment arms interpolated
+from the surrogate fitted at export, but for ECRL, ECRB, FCU and EDCM, whose grid would be
+coarse, on their exact paths; the export takes about 5 s for the fit), and with
+`--path-surrogate --interpolate-coarse-grids` ("mobl-sur-interpolated": every muscle
+interpolated, those four on a grid about 0.15 rad apart; about 10 s), run the same way: 2000
 steps of 1 ms, elbow 0.3..1.8 rad and pro_sup 0.15..1.05 rad moving smoothly (off pro_sup's
 knot), the torques those of 30 N per muscle through the FMU's own moment arms at the same
-posture (a reachable request). For the surrogate case, the largest difference of its moment
-arms from the exact case's over the postures where the torques were taken is printed too.
+posture (a reachable request). For the surrogate cases, the largest difference of their moment
+arms from the exact case's at 50 postures along the motion is printed too.
 
 Issue 15's goal: the MoBL allocator's whole doStep at most 50 us.
 
@@ -127,6 +130,11 @@ def main():
             subprocess.run([str(COSIM), "export", "allocator", "--model", str(mobl), "--output",
                             str(out), "--path-surrogate"], check=True, capture_output=True)
             cases.append(("mobl-sur", out))
+            out = work / "MoBLi_Allocator.fmu"
+            subprocess.run([str(COSIM), "export", "allocator", "--model", str(mobl), "--output",
+                            str(out), "--path-surrogate", "--interpolate-coarse-grids"],
+                           check=True, capture_output=True)
+            cases.append(("mobl-sur-interpolated", out))
         else:
             print(f"{mobl} is absent: the MoBL case is skipped")
         alone = allocation_alone()
@@ -137,14 +145,16 @@ def main():
             part = alone.get(key.split("-")[0])
             parts = (f"; allocation alone {part:.1f} us (cargo bench), the rest (moment arms "
                      f"and the layer) {whole * 1e6 - part:.1f} us" if part else "")
-            print(f"  {key:8s} whole doStep {whole * 1e6:8.1f} us ({feasible:.0%} of the frames "
+            print(f"  {key:21s} whole doStep {whole * 1e6:8.1f} us ({feasible:.0%} of the frames "
                   f"feasible){parts}")
         paths = dict(cases)
-        if "mobl-sur" in paths:
-            diff = np.abs(moment_arms_along(paths["mobl-sur"], args.steps)
-                          - moment_arms_along(paths["mobl"], args.steps))
-            print(f"  mobl-sur moment arms against mobl's at 50 postures along the motion: largest "
-                  f"difference {diff.max() * 1e3:.3f} mm, median {np.median(diff) * 1e3:.2g} mm")
+        if "mobl" in paths:
+            exact = moment_arms_along(paths["mobl"], args.steps)
+            for key in ("mobl-sur", "mobl-sur-interpolated"):
+                diff = np.abs(moment_arms_along(paths[key], args.steps) - exact)
+                print(f"  {key} moment arms against mobl's at 50 postures along the motion: "
+                      f"largest difference {diff.max() * 1e3:.3f} mm, median "
+                      f"{np.median(diff) * 1e3:.2g} mm")
         print("goal (issue 15): the MoBL allocator's whole doStep at most 50 us")
 
 

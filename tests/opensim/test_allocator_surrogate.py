@@ -4,20 +4,19 @@ fitted at export against the allocator on the exact paths, at postures along
 reference/mobl_forearm_motion.mot (elbow 0.3..2.0 rad and pro_sup 0.15..1.05 rad together, off
 pro_sup's knot at 0; wrist at 0), its rows and the points between them (off the fitting grid).
 
-The surrogate's fit samples 56 966 postures of the pieces of the exact paths (about 8-11 s on 2
-cores): the two FMUs are exported once for the module, which takes about 10-13 s.
+The surrogate's fit samples 27 046 postures of the pieces of the exact paths (about 5-7 s on 2
+cores): the two FMUs are exported once for the module, which takes about 7-9 s.
 
-The export's own check (resources/path_surrogate_check.txt) holds the moment arms within
-0.05 mm of the exact paths where the geometry is smooth; along this motion some muscles pass
-wrap transitions, where the surrogate misses the exact moment arm (measured over 361 postures,
-94 % of the muscles within 0.05 mm at every posture): EDCM by 1.81 mm, whose exact path jumps
-at the wrist's neutral posture that the motion holds (its length 0.531 m at deviation 0,
-0.445 m at deviation 0.02 rad); FCU 0.43 mm and ECRL 0.24 mm, whose wraps may engage any
-segment of their paths and keep them whole on a 4-D grid of about 0.15 rad (as EDCM's). PT and
-BRA, at a wrap's kink on grids over one coordinate, are within 0.015 mm there at 0.0025 rad
-(0.31 and 0.09 mm at 0.02 rad). Issue 15's goal of 0.05 mm along
-it is not met by this surrogate, which the strict xfail below states and which turns into a
-failure once a surrogate meets it. The forces differ by at most 0.32 N.
+The export's own check (resources/path_surrogate_check.txt) holds the interpolated moment arms
+within 0.05 mm of the exact paths where the geometry is smooth. ECRL, ECRB, FCU and EDCM, whose
+wraps may engage any segment of their paths (so each is one function of all four coordinates,
+on a grid the fitting budget would make about 0.15 rad apart), are on their exact paths: an
+interpolant missed them along this motion by up to 1.81 mm (EDCM, whose exact path jumps at
+the wrist's neutral posture that the motion holds: its length 0.531 m at deviation 0, 0.445 m
+at deviation 0.02 rad), and by up to 124 mm at random postures near their wrap transitions.
+Along the motion every moment arm is then within issue 15's 0.05 mm (measured 0.019 mm, FDSL;
+PT and BRA, at a wrap's kink on grids over one coordinate, within 0.015 mm at 0.0025 rad), and
+the forces within 0.01 N.
 """
 import subprocess
 import zipfile
@@ -115,6 +114,8 @@ def test_the_export_checks_the_surrogate_against_the_exact_paths(mobl):
     smooth = report.split("where the geometry is smooth", 1)[1]
     largest_mm = float(smooth.split("the largest error", 1)[1].split("mm", 1)[0])
     assert largest_mm <= GOAL * 1e3
+    assert report.rstrip().endswith("on their exact paths (their grid would be more than 2 times "
+                                    "the spacing aimed at): ECRL, ECRB, FCU, EDCM"), report
 
 
 def test_the_surrogate_allocator_follows_the_exact_one_along_the_motion(along_motion):
@@ -128,24 +129,16 @@ def test_the_surrogate_allocator_follows_the_exact_one_along_the_motion(along_mo
     print(f"largest Step 1 force difference {f0_err.max():.3g} N ({muscles[int(np.argmax(f0_err))]}),"
           f" Step 3 {f_err.max():.3g} N")
     assert all(e[3] and s[3] for e, s in out), "every frame feasible in both"
-    # What this surrogate achieves along the motion, as measured (see the module docs): 94 % of
-    # the muscles within the goal at every posture, the others through wrap transitions within
-    # 0.6 mm (measured 0.43 mm), but for EDCM on its path's jump at the wrist's neutral posture
-    # (measured 1.81 mm); the forces of a request of 0.2 F0 per muscle within the 1 N of the
-    # MoBL Step 1 force goal (measured 0.32 N, TRIlong, in Steps 1 and 3).
+    # Along the motion (see the module docs): every moment arm within the goal, the forces of a
+    # request of 0.2 F0 per muscle within 0.05 N (measured 0.0065 N, TRIlong, in Steps 1 and 3).
     within = np.mean(r_err <= GOAL)
     print(f"{within:.0%} of the muscles within {GOAL * 1e3} mm at every posture")
-    assert within >= 0.9
-    jump = muscles.index("EDCM")
-    assert np.delete(r_err, jump).max() < 0.6e-3
-    assert r_err[jump] < 2.5e-3
-    assert f0_err.max() < 1.0
-    assert f_err.max() < 1.0
+    on_exact_paths = [muscles.index(m) for m in ("ECRL", "ECRB", "FCU", "EDCM")]
+    assert (r_err[on_exact_paths] == 0).all(), "the muscles on their exact paths are exact"
+    assert f0_err.max() < 0.05
+    assert f_err.max() < 0.05
 
 
-@pytest.mark.xfail(strict=True, reason="near wrap transitions along this motion the surrogate's "
-                   "moment arms are up to 0.43 mm off the exact paths (FCU, ECRL), and EDCM's "
-                   "1.8 mm at its path's jump at the wrist's neutral posture")
 def test_every_moment_arm_is_within_the_goal_along_the_motion(along_motion):
     _, out = along_motion
     assert max(np.abs(s[0] - e[0]).max() for e, s in out) <= GOAL

@@ -184,9 +184,14 @@ struct ExportArgs {
     /// Muscle paths from a surrogate fitted once at export to the exact geometry (interpolated
     /// lengths and moment arms: much faster for OpenSim models with wrapping). The allocator
     /// (OpenSim models only) checks its moment arms at export against the exact paths and
-    /// refuses a surrogate off by more than 0.05 mm where the geometry is smooth.
+    /// refuses a surrogate off by more than 0.05 mm where the geometry is smooth; muscles whose
+    /// grid the fitting budget makes coarse it evaluates on their exact paths.
     #[arg(long)]
     path_surrogate: bool,
+    /// The allocator with --path-surrogate: interpolate the muscles on coarse grids too (faster,
+    /// but off by millimetres near their wrap transitions: MoBL's ECRL, ECRB, FCU and EDCM).
+    #[arg(long, requires = "path_surrogate")]
+    interpolate_coarse_grids: bool,
 }
 
 fn parse_overrides(param: &[String], start_value: &[String]) -> Result<Vec<Override>> {
@@ -417,6 +422,7 @@ fn main() -> ExitCode {
                 locked: &a.lock,
                 library: a.library.as_deref(),
                 path_surrogate: a.path_surrogate,
+                interpolate_coarse_grids: a.interpolate_coarse_grids,
             };
             cosim::export::export(kind, &a.model, &a.output, &options)
                 .map(|path| println!("{}", path.display()))

@@ -152,6 +152,9 @@ pub const SURROGATE: SurrogateSettings = SurrogateSettings {
     probe_points: 5,
     random_probes: DEFAULT_RANDOM_PROBES,
     threads: 0,
+    // A plant evaluates its geometry several times a step: exact paths there would cost more
+    // than the surrogate saves.
+    exact_beyond: None,
 };
 
 /// The surrogate in `path` (its own binary format, [`PathSurrogate::read`]).
@@ -189,10 +192,13 @@ fn write_surrogate(path: &Path, surrogate: &PathSurrogate) -> Result<(), String>
 }
 
 /// How MuscleAllocator's path surrogate is fitted: the default spacing (0.02 rad, 0.0025 rad on
-/// a grid over one coordinate, at most 40 000 postures per grid). The allocator needs only the
-/// moment arms at the requested posture, and [`check_surrogate`] holds them to
-/// [`MOMENT_ARM_TOLERANCE`] where the geometry is smooth; on the MoBL forearm the fit samples
-/// 56 966 postures (8-11 s on 2 cores).
+/// a grid over one coordinate, at most 40 000 postures per grid), and the muscles whose grid
+/// that budget widens beyond [`COARSE_GRID_LIMIT`] times the spacing on their exact paths. The
+/// allocator needs only the moment arms at the requested posture, and [`check_surrogate`] holds
+/// the interpolated ones to [`MOMENT_ARM_TOLERANCE`] where the geometry is smooth. On the MoBL
+/// forearm ECRL, ECRB, FCU and EDCM go to their exact paths (their wraps engage segments on
+/// both sides of a cut, so each is one function of the four coordinates, whose grid would be
+/// 0.15 rad apart) and the fit samples the others' 27 046 postures (4-7 s on 2 cores).
 pub const ALLOCATOR_SURROGATE: SurrogateSettings = SurrogateSettings {
     spacing: 0.02,
     line_spacing: DEFAULT_LINE_SPACING,
@@ -200,7 +206,28 @@ pub const ALLOCATOR_SURROGATE: SurrogateSettings = SurrogateSettings {
     probe_points: 5,
     random_probes: DEFAULT_RANDOM_PROBES,
     threads: 0,
+    exact_beyond: Some(COARSE_GRID_LIMIT),
 };
+
+/// The widening of a grid's spacing beyond which [`ALLOCATOR_SURROGATE`] leaves its muscles to
+/// their exact paths: a grid twice as coarse as aimed at misses a wrap's kink by twice as much
+/// (on the MoBL forearm the grids over one and two coordinates are at the spacing aimed at, the
+/// one over four at 7.6 times it, where the moment arms were off by up to 124 mm near wrap
+/// transitions and 1.8 mm along the forearm motion).
+pub const COARSE_GRID_LIMIT: f64 = 2.0;
+
+/// [`ALLOCATOR_SURROGATE`] for `settings`: every muscle interpolated where they ask for it
+/// ([`ExportSettings::interpolate_coarse_grids`]).
+pub fn allocator_surrogate(settings: &ExportSettings) -> SurrogateSettings {
+    SurrogateSettings {
+        exact_beyond: if settings.interpolate_coarse_grids {
+            None
+        } else {
+            ALLOCATOR_SURROGATE.exact_beyond
+        },
+        ..ALLOCATOR_SURROGATE
+    }
+}
 
 /// The largest moment-arm error (m) [`check_surrogate`] accepts where the geometry is smooth:
 /// 0.05 mm.
@@ -306,8 +333,13 @@ pub fn check_surrogate(
             continue;
         };
         check.postures += 1;
-        let (_, fitted) = surrogate.geometry(&q);
+        let Ok((_, fitted)) = surrogate.geometry(body, &q) else {
+            continue;
+        };
         for m in 0..muscles.len() {
+            if surrogate.exact_muscles().contains(&m) {
+                continue;
+            }
             let (coordinate, error) = (0..q.len())
                 .map(|k| (k, (exact[(k, m)] - fitted[(k, m)]).abs()))
                 .fold((0, 0.0), |a, b| if b.1 > a.1 { b } else { a });
@@ -356,7 +388,8 @@ pub fn check_surrogate(
          postures, {:.0} % of them; at least {:.0} % needed) the largest error {}, 99th \
          percentile {:.4} mm (limit {:.3} mm); near wrap \
          transitions ({} muscle postures, third differences of the samples at least {:.0e} m \
-         (length) or {:.0e} m (moment arm)) the largest {}",
+         (length) or {:.0e} m (moment arm)) the largest {}; on their exact paths (their \
+         grid would be more than {} times the spacing aimed at): {}",
         surrogate.samples(),
         check.postures,
         check.smooth_pairs,
@@ -369,6 +402,17 @@ pub fn check_surrogate(
         SMOOTH_THIRD_DIFFERENCES.0,
         SMOOTH_THIRD_DIFFERENCES.1,
         describe(&check.transition),
+        COARSE_GRID_LIMIT,
+        if surrogate.exact_muscles().is_empty() {
+            "none".to_string()
+        } else {
+            let names: Vec<&str> = surrogate
+                .exact_muscles()
+                .iter()
+                .map(|&m| muscles[m].as_str())
+                .collect();
+            names.join(", ")
+        },
     );
     check
 }
@@ -476,6 +520,7 @@ mod tests {
             model_file: "model.toml".into(),
             locked: Vec::new(),
             path_surrogate: false,
+            interpolate_coarse_grids: false,
         };
         std::fs::write(
             dir.join(ExportKind::Plant.settings_file()),

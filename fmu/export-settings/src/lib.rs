@@ -64,6 +64,11 @@ pub struct ExportSettings {
     /// (`arm::checked_surrogate`).
     #[serde(default)]
     pub path_surrogate: bool,
+    /// MuscleAllocator with `path_surrogate`: interpolate the muscles whose grid the sample
+    /// budget makes coarse too, rather than evaluate them on their exact paths
+    /// (`arm::COARSE_GRID_LIMIT`): faster, but off by millimetres near their wrap transitions.
+    #[serde(default)]
+    pub interpolate_coarse_grids: bool,
 }
 
 /// The fitted path surrogate's file in `resources/` (its own binary format,
@@ -109,6 +114,7 @@ mod tests {
             model_file: "model.osim".into(),
             locked: vec!["r_shoulder \"elev\"".into()],
             path_surrogate: true,
+            interpolate_coarse_grids: false,
         };
         let back: ExportSettings = toml::from_str(&s.to_toml()).unwrap();
         assert_eq!(back, s);

@@ -300,6 +300,33 @@ impl Musculoskeletal {
         Ok(())
     }
 
+    /// [`Musculoskeletal::muscle_geometry`] of `muscles` only (columns in their order): the
+    /// same values, from their paths alone.
+    pub fn muscle_geometry_of(
+        &self,
+        q: &[f64],
+        muscles: &[usize],
+    ) -> Result<(DVector<f64>, DMatrix<f64>), String> {
+        self.check_posture(q)?;
+        let n_muscles = self.muscle_names().len();
+        if let Some(m) = muscles.iter().find(|&&m| m >= n_muscles) {
+            return Err(format!("muscle {m} asked for; the body has {n_muscles}"));
+        }
+        match &self.source {
+            BodySource::Arm(_) => {
+                let (lengths, arms) = self.muscle_geometry(q)?;
+                let lengths = DVector::from_fn(muscles.len(), |i, _| lengths[muscles[i]]);
+                Ok((lengths, arms.select_columns(muscles)))
+            }
+            BodySource::OpenSim(m) => {
+                let (lengths, arms) = m
+                    .lengths_and_moment_arms_about(&self.posture(q), muscles, &self.free, false)
+                    .map_err(|e| e.to_string())?;
+                Ok((DVector::from_vec(lengths), arms))
+            }
+        }
+    }
+
     /// Per muscle, the number of pieces [`Musculoskeletal::piece_geometry`] gives for it: an
     /// OpenSim path's (see [`OsimModel::path_pieces`]); one for a project model's muscle.
     pub fn path_pieces(&self) -> Vec<usize> {

@@ -5,7 +5,7 @@
 //! written by `cosim export allocator`. With no actuators it is static optimization (Step 1).
 
 use controllers::allocation::{AllocationError, BodyAllocator, SavedWarmStarts};
-use export_settings::arm::{checked_surrogate, ALLOCATOR_SURROGATE};
+use export_settings::arm::{allocator_surrogate, checked_surrogate};
 use fmu::{
     Boolean, Context, Declaration, DefaultExperiment, Handle, Model, ModelError, ModelInfo, Real,
     Values, VariableId,
@@ -40,8 +40,8 @@ fn load_model(
             settings.model_file
         )));
     }
-    let surrogate = checked_surrogate(&settings_path, &settings, &model, &ALLOCATOR_SURROGATE)
-        .map_err(named)?;
+    let fit = allocator_surrogate(&settings);
+    let surrogate = checked_surrogate(&settings_path, &settings, &model, &fit).map_err(named)?;
     Ok((settings.model_identifier, model, surrogate))
 }
 
@@ -245,7 +245,9 @@ impl MuscleAllocator {
                 lengths,
                 arms,
             } => {
-                surrogate.geometry_into(&q, lengths, arms);
+                surrogate
+                    .geometry_into(&self.model, &q, lengths, arms)
+                    .map_err(ModelError::Error)?;
                 (&*arms, &self.no_actuators)
             }
         };

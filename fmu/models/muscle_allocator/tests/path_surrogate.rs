@@ -29,6 +29,7 @@ fn staged(name: &str, model: &Path, model_file: &str, surrogate: bool) -> PathBu
         model_file: model_file.into(),
         locked: Vec::new(),
         path_surrogate: surrogate,
+        interpolate_coarse_grids: false,
     };
     std::fs::write(dir.join(SETTINGS_FILE), settings.to_toml()).unwrap();
     dir
@@ -106,6 +107,7 @@ fn a_surrogate_too_coarse_for_the_check_is_refused() {
         probe_points: 5,
         random_probes: 0,
         threads: 0,
+        exact_beyond: None,
     };
     let Err(e) = checked_surrogate(&dir.join(SETTINGS_FILE), &settings, &body, &coarse) else {
         panic!("a surrogate of arm26 on grids of 9 and 5 points passed the check");

@@ -269,7 +269,9 @@ impl ArmPlant {
     /// The plant with its paths' lengths and moment arms from `surrogate` (fitted to this
     /// plant's body) instead of the exact geometry.
     pub fn with_path_surrogate(mut self, surrogate: PathSurrogate) -> Result<Self, PlantError> {
-        let (lengths, arms) = surrogate.geometry(&self.dynamics.default_coordinates());
+        let (lengths, arms) = surrogate
+            .geometry(&self.body, &self.dynamics.default_coordinates())
+            .map_err(model_error)?;
         if lengths.len() != self.n_muscles() || arms.nrows() != self.n_coordinates() {
             return Err(model_error(format!(
                 "the path surrogate has {} muscles and {} coordinates, the plant {} and {}",
@@ -319,16 +321,22 @@ impl ArmPlant {
             geometry.moment_arms = DMatrix::zeros(n, m);
         }
         match &self.paths {
-            Some(paths) => paths.geometry_into(q, &mut geometry.lengths, &mut geometry.moment_arms),
-            None => self
-                .body
-                .muscle_geometry_into(q, &mut geometry.lengths, &mut geometry.moment_arms)
-                .map_err(|e| PlantError::InvalidState {
-                    name: "q".into(),
-                    value: f64::NAN,
-                    expected: e,
-                })?,
+            Some(paths) => paths.geometry_into(
+                &self.body,
+                q,
+                &mut geometry.lengths,
+                &mut geometry.moment_arms,
+            ),
+            None => {
+                self.body
+                    .muscle_geometry_into(q, &mut geometry.lengths, &mut geometry.moment_arms)
+            }
         }
+        .map_err(|e| PlantError::InvalidState {
+            name: "q".into(),
+            value: f64::NAN,
+            expected: e,
+        })?;
         for (l, offset) in geometry.lengths.iter_mut().zip(&self.length_offsets) {
             *l += offset;
         }

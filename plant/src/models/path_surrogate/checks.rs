@@ -100,7 +100,9 @@ impl PathSurrogate {
             let Ok((l, a)) = body.muscle_geometry(&q) else {
                 continue;
             };
-            let (ls, as_) = self.geometry(&q);
+            let Ok((ls, as_)) = self.geometry(body, &q) else {
+                continue;
+            };
             for m in 0..self.n_muscles {
                 let el = (l[m] - ls[m]).abs();
                 let ea = (0..self.n_coordinates)

@@ -63,6 +63,11 @@ impl SurrogateSettings {
         if self.probe_points < 2 {
             return Err("probe_points must be at least 2".into());
         }
+        if let Some(limit) = self.exact_beyond {
+            if !(limit >= 1.0 && limit.is_finite()) {
+                return Err(format!("exact_beyond must be at least 1, got {limit}"));
+            }
+        }
         Ok(())
     }
 
@@ -184,18 +189,20 @@ fn parts(pieces_per_muscle: &[usize], spans: &[Vec<usize>]) -> Vec<Part> {
 
 /// Points per grid coordinate from the settings' spacing (`line_spacing` for a grid over one
 /// coordinate), the spacing widened by 2 % at a time until the grid has at most `max_samples`
-/// postures (or every coordinate is at [`MIN_POINTS`]).
+/// postures (or every coordinate is at [`MIN_POINTS`]); with the factor the spacing was widened
+/// by.
 fn grid_points(
     coordinates: &[usize],
     ranges: &[[f64; 2]],
     settings: &SurrogateSettings,
-) -> Vec<usize> {
-    let mut h = if coordinates.len() == 1 {
+) -> (Vec<usize>, f64) {
+    let aimed = if coordinates.len() == 1 {
         settings.line_spacing
     } else {
         settings.spacing
     };
-    loop {
+    let mut h = aimed;
+    let points = loop {
         let points: Vec<usize> = coordinates
             .iter()
             .map(|&k| {
@@ -212,7 +219,32 @@ fn grid_points(
             _ if points.iter().all(|&p| p == MIN_POINTS) => break points,
             _ => h *= 1.02,
         }
+    };
+    (points, h / aimed)
+}
+
+/// The muscles with a part on a grid that [`SurrogateSettings::exact_beyond`] finds too coarse
+/// (ascending), taken out of `sets` with all their parts; none without that setting.
+fn take_exact_muscles(
+    sets: &mut BTreeMap<Vec<usize>, Vec<&Part>>,
+    ranges: &[[f64; 2]],
+    settings: &SurrogateSettings,
+) -> Vec<usize> {
+    let Some(limit) = settings.exact_beyond else {
+        return Vec::new();
+    };
+    let mut exact: Vec<usize> = sets
+        .iter()
+        .filter(|(coordinates, _)| grid_points(coordinates, ranges, settings).1 > limit)
+        .flat_map(|(_, parts)| parts.iter().map(|p| p.muscle))
+        .collect();
+    exact.sort_unstable();
+    exact.dedup();
+    for parts in sets.values_mut() {
+        parts.retain(|p| exact.binary_search(&p.muscle).is_err());
     }
+    sets.retain(|_, parts| !parts.is_empty());
+    exact
 }
 
 impl Grid {
@@ -349,6 +381,7 @@ impl PathSurrogate {
             span.sort_unstable();
             span.dedup();
         }
+        let exact = take_exact_muscles(&mut sets, &ranges, settings);
 
         let mut grids = Vec::new();
         let mut samples = probes.len() + random.len();
@@ -359,7 +392,7 @@ impl PathSurrogate {
                     "a muscle spans {d} coordinates; at most 8 are supported"
                 ));
             }
-            let points = grid_points(&coordinates, &ranges, settings);
+            let (points, _) = grid_points(&coordinates, &ranges, settings);
             // A muscle has at most one part per span, so the grid's muscles are distinct; the
             // samples hold only their pieces, muscle after muscle, so a part's columns are its
             // pieces' less its muscle's first piece, from the columns of the muscles before.
@@ -387,6 +420,7 @@ impl PathSurrogate {
             n_muscles,
             spans,
             grids,
+            exact,
             samples,
         })
     }

@@ -6,7 +6,10 @@ use std::io::{Read, Write};
 use super::{Grid, PathSurrogate, Target, MIN_POINTS};
 
 /// The first bytes of [`PathSurrogate::write`]'s format.
-const MAGIC: &[u8; 8] = b"PATHSUR3";
+const MAGIC: &[u8; 8] = b"PATHSUR4";
+/// The format before the muscles on their exact paths, which it lacks at its end; read as a
+/// surrogate without any.
+const MAGIC_3: &[u8; 8] = b"PATHSUR3";
 /// The most items a length in that format may announce (a guard against a corrupt file).
 const MAX_ITEMS: usize = 1 << 34;
 
@@ -169,6 +172,7 @@ impl PathSurrogate {
             w.f64s(&g.base)?;
             w.f32s(&g.values)?;
         }
+        w.usizes(&self.exact)?;
         w.0.flush()
     }
 
@@ -185,7 +189,7 @@ impl PathSurrogate {
         let mut r = Reader(reader);
         let mut magic = [0u8; 8];
         r.0.read_exact(&mut magic).map_err(read_error)?;
-        if &magic != MAGIC {
+        if &magic != MAGIC && &magic != MAGIC_3 {
             return Err("not a path surrogate of this version (its magic differs)".into());
         }
         let n_coordinates = r.usize()?;
@@ -202,6 +206,11 @@ impl PathSurrogate {
             grid.check(n_coordinates, n_muscles)?;
             grids.push(grid);
         }
+        let exact = if &magic == MAGIC {
+            r.usizes()?
+        } else {
+            Vec::new()
+        };
         let mut rest = [0u8; 1];
         if r.0.read(&mut rest).map_err(read_error)? != 0 {
             return Err("the path surrogate has bytes after its end".into());
@@ -209,11 +218,20 @@ impl PathSurrogate {
         if spans.len() != n_muscles || spans.iter().flatten().any(|&c| c >= n_coordinates) {
             return Err("the path surrogate's spans are not one per muscle".into());
         }
+        let gridded = |m: usize| grids.iter().any(|g| g.holds(m));
+        if exact.windows(2).any(|w| w[0] >= w[1])
+            || exact.iter().any(|&m| m >= n_muscles || gridded(m))
+        {
+            return Err(
+                "the path surrogate's exact muscles are not distinct muscles off its grids".into(),
+            );
+        }
         Ok(Self {
             n_coordinates,
             n_muscles,
             spans,
             grids,
+            exact,
             samples,
         })
     }
@@ -225,6 +243,13 @@ impl PathSurrogate {
 }
 
 impl Grid {
+    /// Whether a function of the grid is muscle `m`'s.
+    fn holds(&self, m: usize) -> bool {
+        self.targets.iter().any(|t| match *t {
+            Target::Length { muscle } | Target::MomentArm { muscle, .. } => muscle == m,
+        })
+    }
+
     /// That the shapes agree, so that `evaluate` cannot index out of bounds.
     fn check(&self, n_coordinates: usize, n_muscles: usize) -> Result<(), String> {
         let d = self.coordinates.len();
@@ -301,7 +326,7 @@ mod tests {
         let b = PathSurrogate::from_bytes(&bytes).unwrap();
         assert_eq!(a, b);
         let q = [0.4, 0.1, 0.2, -0.1];
-        assert_eq!(a.geometry(&q), b.geometry(&q));
+        assert_eq!(a.geometry(&body, &q), b.geometry(&body, &q));
         for cut in [0, 7, 8, 100, bytes.len() - 1] {
             assert!(
                 PathSurrogate::from_bytes(&bytes[..cut]).is_err(),
@@ -318,5 +343,38 @@ mod tests {
         let mut inconsistent = a.clone();
         inconsistent.grids[0].points[0] += 1;
         assert!(PathSurrogate::from_bytes(&inconsistent.to_bytes()).is_err());
+        // The format before the exact muscles: the same bytes without the list at the end.
+        assert!(a.exact.is_empty());
+        let mut version_3 = bytes[..bytes.len() - 8].to_vec();
+        version_3[..8].copy_from_slice(MAGIC_3);
+        assert_eq!(PathSurrogate::from_bytes(&version_3).unwrap(), a);
+    }
+
+    #[test]
+    fn the_exact_muscles_read_back_and_must_be_off_the_grids() {
+        let body = Musculoskeletal::forearm();
+        let settings = SurrogateSettings {
+            spacing: 0.3,
+            max_samples: 300,
+            exact_beyond: Some(1.5),
+            ..SurrogateSettings::default()
+        };
+        let a = PathSurrogate::fit(&body, &settings).unwrap();
+        assert!(!a.exact.is_empty());
+        let b = PathSurrogate::from_bytes(&a.to_bytes()).unwrap();
+        assert_eq!(a, b);
+        let gridded = (0..a.n_muscles).find(|&m| a.grids.iter().any(|g| g.holds(m)));
+        for forged in [
+            vec![a.n_muscles],
+            vec![a.exact[0], a.exact[0]],
+            vec![gridded.unwrap()],
+        ] {
+            let mut c = a.clone();
+            c.exact = forged.clone();
+            assert!(
+                PathSurrogate::from_bytes(&c.to_bytes()).is_err(),
+                "{forged:?}"
+            );
+        }
     }
 }

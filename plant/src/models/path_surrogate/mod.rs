@@ -34,6 +34,18 @@
 //!   posture of a grid is one `piece_geometry` call for the grid's muscles only (the
 //!   coordinates off the grid at their defaults), spread over threads; the samples land in
 //!   fixed slots, so a fit is deterministic (bit for bit, whatever the thread count).
+//! - **Coarse grids on the exact paths.** Where the budget widens a grid's spacing beyond
+//!   [`SurrogateSettings::exact_beyond`] times the spacing aimed at, its muscles are left to
+//!   their exact paths: the fit samples no part of them, and [`PathSurrogate::geometry`]
+//!   evaluates them on the body ([`Musculoskeletal::muscle_geometry_of`], the same bits as the
+//!   exact geometry). A coarse grid misses a wrap's kink by about the slope jump times its
+//!   spacing, and cannot follow a path that jumps: MoBL's ECRL, ECRB, FCU and EDCM, whose wraps
+//!   make each one function of the four coordinates on a grid about 0.15 rad apart (7.6 times
+//!   the spacing aimed at), were off by up to 124 mm at random postures near their transitions
+//!   and by 1.8 mm along the forearm motion. Their exact paths cost about 525k instructions
+//!   per posture together, where the 46 interpolated muscles take about 1.3 µs; the allocator
+//!   export asks for this (twice the spacing), a plant, which evaluates its geometry several
+//!   times a step, does not (`None`: every muscle interpolated).
 //! - **Interpolant.** Each part's length and each of its moment-arm rows is interpolated
 //!   separately by the tensor product of 4-point cubic Lagrange stencils (the cell's two
 //!   points and one on each side, shifted inward at the grid's edges): exact for cubics, O(h⁴)
@@ -131,6 +143,12 @@ pub struct SurrogateSettings {
     pub random_probes: usize,
     /// Threads that sample (0: the machine's available parallelism).
     pub threads: usize,
+    /// A grid whose spacing the `max_samples` budget widens to more than this many times the
+    /// spacing aimed at leaves its muscles to their exact paths: the fit does not sample them,
+    /// and [`PathSurrogate::geometry`] evaluates them on the body (see the module docs). `None`
+    /// interpolates every muscle, however coarse its grid.
+    #[serde(default)]
+    pub exact_beyond: Option<f64>,
 }
 
 impl Default for SurrogateSettings {
@@ -142,6 +160,7 @@ impl Default for SurrogateSettings {
             probe_points: 5,
             random_probes: DEFAULT_RANDOM_PROBES,
             threads: 0,
+            exact_beyond: None,
         }
     }
 }
@@ -207,6 +226,10 @@ pub struct PathSurrogate {
     /// Per muscle: the free coordinates it spans.
     spans: Vec<Vec<usize>>,
     grids: Vec<Grid>,
+    /// The muscles on their exact paths (ascending), whose grids would have been too coarse
+    /// ([`SurrogateSettings::exact_beyond`]); no grid holds them.
+    #[serde(default)]
+    exact: Vec<usize>,
     /// The number of postures the fit evaluated (probes and grids).
     samples: usize,
 }
@@ -230,20 +253,32 @@ fn ranges_and_defaults(body: &Musculoskeletal) -> (Vec<[f64; 2]>, Vec<f64>) {
 impl PathSurrogate {
     /// (l_mt, A) at free coordinates q, the shapes of [`Musculoskeletal::muscle_geometry`]:
     /// lengths (m) per muscle, moment arms (m) free coordinates x muscles. Outside a grid the
-    /// moment arms are those at its edge and the lengths continue linearly (module docs).
+    /// moment arms are those at its edge and the lengths continue linearly (module docs). The
+    /// muscles on their exact paths ([`Self::exact_muscles`]) come from `body`, the body the
+    /// surrogate was fitted to; its errors are theirs.
     ///
     /// # Panics
     /// If `q` does not have one value per free coordinate.
-    pub fn geometry(&self, q: &[f64]) -> (DVector<f64>, DMatrix<f64>) {
+    pub fn geometry(
+        &self,
+        body: &Musculoskeletal,
+        q: &[f64],
+    ) -> Result<(DVector<f64>, DMatrix<f64>), String> {
         let mut lengths = DVector::zeros(self.n_muscles);
         let mut arms = DMatrix::zeros(self.n_coordinates, self.n_muscles);
-        self.geometry_into(q, &mut lengths, &mut arms);
-        (lengths, arms)
+        self.geometry_into(body, q, &mut lengths, &mut arms)?;
+        Ok((lengths, arms))
     }
 
     /// [`PathSurrogate::geometry`] into existing storage (its shapes: n_muscles, and
     /// n_coordinates x n_muscles), which it overwrites.
-    pub fn geometry_into(&self, q: &[f64], lengths: &mut DVector<f64>, arms: &mut DMatrix<f64>) {
+    pub fn geometry_into(
+        &self,
+        body: &Musculoskeletal,
+        q: &[f64],
+        lengths: &mut DVector<f64>,
+        arms: &mut DMatrix<f64>,
+    ) -> Result<(), String> {
         assert_eq!(q.len(), self.n_coordinates, "one value per free coordinate");
         assert_eq!(lengths.len(), self.n_muscles);
         assert_eq!(arms.shape(), (self.n_coordinates, self.n_muscles));
@@ -252,6 +287,27 @@ impl PathSurrogate {
         for grid in &self.grids {
             grid.evaluate(q, lengths, arms);
         }
+        if !self.exact.is_empty() {
+            let (exact_lengths, exact_arms) = body.muscle_geometry_of(q, &self.exact)?;
+            if exact_arms.nrows() != self.n_coordinates {
+                return Err(format!(
+                    "the body has {} free coordinates, the path surrogate {}",
+                    exact_arms.nrows(),
+                    self.n_coordinates
+                ));
+            }
+            for (i, &m) in self.exact.iter().enumerate() {
+                lengths[m] = exact_lengths[i];
+                arms.column_mut(m).copy_from(&exact_arms.column(i));
+            }
+        }
+        Ok(())
+    }
+
+    /// The muscles whose lengths and moment arms come from their exact paths (ascending): those
+    /// whose grid [`SurrogateSettings::exact_beyond`] found too coarse.
+    pub fn exact_muscles(&self) -> &[usize] {
+        &self.exact
     }
 
     /// The free coordinates muscle `m` spans (indices into q): those its parts span.
