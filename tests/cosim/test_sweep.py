@@ -107,6 +107,18 @@ def test_a_two_worker_sweep_equals_the_points_run_serially(client):
     assert again.drop(columns="wall_time").equals(df.drop(columns="wall_time"))
 
 
+def test_the_points_are_dealt_over_the_batches_in_turn():
+    """Batch k takes points k, k + n, k + 2n, ... of the n batches, at most `size` each, every
+    point once: a grid whose cost grows along it gives each task a like share."""
+    from cosim import _sweep
+    indexed = list(enumerate("abcdefghij"))
+    batches = _sweep._interleaved(indexed, 4)
+    assert [[i for i, _ in b] for b in batches] == [[0, 3, 6, 9], [1, 4, 7], [2, 5, 8]]
+    assert [len(b) for b in _sweep._interleaved(indexed, 10)] == [10]
+    assert [len(b) for b in _sweep._interleaved(indexed, 1)] == [1] * 10
+    assert _sweep._interleaved([], 3) == []
+
+
 def test_a_repeated_sweep_broadcasts_the_system_once_per_client(client, monkeypatch):
     """A sweep repeated on one client sends the FMU's bytes to the workers at most once; after
     the cluster lost them (a restart) the next sweep sends them again; the rows stay the same."""

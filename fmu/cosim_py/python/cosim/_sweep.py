@@ -15,7 +15,10 @@ workers open the path they are given, which every worker must then see (a shared
 Points are batched into tasks, by default one per worker: on a small machine the scheduler and
 the client share the cores with the workers, and every task costs them a round trip (on 2 cores,
 64 points of 4 ms ran 1.67x faster on 2 workers than on 1 in one task per worker, 1.4x in four).
-`batch_size` sets smaller tasks, for finer progress and retries. Each worker thread loads the
+A batch takes every n-th point of the grid (n batches), so that a grid whose points cost more
+along one of its axes still gives every task a like share of the work. The results of tasks that
+finish together are fetched in one round trip. `batch_size` sets smaller tasks, for finer
+progress and retries. Each worker thread loads the
 system's FMUs once and reuses them for its points.
 A point that fails becomes a row whose `status` is the error; a worker lost mid-sweep has its
 task rerun by Dask on another worker; a task that kills every worker it runs on gives rows whose
@@ -193,6 +196,15 @@ def run_batch(system_package, input_package, batch, options):
     return [(index, run_point(system, point, options)) for index, point in batch]
 
 
+def _interleaved(indexed, size):
+    """The (index, point) pairs in ceil(n / size) batches of at most `size`, pair k in batch
+    k mod their number: neighbouring points of a grid cost alike, so every batch takes a share of
+    each region of the grid and the tasks of one sweep end at about the same time (contiguous
+    batches of a grid whose cost grows along it would leave one worker waiting for another)."""
+    count = math.ceil(len(indexed) / size)
+    return [indexed[k::count] for k in range(count)]
+
+
 def _workers(client):
     """The addresses of a Dask client's workers (None for an executor), and how many tasks run
     at once."""
@@ -252,6 +264,17 @@ def _on_every_worker(client, futures, workers):
     return all(workers <= set(holders.get(f.key, ())) for f in futures)
 
 
+def _gathered(client, futures):
+    """{key: result} of finished Dask futures, fetched together; empty where the fetch fails
+    (a worker lost since), whose futures are then fetched one by one."""
+    if not futures:
+        return {}
+    try:
+        return {f.key: r for f, r in zip(futures, client.gather(futures))}
+    except Exception:
+        return {}
+
+
 def _outcome(future):
     """A finished future's result, or the exception it raised."""
     try:
@@ -272,11 +295,14 @@ def _submit_all(client, addresses, system_package, input_package, batches, optio
         input_ref = _broadcast(client, input_package, addresses)
         futures = [client.submit(run_batch, system_ref, input_ref, b, options, pure=False)
                    for b in batches]
-        # The result is fetched in this thread, where a failed fetch raises (with_results=True
-        # would log it and never yield the future).
+        # The results are fetched in this thread, where a failed fetch raises (with_results=True
+        # would log it and never yield the future): those of the tasks that finished together in
+        # one gather (one round trip), the others one by one.
         def completed(fs):
-            for f in dask_as_completed(fs):
-                yield f, _outcome(f)
+            for batch in dask_as_completed(fs).batches():
+                results = _gathered(client, [f for f in batch if f.status == "finished"])
+                for f in batch:
+                    yield f, results[f.key] if f.key in results else _outcome(f)
         return futures, completed, {f.key: b for f, b in zip(futures, batches)}
     if isinstance(client, concurrent.futures.Executor):
         futures = [client.submit(run_batch, system_package, input_package, b, options)
@@ -332,8 +358,7 @@ def sweep(system, grid, stop_time=None, *, step=None, algorithm="jacobi", params
     try:
         addresses, workers = _workers(client)
         size = batch_size or max(1, math.ceil(len(points) / workers))
-        indexed = list(enumerate(points))
-        batches = [indexed[i:i + size] for i in range(0, len(indexed), size)]
+        batches = _interleaved(list(enumerate(points)), size)
         futures, completed, batch_of = _submit_all(client, addresses, system_package,
                                                    input_package, batches, options)
         bar = _Progress(len(points), progress)
