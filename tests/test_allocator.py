@@ -197,3 +197,21 @@ def test_export_refuses_bad_requests(tmp_path):
     r = subprocess.run([str(COSIM), "export", "allocator", "--model", str(broken), "--output",
                         str(tmp_path / "1-bad.fmu")], capture_output=True, text=True)
     assert r.returncode != 0 and "modelIdentifier" in r.stderr
+
+
+def test_interpolating_coarse_grids_is_an_allocator_surrogate_option(tmp_path):
+    """`--interpolate-coarse-grids` needs `--path-surrogate`, and is refused for the plant and the
+    controller, whose surrogates interpolate every muscle already; neither writes an FMU."""
+    model = ROOT / "plant" / "models" / "forearm.toml"
+    r = subprocess.run([str(COSIM), "export", "allocator", "--model", str(model), "--output",
+                        str(tmp_path / "A.fmu"), "--interpolate-coarse-grids"],
+                       capture_output=True, text=True)
+    assert r.returncode != 0 and "--path-surrogate" in r.stderr, r.stderr
+    for kind in ("plant", "controller"):
+        out = tmp_path / f"{kind}.fmu"
+        r = subprocess.run([str(COSIM), "export", kind, "--model", str(model), "--output",
+                            str(out), "--path-surrogate", "--interpolate-coarse-grids"],
+                           capture_output=True, text=True)
+        assert r.returncode != 0 and "--interpolate-coarse-grids is for the allocator" in r.stderr, \
+            r.stderr
+        assert not out.exists()

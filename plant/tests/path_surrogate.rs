@@ -3,7 +3,7 @@
 //! ../shared; skipped with a message otherwise), with the errors near wrap transitions told
 //! apart from those away from them for arm26; the cost of `geometry` against the exact call
 //! (printed); a fit is deterministic and survives serde; a muscle's path pieces add up to it. The
-//! MoBL test (50 s, most of it the exact evaluations of its check of transitions) is
+//! MoBL test (26 s, most of it the exact evaluations of its check of transitions) is
 //! `#[ignore]`d: `cargo test --release -p plant --test path_surrogate -- --ignored`.
 //!
 //! The bounds are those of a release build with the default settings; a debug build fits
@@ -371,11 +371,11 @@ fn arm26() {
     check("arm26", &r, (away_l, away_a), ARM26_BOUNDS);
 }
 
-// The MoBL test takes about 50 s (a 10 s fit, then about 40 s of exact evaluations at the
+// The MoBL test takes about 26 s (a 5 s fit, then about 20 s of exact evaluations at the
 // stencils' postures to tell transitions apart): kept out of `make test`'s time; run it with
 // `cargo test --release -p plant --test path_surrogate -- --ignored`.
 #[test]
-#[ignore = "50 s: run with --ignored"]
+#[ignore = "26 s: run with --ignored"]
 fn mobl_forearm() {
     let Some(path) = shared("reference/MOBL_ARMS_41_forearm.osim") else {
         return;

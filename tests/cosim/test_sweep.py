@@ -108,15 +108,40 @@ def test_a_two_worker_sweep_equals_the_points_run_serially(client):
 
 
 def test_the_points_are_dealt_over_the_batches_in_turn():
-    """Batch k takes points k, k + n, k + 2n, ... of the n batches, at most `size` each, every
-    point once: a grid whose cost grows along it gives each task a like share."""
+    """Batch k of n takes points k, k + n, k + 2n, ..., every point once: a grid whose cost grows
+    along it gives each task a like share; never more batches than points."""
     from cosim import _sweep
     indexed = list(enumerate("abcdefghij"))
-    batches = _sweep._interleaved(indexed, 4)
+    batches = _sweep._interleaved(indexed, 3)
     assert [[i for i, _ in b] for b in batches] == [[0, 3, 6, 9], [1, 4, 7], [2, 5, 8]]
-    assert [len(b) for b in _sweep._interleaved(indexed, 10)] == [10]
-    assert [len(b) for b in _sweep._interleaved(indexed, 1)] == [1] * 10
+    assert [len(b) for b in _sweep._interleaved(indexed, 1)] == [10]
+    assert [len(b) for b in _sweep._interleaved(indexed, 40)] == [1] * 10
     assert _sweep._interleaved([], 3) == []
+
+
+def test_a_sweep_refuses_a_batch_size_below_one():
+    for bad in (0, -2, 1.5):
+        with pytest.raises(ValueError, match="batch_size"):
+            cosim.sweep(elbow(), {"u_f": [0.1]}, 0.01, step=1e-3, batch_size=bad, progress=False)
+
+
+def test_rows_survive_a_gather_that_fails(client, monkeypatch):
+    """Where fetching the finished tasks together raises, each is fetched alone: the same rows."""
+    grid = {"u_f": [0.1, 0.2, 0.3, 0.4]}
+    expected = cosim.sweep(elbow(), grid, 0.05, step=1e-3, record=["alpha"], client=client,
+                           progress=False)
+
+    calls = []
+
+    def broken_gather(*args, **kwargs):
+        calls.append(args)
+        raise OSError("the fetch broke")
+    monkeypatch.setattr(client, "gather", broken_gather)
+    rows = cosim.sweep(elbow(), grid, 0.05, step=1e-3, record=["alpha"], client=client,
+                       progress=False)
+    assert calls, "the finished tasks were fetched together"
+    assert list(rows["status"]) == ["ok"] * 4
+    assert list(rows["alpha"]) == list(expected["alpha"])
 
 
 def test_a_repeated_sweep_broadcasts_the_system_once_per_client(client, monkeypatch):

@@ -16,7 +16,7 @@ the wrist's neutral posture that the motion holds: its length 0.531 m at deviati
 at deviation 0.02 rad), and by up to 124 mm at random postures near their wrap transitions.
 Along the motion every moment arm is then within issue 15's 0.05 mm (measured 0.019 mm, FDSL;
 PT and BRA, at a wrap's kink on grids over one coordinate, within 0.015 mm at 0.0025 rad), and
-the forces within 0.01 N.
+the forces within 0.01 N (measured 0.0065 N).
 """
 import subprocess
 import zipfile
@@ -130,13 +130,13 @@ def test_the_surrogate_allocator_follows_the_exact_one_along_the_motion(along_mo
           f" Step 3 {f_err.max():.3g} N")
     assert all(e[3] and s[3] for e, s in out), "every frame feasible in both"
     # Along the motion (see the module docs): every moment arm within the goal, the forces of a
-    # request of 0.2 F0 per muscle within 0.05 N (measured 0.0065 N, TRIlong, in Steps 1 and 3).
+    # request of 0.2 F0 per muscle within 0.01 N (measured 0.0065 N, TRIlong, in Steps 1 and 3).
     within = np.mean(r_err <= GOAL)
     print(f"{within:.0%} of the muscles within {GOAL * 1e3} mm at every posture")
     on_exact_paths = [muscles.index(m) for m in ("ECRL", "ECRB", "FCU", "EDCM")]
     assert (r_err[on_exact_paths] == 0).all(), "the muscles on their exact paths are exact"
-    assert f0_err.max() < 0.05
-    assert f_err.max() < 0.05
+    assert f0_err.max() < 0.01
+    assert f_err.max() < 0.01
 
 
 def test_every_moment_arm_is_within_the_goal_along_the_motion(along_motion):

@@ -272,8 +272,8 @@ pub struct SurrogateCheck {
 
 /// The least share of (muscle, posture) pairs [`check_surrogate`] must find smooth: a grid so
 /// coarse that its third differences exceed [`SMOOTH_THIRD_DIFFERENCES`] almost everywhere
-/// would otherwise pass a check that looked at nothing (measured: arm26 99 %, the MoBL forearm
-/// 84 % at [`ALLOCATOR_SURROGATE`]).
+/// would otherwise pass a check that looked at nothing (measured: arm26 99 %, the MoBL forearm's
+/// interpolated muscles 92 % at [`ALLOCATOR_SURROGATE`]).
 pub const MIN_SMOOTH_SHARE: f64 = 0.25;
 
 impl SurrogateCheck {
@@ -288,28 +288,35 @@ impl SurrogateCheck {
     }
 
     /// Whether the moment arms are within [`MOMENT_ARM_TOLERANCE`] wherever smooth, with at
-    /// least [`MIN_SMOOTH_SHARE`] of the pairs smooth.
+    /// least [`MIN_SMOOTH_SHARE`] of the pairs smooth; or whether no muscle is interpolated
+    /// (every one on its exact path: nothing to check).
     pub fn passes(&self) -> bool {
-        self.smooth.error <= MOMENT_ARM_TOLERANCE && self.smooth_share() >= MIN_SMOOTH_SHARE
+        let interpolated = self.smooth_pairs + self.transition_pairs > 0;
+        !interpolated
+            || self.smooth.error <= MOMENT_ARM_TOLERANCE && self.smooth_share() >= MIN_SMOOTH_SHARE
     }
 }
 
 /// The check of a surrogate's file, kept beside it in `resources/`.
 pub const SURROGATE_CHECK_FILE: &str = "path_surrogate_check.txt";
 
-/// The surrogate's moment arms against `body`'s exact ones at `postures` postures drawn
-/// uniformly (a fixed pseudo-random sequence) over the free coordinates' ranges (where a range
-/// is not finite or empty: the default +- 1 rad, as the fit samples), told apart by
-/// [`SMOOTH_THIRD_DIFFERENCES`] into pairs where the geometry is smooth and pairs near a wrap
-/// transition, where no interpolant of the samples can follow the exact path. Postures where
-/// the exact geometry fails are skipped.
+/// The surrogate's interpolated moment arms against `body`'s exact ones at `postures`
+/// postures drawn uniformly (a fixed pseudo-random sequence) over the free coordinates' ranges
+/// (where a range is not finite or empty: the default +- 1 rad, as the fit samples), told apart
+/// by [`SMOOTH_THIRD_DIFFERENCES`] into pairs where the geometry is smooth and pairs near a wrap
+/// transition, where no interpolant of the samples can follow the exact path; `fit`, the
+/// settings it was fitted with, for the report. The muscles on their exact paths are not
+/// checked (they are the exact paths). Postures where the exact geometry fails are skipped.
+///
+/// # Panics
+/// If `surrogate` was not fitted to `body` (its muscles or coordinates differ).
 pub fn check_surrogate(
     surrogate: &PathSurrogate,
     body: &Musculoskeletal,
+    fit: &SurrogateSettings,
     postures: usize,
 ) -> SurrogateCheck {
     let coordinates = body.free_coordinates();
-    let muscles = body.muscle_names();
     let ranges: Vec<[f64; 2]> = coordinates
         .iter()
         .map(|c| {
@@ -332,14 +339,13 @@ pub fn check_surrogate(
         let Ok((_, exact)) = body.muscle_geometry(&q) else {
             continue;
         };
+        let (_, fitted) = surrogate
+            .geometry(body, &q)
+            .unwrap_or_else(|e| panic!("the surrogate was not fitted to this body: {e}"));
         check.postures += 1;
-        let Ok((_, fitted)) = surrogate.geometry(body, &q) else {
-            continue;
-        };
-        for m in 0..muscles.len() {
-            if surrogate.exact_muscles().contains(&m) {
-                continue;
-            }
+        let interpolated =
+            (0..exact.ncols()).filter(|m| surrogate.exact_muscles().binary_search(m).is_err());
+        for m in interpolated {
             let (coordinate, error) = (0..q.len())
                 .map(|k| (k, (exact[(k, m)] - fitted[(k, m)]).abs()))
                 .fold((0, 0.0), |a, b| if b.1 > a.1 { b } else { a });
@@ -369,6 +375,19 @@ pub fn check_surrogate(
         .get(((smooth_errors.len().max(1) - 1) as f64 * 0.99).round() as usize)
         .copied()
         .unwrap_or(0.0);
+    check.report = report(&check, surrogate, body, fit);
+    check
+}
+
+/// [`SurrogateCheck::report`]'s text.
+fn report(
+    check: &SurrogateCheck,
+    surrogate: &PathSurrogate,
+    body: &Musculoskeletal,
+    fit: &SurrogateSettings,
+) -> String {
+    let coordinates = body.free_coordinates();
+    let muscles = body.muscle_names();
     let describe = |w: &WorstMomentArm| {
         if w.q.is_empty() {
             "none".to_string()
@@ -382,14 +401,29 @@ pub fn check_surrogate(
             )
         }
     };
-    check.report = format!(
+    let exact: Vec<&str> = surrogate
+        .exact_muscles()
+        .iter()
+        .map(|&m| muscles[m].as_str())
+        .collect();
+    let exact = match (fit.exact_beyond, exact.is_empty()) {
+        (None, _) => "every muscle interpolated, however coarse its grid".to_string(),
+        (Some(limit), true) => format!(
+            "every muscle interpolated (no grid more than {limit} times the spacing aimed at)"
+        ),
+        (Some(limit), false) => format!(
+            "on their exact paths (their grid would be more than {limit} times the spacing \
+             aimed at): {}",
+            exact.join(", ")
+        ),
+    };
+    format!(
         "path surrogate ({} postures sampled at fit) against the exact moment arms at {} \
          postures over the coordinates' ranges: where the geometry is smooth ({} muscle \
          postures, {:.0} % of them; at least {:.0} % needed) the largest error {}, 99th \
          percentile {:.4} mm (limit {:.3} mm); near wrap \
          transitions ({} muscle postures, third differences of the samples at least {:.0e} m \
-         (length) or {:.0e} m (moment arm)) the largest {}; on their exact paths (their \
-         grid would be more than {} times the spacing aimed at): {}",
+         (length) or {:.0e} m (moment arm)) the largest {}; {exact}",
         surrogate.samples(),
         check.postures,
         check.smooth_pairs,
@@ -402,19 +436,7 @@ pub fn check_surrogate(
         SMOOTH_THIRD_DIFFERENCES.0,
         SMOOTH_THIRD_DIFFERENCES.1,
         describe(&check.transition),
-        COARSE_GRID_LIMIT,
-        if surrogate.exact_muscles().is_empty() {
-            "none".to_string()
-        } else {
-            let names: Vec<&str> = surrogate
-                .exact_muscles()
-                .iter()
-                .map(|&m| muscles[m].as_str())
-                .collect();
-            names.join(", ")
-        },
-    );
-    check
+    )
 }
 
 /// `name = value` per coordinate.
@@ -448,7 +470,7 @@ pub fn checked_surrogate(
     }
     let named = |e: String| format!("{}: {e}", path.display());
     let surrogate = PathSurrogate::fit(body, fit).map_err(named)?;
-    let check = check_surrogate(&surrogate, body, CHECK_POSTURES);
+    let check = check_surrogate(&surrogate, body, fit, CHECK_POSTURES);
     if !check.passes() {
         return Err(format!(
             "the path surrogate does not meet the {:.3} mm moment-arm tolerance where the \

@@ -67,7 +67,7 @@ pub struct ExportSettings {
     /// MuscleAllocator with `path_surrogate`: interpolate the muscles whose grid the sample
     /// budget makes coarse too, rather than evaluate them on their exact paths
     /// (`arm::COARSE_GRID_LIMIT`): faster, but off by millimetres near their wrap transitions.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub interpolate_coarse_grids: bool,
 }
 

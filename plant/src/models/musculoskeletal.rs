@@ -301,30 +301,14 @@ impl Musculoskeletal {
     }
 
     /// [`Musculoskeletal::muscle_geometry`] of `muscles` only (columns in their order): the
-    /// same values, from their paths alone.
+    /// same values; an OpenSim model computes those muscles' paths alone, a project model all
+    /// of them (one pose) and keeps these.
     pub fn muscle_geometry_of(
         &self,
         q: &[f64],
         muscles: &[usize],
     ) -> Result<(DVector<f64>, DMatrix<f64>), String> {
-        self.check_posture(q)?;
-        let n_muscles = self.muscle_names().len();
-        if let Some(m) = muscles.iter().find(|&&m| m >= n_muscles) {
-            return Err(format!("muscle {m} asked for; the body has {n_muscles}"));
-        }
-        match &self.source {
-            BodySource::Arm(_) => {
-                let (lengths, arms) = self.muscle_geometry(q)?;
-                let lengths = DVector::from_fn(muscles.len(), |i, _| lengths[muscles[i]]);
-                Ok((lengths, arms.select_columns(muscles)))
-            }
-            BodySource::OpenSim(m) => {
-                let (lengths, arms) = m
-                    .lengths_and_moment_arms_about(&self.posture(q), muscles, &self.free, false)
-                    .map_err(|e| e.to_string())?;
-                Ok((DVector::from_vec(lengths), arms))
-            }
-        }
+        self.geometry_of(q, muscles, false)
     }
 
     /// Per muscle, the number of pieces [`Musculoskeletal::piece_geometry`] gives for it: an
@@ -344,6 +328,17 @@ impl Musculoskeletal {
         q: &[f64],
         muscles: &[usize],
     ) -> Result<(DVector<f64>, DMatrix<f64>), String> {
+        self.geometry_of(q, muscles, true)
+    }
+
+    /// The geometry of `muscles`' paths, whole or per piece where `split` (a project model's
+    /// muscle is one piece).
+    fn geometry_of(
+        &self,
+        q: &[f64],
+        muscles: &[usize],
+        split: bool,
+    ) -> Result<(DVector<f64>, DMatrix<f64>), String> {
         self.check_posture(q)?;
         let n_muscles = self.muscle_names().len();
         if let Some(m) = muscles.iter().find(|&&m| m >= n_muscles) {
@@ -357,7 +352,7 @@ impl Musculoskeletal {
             }
             BodySource::OpenSim(m) => {
                 let (lengths, arms) = m
-                    .lengths_and_moment_arms_about(&self.posture(q), muscles, &self.free, true)
+                    .lengths_and_moment_arms_about(&self.posture(q), muscles, &self.free, split)
                     .map_err(|e| e.to_string())?;
                 Ok((DVector::from_vec(lengths), arms))
             }

@@ -196,12 +196,12 @@ def run_batch(system_package, input_package, batch, options):
     return [(index, run_point(system, point, options)) for index, point in batch]
 
 
-def _interleaved(indexed, size):
-    """The (index, point) pairs in ceil(n / size) batches of at most `size`, pair k in batch
-    k mod their number: neighbouring points of a grid cost alike, so every batch takes a share of
-    each region of the grid and the tasks of one sweep end at about the same time (contiguous
+def _interleaved(indexed, count):
+    """The (index, point) pairs in `count` batches (fewer where there are fewer pairs), pair k in
+    batch k mod `count`: neighbouring points of a grid cost alike, so every batch takes a share
+    of each region of the grid and the tasks of one sweep end at about the same time (contiguous
     batches of a grid whose cost grows along it would leave one worker waiting for another)."""
-    count = math.ceil(len(indexed) / size)
+    count = min(count, len(indexed))
     return [indexed[k::count] for k in range(count)]
 
 
@@ -265,8 +265,9 @@ def _on_every_worker(client, futures, workers):
 
 
 def _gathered(client, futures):
-    """{key: result} of finished Dask futures, fetched together; empty where the fetch fails
-    (a worker lost since), whose futures are then fetched one by one."""
+    """{key: result} of finished Dask futures, fetched together; empty where that fetch raises
+    (Dask reruns the tasks of a lost worker itself, so this is a result that cannot be fetched
+    or unpickled here), and the futures are then fetched one by one, each failure its own."""
     if not futures:
         return {}
     try:
@@ -331,7 +332,8 @@ def sweep(system, grid, stop_time=None, *, step=None, algorithm="jacobi", params
                 the column "metric"); it runs on the workers, so it must be picklable there
     client      a dask.distributed.Client or a concurrent.futures.Executor; without one a
                 LocalCluster with one single-threaded worker process per core is started and closed
-    batch_size  points per task [default: one task per worker]
+    batch_size  at most this many points per task [default: one task per worker, each every
+                n-th point of the grid]
     upload      send the system to the workers (True) or let them open its path (False)
     progress    a progress bar on stderr
 
@@ -340,6 +342,9 @@ def sweep(system, grid, stop_time=None, *, step=None, algorithm="jacobi", params
     """
     import pandas as pd
 
+    if batch_size is not None and (not isinstance(batch_size, int) or batch_size < 1):
+        raise ValueError(f"batch_size: expected a whole number of points of at least 1, got "
+                         f"{batch_size!r}")
     points = _points(grid)
     system_package, input_package = _package(system, input_file, upload)
     options = {"stop_time": None if stop_time is None else float(stop_time),
@@ -357,8 +362,8 @@ def sweep(system, grid, stop_time=None, *, step=None, algorithm="jacobi", params
         client = Client(own)
     try:
         addresses, workers = _workers(client)
-        size = batch_size or max(1, math.ceil(len(points) / workers))
-        batches = _interleaved(list(enumerate(points)), size)
+        count = workers if batch_size is None else math.ceil(len(points) / batch_size)
+        batches = _interleaved(list(enumerate(points)), count)
         futures, completed, batch_of = _submit_all(client, addresses, system_package,
                                                    input_package, batches, options)
         bar = _Progress(len(points), progress)

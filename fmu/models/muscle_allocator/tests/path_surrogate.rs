@@ -10,7 +10,8 @@
 use std::path::{Path, PathBuf};
 
 use export_settings::arm::{
-    check_surrogate, checked_surrogate, read_surrogate, MOMENT_ARM_TOLERANCE, SURROGATE_CHECK_FILE,
+    check_surrogate, checked_surrogate, read_surrogate, ALLOCATOR_SURROGATE, MOMENT_ARM_TOLERANCE,
+    SURROGATE_CHECK_FILE,
 };
 use export_settings::PATH_SURROGATE_FILE;
 use fmu::Model;
@@ -75,7 +76,7 @@ fn arm26_fits_checks_and_reads_back_its_surrogate() {
     assert!(report.contains("where the geometry is smooth"));
     let surrogate = read_surrogate(&dir.join(PATH_SURROGATE_FILE)).unwrap();
     let body = Musculoskeletal::load(&dir.join("model.osim"), &[]).unwrap();
-    let check = check_surrogate(&surrogate, &body, 200);
+    let check = check_surrogate(&surrogate, &body, &ALLOCATOR_SURROGATE, 200);
     assert!(check.smooth_pairs > 0 && check.passes(), "{}", check.report);
     assert!(check.smooth.error <= MOMENT_ARM_TOLERANCE);
     // An instance reads the file (no second fit): the same surrogate.

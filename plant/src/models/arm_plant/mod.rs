@@ -38,7 +38,8 @@
 //! linearised in the lengthening speeds too (Δl̇_mt from the shifted moment arms). Its l_m
 //! column and diagonal are zero. `arm_lu` eliminates these muscles as the others.
 //! [`ArmPlant::evaluate_into`] and [`ArmPlant::geometry_into`] evaluate into
-//! existing storage (no allocation with the path surrogate), as the integrator calls them.
+//! existing storage (no allocation with a path surrogate that interpolates every muscle), as
+//! the integrator calls them.
 mod dynamics;
 mod jacobian;
 pub mod muscle;
@@ -302,7 +303,8 @@ impl ArmPlant {
     }
 
     /// [`ArmPlant::geometry`] into `geometry`, reusing its storage where it has the plant's
-    /// shapes (without allocating, with the path surrogate or a project model's paths).
+    /// shapes (without allocating, with a path surrogate that interpolates every muscle or a
+    /// project model's paths; a surrogate's muscles on their exact paths are computed there).
     pub fn geometry_into(
         &self,
         q: &[f64],

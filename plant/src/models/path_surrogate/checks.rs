@@ -18,7 +18,7 @@ impl PathSurrogate {
     /// [`Self::geometry`] combines for muscle `m` at q: per grid that holds a part of it, the
     /// grid's coordinates and the 4^d stencil around q clamped into the grid (corner c's
     /// offset along the grid's k-th coordinate is bits 2k and 2k + 1 of c). Empty for a muscle
-    /// that spans no coordinate.
+    /// that spans no coordinate and for one on its exact path ([`Self::exact_muscles`]).
     pub fn stencils(&self, m: usize, q: &[f64]) -> Vec<(Vec<usize>, Vec<Vec<f64>>)> {
         self.grids_of(m)
             .filter(|(g, _)| !g.coordinates.is_empty())
@@ -45,7 +45,9 @@ impl PathSurrogate {
     /// about the slope jump times h across a kink and the jump itself across a jump, so a
     /// bound on them tells postures where the geometry is smooth from wrap transitions. The
     /// largest over the muscle's parts, each on its own grid (not the third differences of
-    /// their sum). Zeros for a muscle that spans no coordinate.
+    /// their sum). Zeros for a muscle that spans no coordinate and for one on its exact path
+    /// ([`Self::exact_muscles`]), which has no samples: such a muscle is not interpolated, so
+    /// the bound does not apply to it.
     pub fn stencil_third_differences(&self, m: usize, q: &[f64]) -> (f64, f64) {
         let (mut worst_l, mut worst_a) = (0.0f64, 0.0f64);
         for (g, (f, rows)) in self.grids_of(m) {

@@ -65,7 +65,9 @@ impl SurrogateSettings {
         }
         if let Some(limit) = self.exact_beyond {
             if !(limit >= 1.0 && limit.is_finite()) {
-                return Err(format!("exact_beyond must be at least 1, got {limit}"));
+                return Err(format!(
+                    "exact_beyond must be a finite number of at least 1, got {limit}"
+                ));
             }
         }
         Ok(())

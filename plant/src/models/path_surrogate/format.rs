@@ -226,6 +226,11 @@ impl PathSurrogate {
                 "the path surrogate's exact muscles are not distinct muscles off its grids".into(),
             );
         }
+        if let Some(m) = (0..n_muscles).find(|&m| !gridded(m) && exact.binary_search(&m).is_err()) {
+            return Err(format!(
+                "the path surrogate has neither samples nor an exact path for muscle {m}"
+            ));
+        }
         Ok(Self {
             n_coordinates,
             n_muscles,
@@ -364,10 +369,12 @@ mod tests {
         let b = PathSurrogate::from_bytes(&a.to_bytes()).unwrap();
         assert_eq!(a, b);
         let gridded = (0..a.n_muscles).find(|&m| a.grids.iter().any(|g| g.holds(m)));
+        // Out of range, repeated, also on a grid, and one exact muscle left out (no geometry).
         for forged in [
             vec![a.n_muscles],
             vec![a.exact[0], a.exact[0]],
             vec![gridded.unwrap()],
+            a.exact[1..].to_vec(),
         ] {
             let mut c = a.clone();
             c.exact = forged.clone();

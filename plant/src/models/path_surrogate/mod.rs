@@ -74,7 +74,7 @@
 //! # Errors and costs
 //!
 //! Measured by `plant/tests/path_surrogate.rs` (release build; the MoBL test is `#[ignore]`d
-//! for the exact evaluations its check of transitions makes (50 s), run it with `--ignored`;
+//! for the exact evaluations its check of transitions makes (26 s), run it with `--ignored`;
 //! default settings: spacing 0.02 rad, 0.0025 rad over one coordinate, at most 40 000 postures
 //! per grid, 2 threads): the
 //! largest errors and the 99th percentile over (posture, muscle) at random postures off the
@@ -88,7 +88,7 @@
 //! | --- | --- | --- | --- | --- | --- | --- |
 //! | shipped forearm (18 muscles, 4 coordinates) | 5, 99 769, 0.2 s | 3.4e-4 / 1.4e-2 m | 7.6e-6 / 1.4e-4 m | 6.1e-9 / 5.3e-8 m | 1.8 µs (2.5 µs random) | 1.9 µs |
 //! | arm26 (6 muscles, 2 coordinates) | 2 (one per coordinate), 4 820, 0.3 s | 1.9e-2 / 1.8e-2 m | 5.8e-8 / 9.8e-8 m | 7.2e-7 / 2.2e-6 m | 0.15 µs | 64 µs |
-//! | MoBL forearm (50 muscles, 4 coordinates) | 6, 56 966, 8-11 s | 0.86 / 0.24 m | 2.7e-3 / 7.9e-4 m | 8.1e-7 / 6.2e-6 m | 1.3 µs (1.7 µs random) | 850-1050 µs |
+//! | MoBL forearm (50 muscles, 4 coordinates) | 6, 56 966, 5.3 s | 0.86 / 0.24 m | 2.7e-3 / 7.9e-4 m | 8.1e-7 / 6.2e-6 m | 1.3 µs (1.6 µs random) | 560 µs |
 //!
 //! The largest errors are where the exact path is discontinuous: arm26's TRIlong, whose
 //! glenoid wrap engages in a sliver about 2 mrad wide (its length 8.5 mm longer there),
@@ -288,14 +288,14 @@ impl PathSurrogate {
             grid.evaluate(q, lengths, arms);
         }
         if !self.exact.is_empty() {
-            let (exact_lengths, exact_arms) = body.muscle_geometry_of(q, &self.exact)?;
-            if exact_arms.nrows() != self.n_coordinates {
+            let muscles = body.muscle_names().len();
+            if muscles != self.n_muscles {
                 return Err(format!(
-                    "the body has {} free coordinates, the path surrogate {}",
-                    exact_arms.nrows(),
-                    self.n_coordinates
+                    "the body has {muscles} muscles, the path surrogate {}",
+                    self.n_muscles
                 ));
             }
+            let (exact_lengths, exact_arms) = body.muscle_geometry_of(q, &self.exact)?;
             for (i, &m) in self.exact.iter().enumerate() {
                 lengths[m] = exact_lengths[i];
                 arms.column_mut(m).copy_from(&exact_arms.column(i));
@@ -316,7 +316,8 @@ impl PathSurrogate {
     }
 
     /// The grid spacing of muscle `m` along each coordinate it spans (in [`Self::spanned`]'s
-    /// order), the widest of its parts' grids over that coordinate (rad).
+    /// order), the widest of its parts' grids over that coordinate (rad); zeros for a muscle on
+    /// its exact path, which has no grid.
     pub fn spacing(&self, m: usize) -> Vec<f64> {
         self.spans[m]
             .iter()

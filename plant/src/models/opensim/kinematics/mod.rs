@@ -312,3 +312,57 @@ impl OsimModel {
         Ok((lengths, arms))
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every body frame of `a` and `b`, as bits.
+    fn bits(pose: &Pose) -> Vec<u64> {
+        pose.bodies
+            .iter()
+            .flat_map(|t| t.rotation.iter().chain(t.translation.iter()))
+            .map(|v| v.to_bits())
+            .collect()
+    }
+
+    /// A pose composed again from a nearby one is the whole pose to the bit, for each
+    /// independent coordinate shifted by the moment arms' ±h and by a large step (the MoBL
+    /// forearm's wrist coordinates drive coupled ones; arm26 has pin joints).
+    #[test]
+    fn a_pose_from_another_is_the_whole_pose() {
+        let shared =
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/models/opensim");
+        for name in ["arm26.osim", "reference/MOBL_ARMS_41_forearm.osim"] {
+            let path = shared.join(name);
+            if !path.exists() {
+                println!(
+                    "skipped: {} is absent (../shared is not in this checkout)",
+                    path.display()
+                );
+                continue;
+            }
+            let model = OsimModel::from_file(&path).unwrap();
+            let q: Vec<f64> = model
+                .independent_coordinates()
+                .iter()
+                .map(|c| c.default_value + 0.1)
+                .collect();
+            let base = model.pose(model.all_coordinates(&q).unwrap());
+            for j in 0..q.len() {
+                for delta in [DERIVATIVE_STEP, -DERIVATIVE_STEP, 0.3] {
+                    let mut shifted = q.clone();
+                    shifted[j] += delta;
+                    let coordinates = model.all_coordinates(&shifted).unwrap();
+                    let whole = model.pose(coordinates.clone());
+                    let from = model.pose_from(&base, coordinates);
+                    assert_eq!(
+                        bits(&from),
+                        bits(&whole),
+                        "{name}: coordinate {j} by {delta}"
+                    );
+                }
+            }
+        }
+    }
+}
