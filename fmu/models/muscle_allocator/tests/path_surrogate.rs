@@ -122,3 +122,27 @@ fn a_surrogate_too_coarse_for_the_check_is_refused() {
     assert!(!dir.join(SURROGATE_CHECK_FILE).exists());
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn a_surrogate_with_every_muscle_on_its_exact_path_passes_its_check() {
+    let Some(arm26) = arm26_model() else { return };
+    let dir = staged("arm26_exact", &arm26, "model.osim", true);
+    let settings = ExportSettings::read(&dir.join(SETTINGS_FILE)).unwrap();
+    let body = Musculoskeletal::load(&dir.join("model.osim"), &[]).unwrap();
+    // A budget of 5 postures widens every grid of arm26's (each over one coordinate).
+    let fit = SurrogateSettings {
+        max_samples: 5,
+        random_probes: 0,
+        exact_beyond: Some(1.0),
+        ..ALLOCATOR_SURROGATE
+    };
+    let surrogate = checked_surrogate(&dir.join(SETTINGS_FILE), &settings, &body, &fit)
+        .unwrap()
+        .unwrap();
+    assert_eq!(surrogate.exact_muscles().len(), body.muscle_names().len());
+    let report = std::fs::read_to_string(dir.join(SURROGATE_CHECK_FILE)).unwrap();
+    println!("{report}");
+    assert!(report.contains("where the geometry is smooth (0 muscle postures"), "{report}");
+    assert!(report.trim_end().ends_with(&body.muscle_names().join(", ")), "{report}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
