@@ -4,6 +4,7 @@ with OpenSim 4.6's moment arms and static optimization (../shared, skipped where
 import csv
 import math
 import subprocess
+import zipfile
 
 import numpy as np
 import pytest
@@ -199,19 +200,24 @@ def test_export_refuses_bad_requests(tmp_path):
     assert r.returncode != 0 and "modelIdentifier" in r.stderr
 
 
-def test_interpolating_coarse_grids_is_an_allocator_surrogate_option(tmp_path):
-    """`--interpolate-coarse-grids` needs `--path-surrogate`, and is refused for the plant and the
-    controller, whose surrogates interpolate every muscle already; neither writes an FMU."""
+def test_coarse_grids_is_a_path_surrogate_option(tmp_path):
+    """`--coarse-grids` needs `--path-surrogate` and takes exact or interpolate; an exported
+    model keeps the choice in its settings (here a plant of the shipped forearm, whose fit takes
+    a fraction of a second)."""
     model = ROOT / "plant" / "models" / "forearm.toml"
     r = subprocess.run([str(COSIM), "export", "allocator", "--model", str(model), "--output",
-                        str(tmp_path / "A.fmu"), "--interpolate-coarse-grids"],
+                        str(tmp_path / "A.fmu"), "--coarse-grids", "exact"],
                        capture_output=True, text=True)
     assert r.returncode != 0 and "--path-surrogate" in r.stderr, r.stderr
-    for kind in ("plant", "controller"):
-        out = tmp_path / f"{kind}.fmu"
-        r = subprocess.run([str(COSIM), "export", kind, "--model", str(model), "--output",
-                            str(out), "--path-surrogate", "--interpolate-coarse-grids"],
-                           capture_output=True, text=True)
-        assert r.returncode != 0 and "--interpolate-coarse-grids is for the allocator" in r.stderr, \
-            r.stderr
-        assert not out.exists()
+    r = subprocess.run([str(COSIM), "export", "plant", "--model", str(model), "--output",
+                        str(tmp_path / "P.fmu"), "--path-surrogate", "--coarse-grids", "often"],
+                       capture_output=True, text=True)
+    assert r.returncode != 0 and "exact" in r.stderr and "interpolate" in r.stderr, r.stderr
+    assert not (tmp_path / "A.fmu").exists() and not (tmp_path / "P.fmu").exists()
+    out = tmp_path / "Forearm_Plant.fmu"
+    subprocess.run([str(COSIM), "export", "plant", "--model", str(model), "--output", str(out),
+                    "--path-surrogate", "--coarse-grids", "exact"], check=True,
+                   capture_output=True)
+    with zipfile.ZipFile(out) as z:
+        settings = z.read("resources/plant.toml").decode()
+    assert 'coarse_grids = "exact"' in settings, settings

@@ -10,7 +10,7 @@ is present, the MoBL forearm exported from MOBL_ARMS_41_forearm.osim (50 muscles
 on the exact paths ("mobl"), with `--path-surrogate` ("mobl-sur": the moment arms interpolated
 from the surrogate fitted at export, but for ECRL, ECRB, FCU and EDCM, whose grid would be
 coarse, on their exact paths; the export takes about 5 s for the fit), and with
-`--path-surrogate --interpolate-coarse-grids` ("mobl-sur-interpolated": every muscle
+`--path-surrogate --coarse-grids interpolate` ("mobl-sur-interpolated": every muscle
 interpolated, those four on a grid about 0.15 rad apart; about 10 s), run the same way: 2000
 steps of 1 ms, elbow 0.3..1.8 rad and pro_sup 0.15..1.05 rad moving smoothly (off pro_sup's
 knot), the torques those of 30 N per muscle through the FMU's own moment arms at the same
@@ -132,7 +132,7 @@ def main():
             cases.append(("mobl-sur", out))
             out = work / "MoBLi_Allocator.fmu"
             subprocess.run([str(COSIM), "export", "allocator", "--model", str(mobl), "--output",
-                            str(out), "--path-surrogate", "--interpolate-coarse-grids"],
+                            str(out), "--path-surrogate", "--coarse-grids", "interpolate"],
                            check=True, capture_output=True)
             cases.append(("mobl-sur-interpolated", out))
         else:

@@ -27,9 +27,9 @@ pub struct ExportOptions<'a> {
     /// Fit the path surrogate at export and use it (the allocator: OpenSim models only, its
     /// moment arms checked there against the exact paths).
     pub path_surrogate: bool,
-    /// The allocator's surrogate: interpolate the muscles on coarse grids too, rather than
-    /// evaluate them on their exact paths.
-    pub interpolate_coarse_grids: bool,
+    /// The surrogate's muscles on coarse grids: exact or interpolated (`None`: the kind's
+    /// default, see [`export_settings::ExportSettings::coarse_grids`]).
+    pub coarse_grids: Option<export_settings::CoarseGrids>,
 }
 
 /// Writes the `kind` FMU for `model` to `output`; returns its path.
@@ -56,13 +56,6 @@ pub fn export(
              models have analytic paths, whose exact moment arms A(q) and E(q) cost about what \
              the surrogate does",
             model.display()
-        ));
-    }
-    if options.interpolate_coarse_grids && kind != ExportKind::Allocator {
-        return Err(crate::err!(
-            "--interpolate-coarse-grids is for the allocator; the {}'s path surrogate \
-             interpolates every muscle already (it evaluates its paths several times a step)",
-            kind.command()
         ));
     }
     let model_bytes = std::fs::read(model).map_err(|e| crate::err!("{}: {e}", model.display()))?;
@@ -109,7 +102,7 @@ pub fn export(
         model_file: model_file.to_string(),
         locked: locked.to_vec(),
         path_surrogate: options.path_surrogate,
-        interpolate_coarse_grids: options.interpolate_coarse_grids,
+        coarse_grids: options.coarse_grids,
     };
     let text = format!(
         "# Written by cosim export {} from {}\n{}",

@@ -188,10 +188,13 @@ struct ExportArgs {
     /// grid the fitting budget makes coarse it evaluates on their exact paths.
     #[arg(long)]
     path_surrogate: bool,
-    /// The allocator with --path-surrogate: interpolate the muscles on coarse grids too (faster,
-    /// but off by millimetres near their wrap transitions: MoBL's ECRL, ECRB, FCU and EDCM).
-    #[arg(long, requires = "path_surrogate")]
-    interpolate_coarse_grids: bool,
+    /// With --path-surrogate: the muscles whose grid the fitting budget makes coarse (MoBL's
+    /// ECRL, ECRB, FCU and EDCM) on their exact paths, or interpolated (faster, but off near
+    /// their wrap transitions) [default: exact for the allocator, which evaluates its paths once
+    /// a doStep; interpolate for the plant and the controller, which evaluate theirs several
+    /// times a step].
+    #[arg(long, value_enum, value_name = "HOW", requires = "path_surrogate")]
+    coarse_grids: Option<CoarseGridsArg>,
 }
 
 fn parse_overrides(param: &[String], start_value: &[String]) -> Result<Vec<Override>> {
@@ -422,7 +425,7 @@ fn main() -> ExitCode {
                 locked: &a.lock,
                 library: a.library.as_deref(),
                 path_surrogate: a.path_surrogate,
-                interpolate_coarse_grids: a.interpolate_coarse_grids,
+                coarse_grids: a.coarse_grids.map(CoarseGridsArg::settings),
             };
             cosim::export::export(kind, &a.model, &a.output, &options)
                 .map(|path| println!("{}", path.display()))
@@ -433,6 +436,22 @@ fn main() -> ExitCode {
         Err(e) => {
             eprintln!("cosim: error: {e}");
             ExitCode::FAILURE
+        }
+    }
+}
+
+/// `--coarse-grids`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum CoarseGridsArg {
+    Exact,
+    Interpolate,
+}
+
+impl CoarseGridsArg {
+    fn settings(self) -> export_settings::CoarseGrids {
+        match self {
+            Self::Exact => export_settings::CoarseGrids::Exact,
+            Self::Interpolate => export_settings::CoarseGrids::Interpolate,
         }
     }
 }

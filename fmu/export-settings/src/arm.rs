@@ -11,7 +11,7 @@ use plant::models::path_surrogate::{
     PathSurrogate, SplitMix, SurrogateSettings, DEFAULT_LINE_SPACING, DEFAULT_RANDOM_PROBES,
 };
 
-use crate::{ExportKind, ExportSettings, PATH_SURROGATE_FILE};
+use crate::{CoarseGrids, ExportKind, ExportSettings, PATH_SURROGATE_FILE};
 
 /// The plant of the model in `resources/` (as `cosim export` writes it for `kind`), or of the
 /// shipped forearm under `default_identifier`, with its modelIdentifier. An exported path
@@ -127,7 +127,11 @@ fn read_plant(
                     .map_err(|_| named("reading the path surrogate panicked".into()))??,
             ),
             (_, Some(Err(path))) => Some(read_surrogate(path)?),
-            (Some(path), None) => Some(fit_surrogate(path, &body)?),
+            (Some(path), None) => Some(fit_surrogate_with(
+                path,
+                &body,
+                &surrogate_settings(&SURROGATE, &settings),
+            )?),
             (None, None) => None,
         };
         let mut plant = ArmPlant::new(body).map_err(|e| named(e.to_string()))?;
@@ -216,16 +220,20 @@ pub const ALLOCATOR_SURROGATE: SurrogateSettings = SurrogateSettings {
 /// transitions and 1.8 mm along the forearm motion).
 pub const COARSE_GRID_LIMIT: f64 = 2.0;
 
-/// [`ALLOCATOR_SURROGATE`] for `settings`: every muscle interpolated where they ask for it
-/// ([`ExportSettings::interpolate_coarse_grids`]).
-pub fn allocator_surrogate(settings: &ExportSettings) -> SurrogateSettings {
+/// `kind_default` (a kind's fitting settings: [`ALLOCATOR_SURROGATE`], [`SURROGATE`]) with
+/// the coarse grids treated as `settings` ask ([`ExportSettings::coarse_grids`]).
+pub fn surrogate_settings(
+    kind_default: &SurrogateSettings,
+    settings: &ExportSettings,
+) -> SurrogateSettings {
+    let exact_beyond = match settings.coarse_grids {
+        None => kind_default.exact_beyond,
+        Some(CoarseGrids::Exact) => Some(COARSE_GRID_LIMIT),
+        Some(CoarseGrids::Interpolate) => None,
+    };
     SurrogateSettings {
-        exact_beyond: if settings.interpolate_coarse_grids {
-            None
-        } else {
-            ALLOCATOR_SURROGATE.exact_beyond
-        },
-        ..ALLOCATOR_SURROGATE
+        exact_beyond,
+        ..kind_default.clone()
     }
 }
 
@@ -542,7 +550,7 @@ mod tests {
             model_file: "model.toml".into(),
             locked: Vec::new(),
             path_surrogate: false,
-            interpolate_coarse_grids: false,
+            coarse_grids: None,
         };
         std::fs::write(
             dir.join(ExportKind::Plant.settings_file()),

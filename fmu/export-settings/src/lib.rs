@@ -64,11 +64,23 @@ pub struct ExportSettings {
     /// (`arm::checked_surrogate`).
     #[serde(default)]
     pub path_surrogate: bool,
-    /// MuscleAllocator with `path_surrogate`: interpolate the muscles whose grid the sample
-    /// budget makes coarse too, rather than evaluate them on their exact paths
-    /// (`arm::COARSE_GRID_LIMIT`): faster, but off by millimetres near their wrap transitions.
-    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
-    pub interpolate_coarse_grids: bool,
+    /// With `path_surrogate`: how the muscles whose grid the fitting budget makes coarse
+    /// (`arm::COARSE_GRID_LIMIT`) are treated; `None`, the kind's default: on their exact paths
+    /// for MuscleAllocator, which evaluates its geometry once a doStep, interpolated for ArmPlant
+    /// and MuscleController, which evaluate theirs several times.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub coarse_grids: Option<CoarseGrids>,
+}
+
+/// How a path surrogate treats the muscles whose grid the fitting budget makes coarse.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum CoarseGrids {
+    /// On their exact paths: as accurate as the exact geometry, at its cost.
+    Exact,
+    /// Interpolated like the others: as fast, but off near their wrap transitions by about the
+    /// slope jump times the coarse spacing, and wherever the exact path jumps.
+    Interpolate,
 }
 
 /// The fitted path surrogate's file in `resources/` (its own binary format,
@@ -114,7 +126,7 @@ mod tests {
             model_file: "model.osim".into(),
             locked: vec!["r_shoulder \"elev\"".into()],
             path_surrogate: true,
-            interpolate_coarse_grids: false,
+            coarse_grids: None,
         };
         let back: ExportSettings = toml::from_str(&s.to_toml()).unwrap();
         assert_eq!(back, s);

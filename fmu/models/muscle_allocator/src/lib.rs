@@ -5,7 +5,7 @@
 //! written by `cosim export allocator`. With no actuators it is static optimization (Step 1).
 
 use controllers::allocation::{AllocationError, BodyAllocator, SavedWarmStarts};
-use export_settings::arm::{allocator_surrogate, checked_surrogate};
+use export_settings::arm::{checked_surrogate, surrogate_settings, ALLOCATOR_SURROGATE};
 use fmu::{
     Boolean, Context, Declaration, DefaultExperiment, Handle, Model, ModelError, ModelInfo, Real,
     Values, VariableId,
@@ -40,7 +40,7 @@ fn load_model(
             settings.model_file
         )));
     }
-    let fit = allocator_surrogate(&settings);
+    let fit = surrogate_settings(&ALLOCATOR_SURROGATE, &settings);
     let surrogate = checked_surrogate(&settings_path, &settings, &model, &fit).map_err(named)?;
     Ok((settings.model_identifier, model, surrogate))
 }

@@ -65,7 +65,7 @@ fn arm26_resources() -> Option<PathBuf> {
         model_file: "arm26.osim".into(),
         locked: vec![],
         path_surrogate: false,
-        interpolate_coarse_grids: false,
+        coarse_grids: None,
     };
     std::fs::write(dir.join(SETTINGS_FILE), settings.to_toml()).unwrap();
     Some(dir)

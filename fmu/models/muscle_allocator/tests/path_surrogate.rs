@@ -30,7 +30,7 @@ fn staged(name: &str, model: &Path, model_file: &str, surrogate: bool) -> PathBu
         model_file: model_file.into(),
         locked: Vec::new(),
         path_surrogate: surrogate,
-        interpolate_coarse_grids: false,
+        coarse_grids: None,
     };
     std::fs::write(dir.join(SETTINGS_FILE), settings.to_toml()).unwrap();
     dir
@@ -142,7 +142,13 @@ fn a_surrogate_with_every_muscle_on_its_exact_path_passes_its_check() {
     assert_eq!(surrogate.exact_muscles().len(), body.muscle_names().len());
     let report = std::fs::read_to_string(dir.join(SURROGATE_CHECK_FILE)).unwrap();
     println!("{report}");
-    assert!(report.contains("where the geometry is smooth (0 muscle postures"), "{report}");
-    assert!(report.trim_end().ends_with(&body.muscle_names().join(", ")), "{report}");
+    assert!(
+        report.contains("where the geometry is smooth (0 muscle postures"),
+        "{report}"
+    );
+    assert!(
+        report.trim_end().ends_with(&body.muscle_names().join(", ")),
+        "{report}"
+    );
     std::fs::remove_dir_all(&dir).unwrap();
 }
