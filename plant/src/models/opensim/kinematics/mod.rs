@@ -176,7 +176,7 @@ impl OsimModel {
     ) -> Result<(Vec<f64>, DMatrix<f64>), OsimError> {
         let all: Vec<usize> = (0..self.paths.len()).collect();
         let every: Vec<usize> = (0..self.independent.len()).collect();
-        self.path_geometry(q_independent, &all, &every, false)
+        self.lengths_and_moment_arms_about(q_independent, &all, &every, false)
     }
 
     /// Per muscle, the number of pieces [`OsimModel::piece_lengths_and_moment_arms`] cuts its
@@ -201,7 +201,7 @@ impl OsimModel {
         muscles: &[usize],
     ) -> Result<(Vec<f64>, DMatrix<f64>), OsimError> {
         let every: Vec<usize> = (0..self.independent.len()).collect();
-        self.path_geometry(q_independent, muscles, &every, true)
+        self.lengths_and_moment_arms_about(q_independent, muscles, &every, true)
     }
 
     /// Lengths and moment arms of the paths of `muscles` (whole, or per piece where `split`,
@@ -223,19 +223,6 @@ impl OsimModel {
             coordinates.iter().all(|&j| j < self.independent.len()),
             "a coordinate index beyond the posture"
         );
-        self.path_geometry(q_independent, muscles, coordinates, split)
-    }
-
-    /// Lengths and moment arms about `coordinates` (rows, in that order) of the paths of
-    /// `muscles`, per muscle, or per piece where `split` (see
-    /// [`OsimModel::piece_lengths_and_moment_arms`]).
-    fn path_geometry(
-        &self,
-        q_independent: &[f64],
-        muscles: &[usize],
-        coordinates: &[usize],
-        split: bool,
-    ) -> Result<(Vec<f64>, DMatrix<f64>), OsimError> {
         let paths: Vec<&GeometryPath> = muscles.iter().map(|&m| &self.paths[m]).collect();
         let pose = self.pose(self.all_coordinates(q_independent)?);
         let states: Vec<PathState> = paths.iter().map(|p| self.compute_path(p, &pose)).collect();
