@@ -214,10 +214,16 @@ def test_coarse_grids_is_a_path_surrogate_option(tmp_path):
                        capture_output=True, text=True)
     assert r.returncode != 0 and "exact" in r.stderr and "interpolate" in r.stderr, r.stderr
     assert not (tmp_path / "A.fmu").exists() and not (tmp_path / "P.fmu").exists()
-    out = tmp_path / "Forearm_Plant.fmu"
-    subprocess.run([str(COSIM), "export", "plant", "--model", str(model), "--output", str(out),
-                    "--path-surrogate", "--coarse-grids", "exact"], check=True,
-                   capture_output=True)
-    with zipfile.ZipFile(out) as z:
-        settings = z.read("resources/plant.toml").decode()
-    assert 'coarse_grids = "exact"' in settings, settings
+    # The fit says how it treated the coarse grids: the forearm's muscles over its four
+    # coordinates are on grids the plant's budget makes coarse.
+    for flags, treated in (([], "every muscle interpolated, however coarse its grid"),
+                           (["--coarse-grids", "exact"], "on their exact paths (their grid would "
+                            "be more than 2 times the spacing aimed at): FCR, FCU, PL")):
+        out = tmp_path / "Forearm_Plant.fmu"
+        r = subprocess.run([str(COSIM), "export", "plant", "--model", str(model), "--output",
+                            str(out), "--path-surrogate", *flags], check=True,
+                           capture_output=True, text=True)
+        assert treated in r.stderr, r.stderr
+        with zipfile.ZipFile(out) as z:
+            settings = z.read("resources/plant.toml").decode()
+        assert ('coarse_grids = "exact"' in settings) == bool(flags), settings

@@ -138,12 +138,14 @@ def forearm(work):
           f"real time), whole run {wall * 1e3:.1f} ms")
 
 
-def mobl(work):
+def mobl_run(work, name, flags):
+    """Exports the MoBL plant with `flags`, runs 1 s of smooth excitations; returns (per doStep
+    (s), whole run (s), before the loop (s), export (s), result, muscles, coordinates)."""
     from fmpy import read_model_description
-    fmu = work / "MoBL_Plant.fmu"
+    fmu = work / f"MoBL{''.join(w.capitalize() for w in name.split())}_Plant.fmu"
     start = time.perf_counter()
     subprocess.run([str(COSIM), "export", "plant", "--model", str(MOBL), "--output", str(fmu),
-                    "--path-surrogate"], check=True, capture_output=True)
+                    *flags], check=True, capture_output=True)
     exported = time.perf_counter() - start
     md = read_model_description(str(fmu))
     muscles = [v.name[2:] for v in md.modelVariables if v.name.startswith("u_")]
@@ -155,19 +157,37 @@ def mobl(work):
     inputs = work / "mobl_excitations.csv"
     write_inputs(inputs, columns)
     steps, wall, before, r = plant_run(fmu, inputs, {}, 1.0)
+    return steps / 1000, wall, before, exported, r, muscles, coordinates
+
+
+def mobl(work):
+    """The MoBL forearm with the path surrogate (the default), with its coarse grids' muscles on
+    their exact paths, and on every exact path, against which the other two's angles are
+    compared."""
+    runs = {name: mobl_run(work, name, flags) for name, flags in (
+        ("surrogate", ["--path-surrogate"]),
+        ("exact coarse grids", ["--path-surrogate", "--coarse-grids", "exact"]),
+        ("exact paths", []))}
+    per_step, wall, before, exported, r, muscles, coordinates = runs["surrogate"]
     states = [f"q_{c}" for c in coordinates] + [f"qd_{c}" for c in coordinates] + \
         [f"{k}_{m}" for m in muscles for k in ("a", "l_m")]
     finite = all(np.all(np.isfinite(r[name])) for name in states)
     moved = max(np.max(np.abs(r[f"q_{c}"] - r[f"q_{c}"][0])) for c in coordinates)
-    n = int(round(1.0 / STEP))
     print(f"MoBL forearm (MoBL_Plant.fmu with --path-surrogate, {len(muscles)} Millard muscles, "
           f"{len(coordinates)} coordinates), 1 s of smooth excitations: whole doStep "
-          f"{steps * 1e6 / n:.0f} us per 1 ms step ({1e-3 * n / steps:.2f}x real time), whole run "
+          f"{per_step * 1e6:.0f} us per 1 ms step ({1e-3 / per_step:.2f}x real time), whole run "
           f"{wall * 1e3:.0f} ms (before the step loop {before * 1e3:.0f} ms); export with the "
           f"surrogate's fit {exported:.0f} s; states finite: {finite}; largest angle change "
           f"{moved:.3f} rad")
+    exact = runs["exact paths"][4]
+    for name, (per_step, _, _, exported, r, _, _) in runs.items():
+        apart = max(np.max(np.abs(r[f"q_{c}"] - exact[f"q_{c}"])) for c in coordinates)
+        print(f"  {name:18s}: whole doStep {per_step * 1e6:7.0f} us (export {exported:.0f} s); "
+              f"largest angle difference from the exact paths' run {apart:.3f} rad")
     print("  goal: at most 1 ms per 1 ms step (moonshot 10x real time); OpenSim 4.6 cannot "
-          "integrate this model (it reports a singular matrix)")
+          "integrate this model (it reports a singular matrix). The excitations drive the elbow "
+          "and the wrist a few mrad into their range stops, where BRA's exact path jumps (at "
+          "elbow flexion 0) and the surrogate holds its grid's edge: there the runs part")
 
 
 def main():

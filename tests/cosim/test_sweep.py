@@ -120,9 +120,28 @@ def test_the_points_are_dealt_over_the_batches_in_turn():
 
 
 def test_a_sweep_refuses_a_batch_size_below_one():
-    for bad in (0, -2, 1.5):
+    for bad in (0, -2, 1.5, True):
         with pytest.raises(ValueError, match="batch_size"):
             cosim.sweep(elbow(), {"u_f": [0.1]}, 0.01, step=1e-3, batch_size=bad, progress=False)
+
+
+def test_by_default_there_is_one_task_per_worker():
+    """Six points on four workers are four tasks (not three of two); batch_size 4 makes two, and
+    a numpy integer is a whole number."""
+    class Counting(concurrent.futures.ThreadPoolExecutor):
+        submitted = 0
+
+        def submit(self, *args, **kwargs):
+            Counting.submitted += 1
+            return super().submit(*args, **kwargs)
+
+    grid = {"u_f": [0.1, 0.15, 0.2, 0.25, 0.3, 0.35]}
+    for batch_size, tasks in ((None, 4), (np.int64(4), 2)):
+        Counting.submitted = 0
+        with Counting(4) as pool:
+            rows = cosim.sweep(elbow(), grid, 0.01, step=1e-3, record=["alpha"], client=pool,
+                               batch_size=batch_size, progress=False)
+        assert Counting.submitted == tasks and list(rows["status"]) == ["ok"] * 6
 
 
 def test_rows_survive_a_gather_that_fails(client, monkeypatch):

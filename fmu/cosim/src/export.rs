@@ -58,6 +58,12 @@ pub fn export(
             model.display()
         ));
     }
+    if options.coarse_grids.is_some() && !options.path_surrogate {
+        return Err(crate::err!(
+            "--coarse-grids chooses how the path surrogate treats its coarse grids: it needs \
+             --path-surrogate"
+        ));
+    }
     let model_bytes = std::fs::read(model).map_err(|e| crate::err!("{}: {e}", model.display()))?;
     if !output
         .extension()

@@ -185,7 +185,8 @@ struct ExportArgs {
     /// lengths and moment arms: much faster for OpenSim models with wrapping). The allocator
     /// (OpenSim models only) checks its moment arms at export against the exact paths and
     /// refuses a surrogate off by more than 0.05 mm where the geometry is smooth; muscles whose
-    /// grid the fitting budget makes coarse it evaluates on their exact paths.
+    /// grid the fitting budget makes coarse it evaluates on their exact paths (by default; see
+    /// --coarse-grids).
     #[arg(long)]
     path_surrogate: bool,
     /// With --path-surrogate: the muscles whose grid the fitting budget makes coarse (MoBL's

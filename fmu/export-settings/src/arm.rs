@@ -168,13 +168,9 @@ pub fn read_surrogate(path: &Path) -> Result<PathSurrogate, String> {
     PathSurrogate::read(std::io::BufReader::new(file)).map_err(named)
 }
 
-/// The surrogate fitted to `body` and written to `path` to be packed (where there is none yet:
-/// when the packager describes the library for its staged resources).
-pub fn fit_surrogate(path: &Path, body: &Musculoskeletal) -> Result<PathSurrogate, String> {
-    fit_surrogate_with(path, body, &SURROGATE)
-}
-
-/// [`fit_surrogate`] with other fitting settings.
+/// The surrogate fitted to `body` with `settings` and written to `path` to be packed (where
+/// there is none yet: when the packager describes the library for its staged resources), what
+/// it put on exact paths printed on stderr (`cosim export` shows it).
 pub fn fit_surrogate_with(
     path: &Path,
     body: &Musculoskeletal,
@@ -182,6 +178,11 @@ pub fn fit_surrogate_with(
 ) -> Result<PathSurrogate, String> {
     let named = |e: String| format!("{}: {e}", path.display());
     let surrogate = PathSurrogate::fit(body, settings).map_err(named)?;
+    eprintln!(
+        "path surrogate ({} postures sampled at fit): {}",
+        surrogate.samples(),
+        exact_muscles_text(&surrogate, body, settings)
+    );
     write_surrogate(path, &surrogate)?;
     Ok(surrogate)
 }
@@ -213,8 +214,8 @@ pub const ALLOCATOR_SURROGATE: SurrogateSettings = SurrogateSettings {
     exact_beyond: Some(COARSE_GRID_LIMIT),
 };
 
-/// The widening of a grid's spacing beyond which [`ALLOCATOR_SURROGATE`] leaves its muscles to
-/// their exact paths: a grid twice as coarse as aimed at misses a wrap's kink by twice as much
+/// The widening of a grid's spacing beyond which [`ALLOCATOR_SURROGATE`], and any export with
+/// `--coarse-grids exact` ([`surrogate_settings`]), leaves its muscles to their exact paths: a grid twice as coarse as aimed at misses a wrap's kink by twice as much
 /// (on the MoBL forearm the grids over one and two coordinates are at the spacing aimed at, the
 /// one over four at 7.6 times it, where the moment arms were off by up to 124 mm near wrap
 /// transitions and 1.8 mm along the forearm motion).
@@ -274,6 +275,8 @@ pub struct SurrogateCheck {
     pub transition: WorstMomentArm,
     /// The 99th percentile of the largest moment-arm error per smooth pair (m).
     pub smooth_p99: f64,
+    /// The muscles the surrogate interpolates (the others are on their exact paths).
+    pub interpolated_muscles: usize,
     /// The report's text (what `cosim export` prints and `resources/` keeps).
     pub report: String,
 }
@@ -299,8 +302,7 @@ impl SurrogateCheck {
     /// least [`MIN_SMOOTH_SHARE`] of the pairs smooth; or whether no muscle is interpolated
     /// (every one on its exact path: nothing to check).
     pub fn passes(&self) -> bool {
-        let interpolated = self.smooth_pairs + self.transition_pairs > 0;
-        !interpolated
+        self.interpolated_muscles == 0
             || self.smooth.error <= MOMENT_ARM_TOLERANCE && self.smooth_share() >= MIN_SMOOTH_SHARE
     }
 }
@@ -337,7 +339,10 @@ pub fn check_surrogate(
         })
         .collect();
     let mut rng = SplitMix(0x00a1_10c8_70c8_ec60);
-    let mut check = SurrogateCheck::default();
+    let mut check = SurrogateCheck {
+        interpolated_muscles: body.muscle_names().len() - surrogate.exact_muscles().len(),
+        ..SurrogateCheck::default()
+    };
     let mut smooth_errors = Vec::new();
     for _ in 0..postures {
         let q: Vec<f64> = ranges
@@ -409,22 +414,7 @@ fn report(
             )
         }
     };
-    let exact: Vec<&str> = surrogate
-        .exact_muscles()
-        .iter()
-        .map(|&m| muscles[m].as_str())
-        .collect();
-    let exact = match (fit.exact_beyond, exact.is_empty()) {
-        (None, _) => "every muscle interpolated, however coarse its grid".to_string(),
-        (Some(limit), true) => format!(
-            "every muscle interpolated (no grid more than {limit} times the spacing aimed at)"
-        ),
-        (Some(limit), false) => format!(
-            "on their exact paths (their grid would be more than {limit} times the spacing \
-             aimed at): {}",
-            exact.join(", ")
-        ),
-    };
+    let exact = exact_muscles_text(surrogate, body, fit);
     format!(
         "path surrogate ({} postures sampled at fit) against the exact moment arms at {} \
          postures over the coordinates' ranges: where the geometry is smooth ({} muscle \
@@ -445,6 +435,31 @@ fn report(
         SMOOTH_THIRD_DIFFERENCES.1,
         describe(&check.transition),
     )
+}
+
+/// Which muscles a surrogate fitted with `fit` put on their exact paths, in words.
+fn exact_muscles_text(
+    surrogate: &PathSurrogate,
+    body: &Musculoskeletal,
+    fit: &SurrogateSettings,
+) -> String {
+    let muscles = body.muscle_names();
+    let exact: Vec<&str> = surrogate
+        .exact_muscles()
+        .iter()
+        .map(|&m| muscles[m].as_str())
+        .collect();
+    match (fit.exact_beyond, exact.is_empty()) {
+        (None, _) => "every muscle interpolated, however coarse its grid".to_string(),
+        (Some(limit), true) => format!(
+            "every muscle interpolated (no grid more than {limit} times the spacing aimed at)"
+        ),
+        (Some(limit), false) => format!(
+            "on their exact paths (their grid would be more than {limit} times the spacing \
+             aimed at): {}",
+            exact.join(", ")
+        ),
+    }
 }
 
 /// `name = value` per coordinate.
@@ -569,5 +584,40 @@ mod tests {
         assert!(!std::ptr::eq(first.body(), changed.body()), "read again");
         assert_eq!(changed.muscle_names(), first.muscle_names());
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+}
+
+#[cfg(test)]
+mod coarse_grid_tests {
+    use super::*;
+
+    fn with(coarse_grids: Option<CoarseGrids>) -> ExportSettings {
+        ExportSettings {
+            model_identifier: "M".into(),
+            model_file: "model.osim".into(),
+            locked: Vec::new(),
+            path_surrogate: true,
+            coarse_grids,
+        }
+    }
+
+    #[test]
+    fn each_kind_treats_coarse_grids_as_asked_or_by_its_default() {
+        let limit = Some(COARSE_GRID_LIMIT);
+        for (default, expected_default) in [(&ALLOCATOR_SURROGATE, limit), (&SURROGATE, None)] {
+            let asked = |c| surrogate_settings(default, &with(c));
+            assert_eq!(asked(None).exact_beyond, expected_default);
+            assert_eq!(asked(Some(CoarseGrids::Exact)).exact_beyond, limit);
+            assert_eq!(asked(Some(CoarseGrids::Interpolate)).exact_beyond, None);
+            let SurrogateSettings {
+                spacing,
+                max_samples,
+                ..
+            } = asked(Some(CoarseGrids::Exact));
+            assert_eq!(
+                (spacing, max_samples),
+                (default.spacing, default.max_samples)
+            );
+        }
     }
 }

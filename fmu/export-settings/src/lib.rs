@@ -130,6 +130,18 @@ mod tests {
         };
         let back: ExportSettings = toml::from_str(&s.to_toml()).unwrap();
         assert_eq!(back, s);
+        assert!(
+            !s.to_toml().contains("coarse_grids"),
+            "written only when set"
+        );
+        for how in [CoarseGrids::Exact, CoarseGrids::Interpolate] {
+            let set = ExportSettings {
+                coarse_grids: Some(how),
+                ..s.clone()
+            };
+            let back: ExportSettings = toml::from_str(&set.to_toml()).unwrap();
+            assert_eq!(back, set);
+        }
         assert!(toml::from_str::<ExportSettings>(
             "model_identifier = \"x\"\nmodel_file = \"m\"\nother = 1"
         )

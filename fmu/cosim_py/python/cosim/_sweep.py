@@ -30,6 +30,7 @@ import hashlib
 import io
 import itertools
 import math
+import numbers
 import os
 import pathlib
 import re
@@ -342,7 +343,8 @@ def sweep(system, grid, stop_time=None, *, step=None, algorithm="jacobi", params
     """
     import pandas as pd
 
-    if batch_size is not None and (not isinstance(batch_size, int) or batch_size < 1):
+    whole = isinstance(batch_size, numbers.Integral) and not isinstance(batch_size, bool)
+    if batch_size is not None and (not whole or batch_size < 1):
         raise ValueError(f"batch_size: expected a whole number of points of at least 1, got "
                          f"{batch_size!r}")
     points = _points(grid)
@@ -362,7 +364,7 @@ def sweep(system, grid, stop_time=None, *, step=None, algorithm="jacobi", params
         client = Client(own)
     try:
         addresses, workers = _workers(client)
-        count = workers if batch_size is None else math.ceil(len(points) / batch_size)
+        count = workers if batch_size is None else math.ceil(len(points) / int(batch_size))
         batches = _interleaved(list(enumerate(points)), count)
         futures, completed, batch_of = _submit_all(client, addresses, system_package,
                                                    input_package, batches, options)

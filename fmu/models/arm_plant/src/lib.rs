@@ -58,7 +58,9 @@ the step; fmi2SetFMUstate continues bit-identically (ESDIRK34 restarts every doS
 torques, and the saved state holds what the restart reads).
 Exported with --path-surrogate, the path lengths and moment arms come from a surrogate fitted
 once at export to the exact geometry (plant/src/models/path_surrogate/: tensor-product cubic
-stencils per muscle over the coordinates it spans), kept in resources/path_surrogate.bin.";
+stencils per muscle over the coordinates it spans), kept in resources/path_surrogate.bin;
+with --coarse-grids exact the muscles whose grid the fitting budget makes coarse are computed
+on their exact paths instead (MoBL's ECRL, ECRB, FCU and EDCM: about ten times the cost).";
 
 impl ArmPlantFmu {
     fn declare_for(d: &mut Declaration, plant: ArmPlant) -> Self {

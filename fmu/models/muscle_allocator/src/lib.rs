@@ -191,7 +191,9 @@ at export to the exact paths (plant/src/models/path_surrogate/: tensor-product c
 per muscle over the coordinates it spans), kept in resources/path_surrogate.bin with its check
 against the exact moment arms in resources/path_surrogate_check.txt: within 0.05 mm where the
 geometry is smooth, or the export is refused; near wrap transitions (a wrap that engages, flips
-sides or fails) the surrogate smooths what the exact path does.
+sides or fails) the surrogate smooths what the exact path does. Muscles whose grid the fitting
+budget makes coarse (MoBL's ECRL, ECRB, FCU and EDCM) are computed on their exact paths at every
+doStep, unless exported with --coarse-grids interpolate.
 fmi2SetReal refuses a posture q_ outside its coordinate's range (for OpenSim models, the
 ranges of clamped coordinates) and alpha_ outside [0, 100].";
 

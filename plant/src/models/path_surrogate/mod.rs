@@ -43,9 +43,10 @@
 //!   make each one function of the four coordinates on a grid about 0.15 rad apart (7.6 times
 //!   the spacing aimed at), were off by up to 124 mm at random postures near their transitions
 //!   and by 1.8 mm along the forearm motion. Their exact paths cost about 525k instructions
-//!   per posture together, where the 46 interpolated muscles take about 1.3 µs; the allocator
-//!   export asks for this (twice the spacing), a plant, which evaluates its geometry several
-//!   times a step, does not (`None`: every muscle interpolated).
+//!   per posture together, where the 46 interpolated muscles take about 1.3 µs. The allocator
+//!   export asks for this by default (twice the spacing); a plant's export, which evaluates its
+//!   geometry several times a step, does not by default (`None`: every muscle interpolated),
+//!   and does with `--coarse-grids exact`.
 //! - **Interpolant.** Each part's length and each of its moment-arm rows is interpolated
 //!   separately by the tensor product of 4-point cubic Lagrange stencils (the cell's two
 //!   points and one on each side, shifted inward at the grid's edges): exact for cubics, O(h⁴)
