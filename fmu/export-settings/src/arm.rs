@@ -215,8 +215,8 @@ pub const ALLOCATOR_SURROGATE: SurrogateSettings = SurrogateSettings {
 };
 
 /// The widening of a grid's spacing beyond which [`ALLOCATOR_SURROGATE`], and any export with
-/// `--coarse-grids exact` ([`surrogate_settings`]), leaves its muscles to their exact paths: a grid twice as coarse as aimed at misses a wrap's kink by twice as much
-/// (on the MoBL forearm the grids over one and two coordinates are at the spacing aimed at, the
+/// `--coarse-grids exact` ([`surrogate_settings`]), leaves its muscles to their exact paths: a
+/// grid twice as coarse as aimed at misses a wrap's kink by twice as much (on the MoBL forearm the grids over one and two coordinates are at the spacing aimed at, the
 /// one over four at 7.6 times it, where the moment arms were off by up to 124 mm near wrap
 /// transitions and 1.8 mm along the forearm motion).
 pub const COARSE_GRID_LIMIT: f64 = 2.0;
@@ -340,7 +340,7 @@ pub fn check_surrogate(
         .collect();
     let mut rng = SplitMix(0x00a1_10c8_70c8_ec60);
     let mut check = SurrogateCheck {
-        interpolated_muscles: body.muscle_names().len() - surrogate.exact_muscles().len(),
+        interpolated_muscles: body.n_muscles() - surrogate.exact_muscles().len(),
         ..SurrogateCheck::default()
     };
     let mut smooth_errors = Vec::new();
@@ -585,11 +585,6 @@ mod tests {
         assert_eq!(changed.muscle_names(), first.muscle_names());
         std::fs::remove_dir_all(&dir).unwrap();
     }
-}
-
-#[cfg(test)]
-mod coarse_grid_tests {
-    use super::*;
 
     fn with(coarse_grids: Option<CoarseGrids>) -> ExportSettings {
         ExportSettings {

@@ -624,7 +624,6 @@ impl OdeEquations for ArmEquations {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::models::musculoskeletal::Musculoskeletal;
     use diffsol::MatrixCommon;
 
     fn jacobian_at(equations: &ArmEquations, x: &[f64]) -> Vec<f64> {
@@ -640,12 +639,8 @@ mod tests {
     /// its own at the state, not the stand-in's.
     #[test]
     fn a_fresh_start_after_a_carried_one_takes_its_own_jacobian() {
-        let plant = Arc::new(ArmPlant::new(Musculoskeletal::forearm()).unwrap());
+        let (plant, x) = crate::integration::forearm_at_rest();
         let (n, m) = (plant.n_coordinates(), plant.n_muscles());
-        let q0 = plant.dynamics().default_coordinates();
-        let x = plant
-            .equilibrium_state(&q0, &vec![0.0; n], &vec![0.2; m])
-            .unwrap();
         // A nearby point, as a Newton iterate of the last stage is.
         let mut point = x.clone();
         point[0] += 1e-3;

@@ -527,18 +527,7 @@ fn build_problem(
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    /// The shipped forearm and its muscles in equilibrium at activation 0.2, at rest.
-    fn forearm_at_rest() -> (Arc<ArmPlant>, Vec<f64>) {
-        use crate::models::musculoskeletal::Musculoskeletal;
-        let plant = Arc::new(ArmPlant::new(Musculoskeletal::forearm()).unwrap());
-        let (n, m) = (plant.n_coordinates(), plant.n_muscles());
-        let q0 = plant.dynamics().default_coordinates();
-        let x0 = plant
-            .equilibrium_state(&q0, &vec![0.0; n], &vec![0.2; m])
-            .unwrap();
-        (plant, x0)
-    }
+    use crate::integration::forearm_at_rest;
 
     /// Excitations of `m` muscles at call k, changing every call.
     fn excitations(m: usize, k: usize) -> Vec<f64> {

@@ -102,6 +102,19 @@ pub mod simulation;
 type Mat = diffsol::NalgebraMat<f64>;
 type Vect = diffsol::NalgebraVec<f64>;
 
+/// The shipped forearm and its muscles in equilibrium at activation 0.2, at rest, for the tests.
+#[cfg(test)]
+pub(crate) fn forearm_at_rest() -> (std::sync::Arc<crate::models::arm_plant::ArmPlant>, Vec<f64>) {
+    use crate::models::{arm_plant::ArmPlant, musculoskeletal::Musculoskeletal};
+    let plant = std::sync::Arc::new(ArmPlant::new(Musculoskeletal::forearm()).unwrap());
+    let (n, m) = (plant.n_coordinates(), plant.n_muscles());
+    let q0 = plant.dynamics().default_coordinates();
+    let x0 = plant
+        .equilibrium_state(&q0, &vec![0.0; n], &vec![0.2; m])
+        .unwrap();
+    (plant, x0)
+}
+
 /// A deterministic sequence of numbers in [-0.5, 0.5) (a 64-bit LCG), for the tests.
 #[cfg(test)]
 pub(crate) fn test_numbers(seed: u64) -> impl FnMut() -> f64 {

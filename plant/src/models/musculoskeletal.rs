@@ -204,6 +204,14 @@ impl Musculoskeletal {
         }
     }
 
+    /// The number of muscles (of [`Musculoskeletal::muscle_names`], without building them).
+    pub fn n_muscles(&self) -> usize {
+        match &self.source {
+            BodySource::Arm(m) => m.n_muscles(),
+            BodySource::OpenSim(m) => m.muscles().len(),
+        }
+    }
+
     /// Exoskeleton actuator names, in the order of E's columns (none in OpenSim models).
     pub fn actuator_names(&self) -> Vec<String> {
         match &self.source {
@@ -251,11 +259,8 @@ impl Musculoskeletal {
         self.check_posture(q)?;
         match &self.source {
             BodySource::Arm(m) => Ok((m.moment_arms(q), m.actuator_moment_arms(q))),
-            BodySource::OpenSim(m) => {
-                let all: Vec<usize> = (0..m.muscles().len()).collect();
-                let (_, arms) = m
-                    .lengths_and_moment_arms_about(&self.posture(q), &all, &self.free, false)
-                    .map_err(|e| e.to_string())?;
+            BodySource::OpenSim(_) => {
+                let (_, arms) = self.muscle_geometry(q)?;
                 Ok((arms, DMatrix::zeros(self.free.len(), 0)))
             }
         }
@@ -340,7 +345,7 @@ impl Musculoskeletal {
         split: bool,
     ) -> Result<(DVector<f64>, DMatrix<f64>), String> {
         self.check_posture(q)?;
-        let n_muscles = self.muscle_names().len();
+        let n_muscles = self.n_muscles();
         if let Some(m) = muscles.iter().find(|&&m| m >= n_muscles) {
             return Err(format!("muscle {m} asked for; the body has {n_muscles}"));
         }

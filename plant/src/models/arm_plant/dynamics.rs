@@ -131,7 +131,8 @@ impl ArmPlant {
     }
 
     /// [`ArmPlant::evaluate`] into `out`, reusing its storage (no allocation with a path
-    /// surrogate that interpolates every muscle, once `out` has this plant's shapes). On error `out` holds partial results.
+    /// surrogate that interpolates every muscle, once `out` has this plant's shapes). On error
+    /// `out` holds partial results.
     pub fn evaluate_into(
         &self,
         x: &[f64],

@@ -354,7 +354,7 @@ impl PathSurrogate {
         settings.check()?;
         let threads = settings.thread_count();
         let n = body.n_coordinates();
-        let n_muscles = body.muscle_names().len();
+        let n_muscles = body.n_muscles();
         let (ranges, defaults) = ranges_and_defaults(body);
 
         let probes = probe_postures(&ranges, settings.probe_points)?;

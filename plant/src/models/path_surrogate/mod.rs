@@ -289,7 +289,7 @@ impl PathSurrogate {
             grid.evaluate(q, lengths, arms);
         }
         if !self.exact.is_empty() {
-            let muscles = body.muscle_names().len();
+            let muscles = body.n_muscles();
             if muscles != self.n_muscles {
                 return Err(format!(
                     "the body has {muscles} muscles, the path surrogate {}",

@@ -3,12 +3,13 @@
 //! and moment arms.
 //!
 //! Moment arms follow OpenSim's `MomentArmSolver`: r = -dl/dq for each independent coordinate
-//! asked for, with dependent coordinates moved through their couplings. They are computed as OpenSim's
-//! virtual-work method does: the path found at the posture is held (its points fixed on their
-//! bodies, moving path points moving with their coordinate), and the rate of its length is the sum
-//! over straight segments of the unit direction dotted with the relative velocity of the segment
-//! ends, the body point velocities from central differences of the (smooth) kinematics with
-//! h = 1e-6 (each shifted pose composes again only the joints the shifted coordinate moves). No derivative is taken through a wrap algorithm's branches. As in OpenSim's
+//! asked for, with dependent coordinates moved through their couplings. They are computed as
+//! OpenSim's virtual-work method does: the path found at the posture is held (its points fixed
+//! on their bodies, moving path points moving with their coordinate), and the rate of its length
+//! is the sum over straight segments of the unit direction dotted with the relative velocity of
+//! the segment ends, the body point velocities from central differences of the (smooth)
+//! kinematics with h = 1e-6 (each shifted pose composes again only the joints the shifted
+//! coordinate moves). No derivative is taken through a wrap algorithm's branches. As in OpenSim's
 //! `GeometryPath::addInEquivalentForces`, a segment with both ends on one body contributes
 //! nothing, even when an end is a moving path point (so OpenSim's moment arm, and this one, can
 //! differ from the length derivative where a moving point's neighbour is on its own body).
