@@ -30,7 +30,9 @@ pub mod wrap;
 
 use nalgebra::{DMatrix, Matrix3, Rotation3, Unit, Vector3};
 
-use super::model::{GeometryPath, Joint, JointMotion, OsimModel, Transform, TransformAxis};
+use super::model::{
+    GeometryPath, Joint, JointMotion, OsimModel, PointKind, Transform, TransformAxis,
+};
 use super::OsimError;
 use path::{Node, PathState};
 
@@ -39,6 +41,10 @@ struct Pose {
     /// Every coordinate's value, dependent ones included.
     coordinates: Vec<f64>,
     bodies: Vec<Transform>,
+    /// Per coordinate and per body: whether it differs from the pose this one was composed
+    /// from ([`OsimModel::pose_from`]); all true for a pose composed afresh.
+    changed: Vec<bool>,
+    moved: Vec<bool>,
 }
 
 /// The coordinate step of the central differences that give the body point velocities.
@@ -51,6 +57,8 @@ impl OsimModel {
             bodies[joint.child.body] = Self::child_frame(joint, &coordinates, &bodies);
         }
         Pose {
+            changed: vec![true; coordinates.len()],
+            moved: vec![true; bodies.len()],
             coordinates,
             bodies,
         }
@@ -84,6 +92,27 @@ impl OsimModel {
         Pose {
             coordinates,
             bodies,
+            changed,
+            moved,
+        }
+    }
+
+    /// Whether `node` of a path found at `base` is where it was in `pose`, a pose composed
+    /// from `base`: its body did not move and, for a moving path point, none of the
+    /// coordinates of its location changed. Its location in `pose` is then its location in
+    /// `base` to the bit.
+    fn node_still(&self, path: &GeometryPath, node: Node, pose: &Pose) -> bool {
+        if pose.moved[self.node_body(path, node)] {
+            return false;
+        }
+        match node {
+            Node::Point(i) => match &path.points[i].kind {
+                PointKind::Moving { location } => location
+                    .iter()
+                    .all(|(_, c)| c.is_none_or(|c| !pose.changed[c])),
+                _ => true,
+            },
+            Node::Tangent { .. } => true,
         }
     }
 
@@ -286,9 +315,14 @@ impl OsimModel {
                         - self.node_reported(path, state, a, &pose))
                     .normalize();
                     let velocity = |n: Node| {
-                        (self.node_ground(path, state, n, &plus)
-                            - self.node_ground(path, state, n, &minus))
-                            / (2.0 * DERIVATIVE_STEP)
+                        let at = |shifted: &Pose| {
+                            if self.node_still(path, n, shifted) {
+                                self.node_at_posture(path, state, n, &pose)
+                            } else {
+                                self.node_ground(path, state, n, shifted)
+                            }
+                        };
+                        (at(&plus) - at(&minus)) / (2.0 * DERIVATIVE_STEP)
                     };
                     rates[piece(m, s)] += direction.dot(&(velocity(b) - velocity(a)));
                 }

@@ -8,11 +8,14 @@
 
 use nalgebra::Vector3;
 
+mod segments;
+
 use super::wrap::{self, CylinderTangents, WrapOutcome, WrapStatus};
 use super::Pose;
 use crate::models::opensim::model::{
     GeometryPath, OsimModel, PathPoint, PathWrap, PointKind, Shape, WrapObject,
 };
+use segments::{least_change, Candidate, Pending, SolvedSegments};
 
 /// A node of a path at a posture: a path point, or one of a PathWrap's two tangent points.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -28,6 +31,8 @@ type Tangents = (Vector3<f64>, Vector3<f64>, f64);
 #[derive(Debug, Clone)]
 pub(super) struct PathState {
     pub(super) nodes: Vec<Node>,
+    /// Every path point's location in ground at the posture (active or not).
+    points: Vec<Vector3<f64>>,
     /// Per PathWrap: tangent points in the wrap object's body frame and the surface length.
     pub(super) tangents: Vec<Option<Tangents>>,
     /// Per PathWrap: the ground locations of its two tangent points as first asked for at this
@@ -41,31 +46,6 @@ impl PathState {
         self.nodes
             .retain(|n| !matches!(n, Node::Tangent { wrap, .. } if *wrap == w));
         self.tangents[w] = None;
-    }
-}
-
-/// The wrap solutions of one path computation, by PathWrap and segment ends (their bits): a
-/// later pass that offers a PathWrap the same segment again (both ends fixed points, or tangent
-/// points that did not move) takes the solution it got, which is a function of those alone at
-/// one posture, instead of solving it again.
-#[derive(Default)]
-struct SolvedSegments(Vec<(usize, [u64; 6], WrapOutcome)>);
-
-impl SolvedSegments {
-    fn get_or_solve(
-        &mut self,
-        w: usize,
-        a: &Vector3<f64>,
-        b: &Vector3<f64>,
-        solve: impl FnOnce() -> WrapOutcome,
-    ) -> WrapOutcome {
-        let key = [a.x, a.y, a.z, b.x, b.y, b.z].map(f64::to_bits);
-        if let Some((_, _, outcome)) = self.0.iter().find(|(v, k, _)| *v == w && *k == key) {
-            return *outcome;
-        }
-        let outcome = solve();
-        self.0.push((w, key, outcome));
-        outcome
     }
 }
 
@@ -139,7 +119,22 @@ impl OsimModel {
                 return g;
             }
         }
-        self.node_ground(path, state, node, pose)
+        self.node_at_posture(path, state, node, pose)
+    }
+
+    /// [`Self::node_ground`] at the posture the path was found at (`pose`), a path point's
+    /// location as found then.
+    pub(super) fn node_at_posture(
+        &self,
+        path: &GeometryPath,
+        state: &PathState,
+        node: Node,
+        pose: &Pose,
+    ) -> Vector3<f64> {
+        match node {
+            Node::Point(i) => state.points[i],
+            Node::Tangent { .. } => self.node_ground(path, state, node, pose),
+        }
     }
 
     /// [`Self::node_reported`], freezing a tangent point's location on the first request.
@@ -174,9 +169,22 @@ impl OsimModel {
     /// here as OpenSim computes it.
     pub(super) fn compute_path(&self, path: &GeometryPath, pose: &Pose) -> PathState {
         let mut state = PathState {
-            nodes: (0..path.points.len())
-                .filter(|&i| Self::point_active(&path.points[i], &pose.coordinates))
-                .map(Node::Point)
+            nodes: {
+                // Room for every wrap's tangent points, which the passes insert.
+                let mut nodes = Vec::with_capacity(path.points.len() + 2 * path.wraps.len());
+                nodes.extend(
+                    (0..path.points.len())
+                        .filter(|&i| Self::point_active(&path.points[i], &pose.coordinates))
+                        .map(Node::Point),
+                );
+                nodes
+            },
+            points: path
+                .points
+                .iter()
+                .map(|p| {
+                    pose.bodies[p.frame.body].apply(&Self::point_location(p, &pose.coordinates))
+                })
                 .collect(),
             tangents: vec![None; path.wraps.len()],
             frozen: vec![[None, None]; path.wraps.len()],
@@ -224,6 +232,10 @@ impl OsimModel {
     /// wrapped segment whose length grows least. Returns the status of the last segment tried
     /// (no wrap when none was), or `None` when the path holds no active point of the range,
     /// which ends the pass.
+    ///
+    /// Every segment's status is decided first ([`Self::prepare_segment`]); only the wrapped
+    /// segments that can still grow least get their surface paths ([`least_change`]),
+    /// so the choice, the tangent points and the statuses are those of solving every segment.
     fn apply_wrap(
         &self,
         path: &GeometryPath,
@@ -242,7 +254,7 @@ impl OsimModel {
         let (start, end) = Self::wrap_range(path, pose, state, pw)?;
         let mut status = WrapStatus::NoWrap;
         let mut best: Option<(usize, WrapOutcome)> = None;
-        let mut smallest_change = f64::INFINITY;
+        let mut wrapped = Vec::new();
         for segment in start..end {
             let (a, b) = (state.nodes[segment], state.nodes[segment + 1]);
             if let (Node::Tangent { wrap: wa, .. }, Node::Tangent { wrap: wb, .. }) = (a, b) {
@@ -250,32 +262,35 @@ impl OsimModel {
                     continue;
                 }
             }
-            let ga = self.node_ground(path, state, a, pose);
-            let gb = self.node_ground(path, state, b, pose);
-            let outcome = solved.get_or_solve(w, &ga, &gb, || {
-                self.wrap_segment(object, pw, &ga, &gb, pose, single)
-            });
-            status = outcome.status;
-            match outcome.status {
+            let ga = self.node_at_posture(path, state, a, pose);
+            let gb = self.node_at_posture(path, state, b, pose);
+            let pending = match solved.get(w, &ga, &gb) {
+                Some(outcome) => Pending::Done(outcome),
+                None => self.prepare_segment(object, pw, &ga, &gb, pose, single),
+            };
+            status = pending.status();
+            match status {
                 WrapStatus::Mandatory => {
-                    best = Some((segment, outcome));
+                    best = Some((segment, solved.finish(w, &ga, &gb, pending, object)));
                     break;
                 }
                 WrapStatus::Wrapped => {
-                    let body = &pose.bodies[object.body];
                     let ra = self.node_reported_freezing(path, state, a, pose);
                     let rb = self.node_reported_freezing(path, state, b, pose);
-                    let change = (ra - body.apply(&outcome.r1)).norm()
-                        + outcome.surface_length
-                        + (rb - body.apply(&outcome.r2)).norm()
-                        - (ra - rb).norm();
-                    if change < smallest_change {
-                        best = Some((segment, outcome));
-                        smallest_change = change;
-                    }
+                    wrapped.push(Candidate {
+                        segment,
+                        ends: (ga, gb),
+                        reported: (ra, rb),
+                        pending,
+                    });
                 }
-                _ => {}
+                _ => {
+                    solved.finish(w, &ga, &gb, pending, object);
+                }
             }
+        }
+        if best.is_none() {
+            best = least_change(object, &pose.bodies[object.body], wrapped, w, solved);
         }
         if let Some((segment, outcome)) = best {
             if outcome.has_surface_points {
@@ -326,7 +341,8 @@ impl OsimModel {
         Some((find(start_point)?, find(end_point)?))
     }
 
-    fn wrap_segment(
+    /// PathWrap `pw`'s wrap of the segment a..b (ground) decided up to its surface path.
+    fn prepare_segment(
         &self,
         object: &WrapObject,
         pw: &PathWrap,
@@ -334,23 +350,23 @@ impl OsimModel {
         b: &Vector3<f64>,
         pose: &Pose,
         single_wrap: bool,
-    ) -> WrapOutcome {
+    ) -> Pending {
         let in_body = |p: &Vector3<f64>| pose.bodies[object.body].apply_inverse(p);
         let p1 = object.pose.apply_inverse(&in_body(a));
         let p2 = object.pose.apply_inverse(&in_body(b));
-        let mut outcome = match &object.shape {
-            Shape::Cylinder { radius, length } => wrap::wrap_cylinder(
-                &p1,
-                &p2,
-                *radius,
-                *length,
-                object.quadrant,
-                if single_wrap {
+        let in_object = match &object.shape {
+            Shape::Cylinder { radius, length } => {
+                let tangents = if single_wrap {
                     CylinderTangents::Preliminary
                 } else {
                     CylinderTangents::Refined
-                },
-            ),
+                };
+                match wrap::prepare_cylinder(&p1, &p2, *radius, *length, object.quadrant, tangents)
+                {
+                    Ok(cylinder) => return Pending::Cylinder(cylinder),
+                    Err(outcome) => outcome,
+                }
+            }
             Shape::Ellipsoid { dimensions } => {
                 wrap::wrap_ellipsoid(&p1, &p2, dimensions, object.quadrant, pw.method)
             }
@@ -358,11 +374,13 @@ impl OsimModel {
             Shape::Torus {
                 inner_radius,
                 outer_radius,
-            } => wrap::wrap_torus(&p1, &p2, *inner_radius, *outer_radius, object.quadrant),
+            } => match wrap::prepare_torus(&p1, &p2, *inner_radius, *outer_radius, object.quadrant)
+            {
+                Some(torus) => return Pending::Torus(torus),
+                None => WrapOutcome::none(WrapStatus::NoWrap),
+            },
         };
-        outcome.r1 = object.pose.apply(&outcome.r1);
-        outcome.r2 = object.pose.apply(&outcome.r2);
-        outcome
+        Pending::Done(Pending::in_body(object, in_object))
     }
 
     pub(super) fn path_length(&self, path: &GeometryPath, state: &PathState, pose: &Pose) -> f64 {

@@ -41,11 +41,73 @@ pub fn wrap_cylinder(
     quadrant: Option<Quadrant>,
     tangents: CylinderTangents,
 ) -> WrapOutcome {
+    match prepare_cylinder(p1, p2, radius, length, quadrant, tangents) {
+        Ok(wrap) => wrap.finish(),
+        Err(outcome) => outcome,
+    }
+}
+
+/// A cylinder wrap decided up to its surface path: its status (wrapped or mandatory) and the
+/// tangent points before the helix refines them. [`CylinderWrap::finish`] completes it as
+/// [`wrap_cylinder`] does; the refinement is nearly all of a wrap's cost, and the tangent
+/// points stay on the cylinder's lateral surface through it (they slide along the axis).
+#[derive(Debug, Clone, Copy)]
+pub struct CylinderWrap {
+    status: WrapStatus,
+    p1: Vector3<f64>,
+    p2: Vector3<f64>,
+    r1: Vector3<f64>,
+    r2: Vector3<f64>,
+    radius: f64,
+    long_wrap: bool,
+    tangents: CylinderTangents,
+}
+
+impl CylinderWrap {
+    pub fn status(&self) -> WrapStatus {
+        self.status
+    }
+
+    pub fn radius(&self) -> f64 {
+        self.radius
+    }
+
+    /// The helix over the surface (refined to tangency when asked): the wrap's outcome.
+    pub fn finish(mut self) -> WrapOutcome {
+        let surface_length = spiral_path(
+            &self.p1,
+            &self.p2,
+            &mut self.r1,
+            &mut self.r2,
+            self.radius,
+            self.long_wrap,
+            self.tangents,
+        );
+        WrapOutcome {
+            status: self.status,
+            r1: self.r1,
+            r2: self.r2,
+            surface_length,
+            has_surface_points: true,
+        }
+    }
+}
+
+/// [`wrap_cylinder`] up to the helix: the wrap to finish, or the outcome of a segment that
+/// does not wrap.
+pub fn prepare_cylinder(
+    p1: &Vector3<f64>,
+    p2: &Vector3<f64>,
+    radius: f64,
+    length: f64,
+    quadrant: Option<Quadrant>,
+    tangents: CylinderTangents,
+) -> Result<CylinderWrap, WrapOutcome> {
     let dn = Vector3::z();
     let origin = Vector3::new(0.0, 0.0, -1.0);
     let r2_radius = radius * radius;
     if distance_squared_to_z_axis(p1) < r2_radius || distance_squared_to_z_axis(p2) < r2_radius {
-        return WrapOutcome::none(WrapStatus::InsideRadius);
+        return Err(WrapOutcome::none(WrapStatus::InsideRadius));
     }
     let cyl_start = Vector3::new(0.0, 0.0, -0.5 * length);
     let cyl_end = Vector3::new(0.0, 0.0, 0.5 * length);
@@ -56,7 +118,7 @@ pub fn wrap_cylinder(
         if pierces {
             status = WrapStatus::Mandatory;
         } else {
-            return WrapOutcome::none(WrapStatus::NoWrap);
+            return Err(WrapOutcome::none(WrapStatus::NoWrap));
         }
     }
     let (p11, _) = closest_on_line(p1, &origin, &dn);
@@ -78,7 +140,7 @@ pub fn wrap_cylinder(
         Some(quadrant) => {
             let nearest = || (pierces, near12);
             let Some(quadrant_status) = quadrant_status(quadrant, p1, p2, status, nearest) else {
-                return WrapOutcome::none(WrapStatus::NoWrap);
+                return Err(WrapOutcome::none(WrapStatus::NoWrap));
             };
             status = quadrant_status;
             tangents_in_quadrant(quadrant, p1, p2, [r1a, r1b], &p11, [r2a, r2b], &p22)
@@ -94,16 +156,18 @@ pub fn wrap_cylinder(
     slide_onto_plane(p1, p2, &apex, &p11, &p22, &mut r1, &mut r2);
     let half = 0.5 * length;
     if (r1.z < -half || r1.z > half) && (r2.z < -half || r2.z > half) {
-        return WrapOutcome::none(WrapStatus::NoWrap);
+        return Err(WrapOutcome::none(WrapStatus::NoWrap));
     }
-    let surface_length = spiral_path(p1, p2, &mut r1, &mut r2, radius, long_wrap, tangents);
-    WrapOutcome {
+    Ok(CylinderWrap {
         status,
+        p1: *p1,
+        p2: *p2,
         r1,
         r2,
-        surface_length,
-        has_surface_points: true,
-    }
+        radius,
+        long_wrap,
+        tangents,
+    })
 }
 
 /// The tangent points of a wrap restricted to `quadrant`, from the candidates `r1` (about

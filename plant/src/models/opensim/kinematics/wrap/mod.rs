@@ -24,10 +24,10 @@ mod torus;
 
 use nalgebra::Vector3;
 
-pub use cylinder::wrap_cylinder;
+pub use cylinder::{prepare_cylinder, wrap_cylinder, CylinderWrap};
 pub use ellipsoid::wrap_ellipsoid;
 pub use sphere::wrap_sphere;
-pub use torus::wrap_torus;
+pub use torus::{prepare_torus, wrap_torus, TorusWrap};
 
 /// OpenSim's wrap outcomes (`WrapObject::WrapAction`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -147,6 +147,39 @@ pub(super) fn intersect_lines(
     (p1 + s * d1, s, p3 + t * d2, t)
 }
 
+/// A lower bound on how much a path from `a` to `b` that touches the lateral surface of a
+/// cylinder (axis through `point` along the unit `axis`, `radius`) is longer than the segment
+/// a..b; 0 where the segment comes within the radius of the axis.
+///
+/// A cylinder's and a torus' wrap keeps its tangent points R1, R2 on such a cylinder (they
+/// only slide along its axis) and its surface path is at least the chord R1R2, so the
+/// wrapped length is at least |a - R1| + |R1 - b| (triangle inequality). For a point X at
+/// distance e from the segment, of length L, that sum is at least sqrt(L² + 4e²): with equality
+/// on the perpendicular bisector; beyond an end the angle there is obtuse, so the far end is at
+/// least sqrt(L² + e²) away. And e is at least the distance between the axis and the segment
+/// less the radius.
+pub(crate) fn lengthening_bound(
+    point: &Vector3<f64>,
+    axis: &Vector3<f64>,
+    radius: f64,
+    a: &Vector3<f64>,
+    b: &Vector3<f64>,
+) -> f64 {
+    let across = |v: Vector3<f64>| v - v.dot(axis) * axis;
+    let start = across(a - point);
+    let direction = across(b - a);
+    let along = direction.norm_squared();
+    let s = if along > 0.0 {
+        (-start.dot(&direction) / along).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    let e = ((start + s * direction).norm() - radius).max(0.0);
+    let length = (b - a).norm();
+    // sqrt(L² + 4e²) - L without the cancellation; NaN (a degenerate segment) gives 0.
+    (4.0 * e * e / ((length * length + 4.0 * e * e).sqrt() + length)).max(0.0)
+}
+
 /// Which tangent point candidates to pair, (index into `n1`, index into `n2`): the pair whose
 /// unit directions are closest (the largest dot product), ties resolved in OpenSim's order.
 pub(super) fn closest_directions(n1: [Vector3<f64>; 2], n2: [Vector3<f64>; 2]) -> (usize, usize) {
@@ -187,5 +220,64 @@ pub(super) fn quadrant_status(
         Some(WrapStatus::Wrapped)
     } else {
         None
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::models::path_surrogate::SplitMix;
+
+    /// The length a wrap adds to the straight segment p1..p2 (the wrap's frame).
+    fn added_length(p1: &Vector3<f64>, p2: &Vector3<f64>, w: &WrapOutcome) -> f64 {
+        (p1 - w.r1).norm() + w.surface_length + (w.r2 - p2).norm() - (p1 - p2).norm()
+    }
+
+    /// The bound that lets a path pass over wrapped segments without their helices holds for
+    /// every cylinder and torus wrap of random segments, and is not vacuous.
+    #[test]
+    fn the_lengthening_bound_holds_for_cylinder_and_torus_wraps() {
+        let mut rng = SplitMix(7);
+        let mut point = |scale: f64| {
+            Vector3::new(
+                rng.uniform() - 0.5,
+                rng.uniform() - 0.5,
+                rng.uniform() - 0.5,
+            ) * scale
+        };
+        let (mut checked, mut positive) = (0, 0);
+        for k in 0..20_000 {
+            let (p1, p2) = (point(0.2), point(0.2));
+            let quadrant = Some(Quadrant {
+                axis: k % 2,
+                sign: if k % 4 < 2 { 1.0 } else { -1.0 },
+            });
+            let (outcome, axis_point, axis, radius) = if k % 2 == 0 {
+                let Ok(wrap) =
+                    prepare_cylinder(&p1, &p2, 0.01, 0.3, quadrant, CylinderTangents::Refined)
+                else {
+                    continue;
+                };
+                (wrap.finish(), Vector3::zeros(), Vector3::z(), wrap.radius())
+            } else {
+                let Some(wrap) = prepare_torus(&p1, &p2, 0.008, 0.016, None) else {
+                    continue;
+                };
+                let (axis_point, axis, radius) = wrap.cylinder();
+                (wrap.finish(), axis_point, axis, radius)
+            };
+            let bound = lengthening_bound(&axis_point, &axis, radius, &p1, &p2);
+            let added = added_length(&p1, &p2, &outcome);
+            assert!(
+                bound <= added + 1e-12,
+                "bound {bound} above the added length {added} ({p1:?} {p2:?})"
+            );
+            checked += 1;
+            positive += usize::from(bound > 1e-3);
+        }
+        assert!(
+            checked > 2000 && positive > checked / 10,
+            "{checked} {positive}"
+        );
     }
 }

@@ -4,9 +4,8 @@
 
 use nalgebra::{Matrix3, Vector3};
 
-use super::{
-    dsign, normalize_or_zero, wrap_cylinder, CylinderTangents, Quadrant, WrapOutcome, WrapStatus,
-};
+use super::cylinder::{prepare_cylinder, CylinderWrap};
+use super::{dsign, normalize_or_zero, CylinderTangents, Quadrant, WrapOutcome, WrapStatus};
 
 /// The torus wrap: torus in the z = 0 plane, centre circle `outer_radius`, tube `inner_radius`.
 pub fn wrap_torus(
@@ -16,9 +15,62 @@ pub fn wrap_torus(
     outer_radius: f64,
     quadrant: Option<Quadrant>,
 ) -> WrapOutcome {
-    let Some(closest) = torus_circle_point(outer_radius, p1, p2, quadrant) else {
-        return WrapOutcome::none(WrapStatus::NoWrap);
-    };
+    match prepare_torus(p1, p2, inner_radius, outer_radius, quadrant) {
+        Some(wrap) => wrap.finish(),
+        None => WrapOutcome::none(WrapStatus::NoWrap),
+    }
+}
+
+/// A torus wrap decided up to its surface path: the cylinder wrap placed at the centre
+/// circle's point, and that cylinder's frame. [`TorusWrap::finish`] completes it as
+/// [`wrap_torus`] does.
+#[derive(Debug, Clone, Copy)]
+pub struct TorusWrap {
+    cylinder: CylinderWrap,
+    /// Torus frame to cylinder frame: p_cylinder = rows p + shift.
+    rows: Matrix3<f64>,
+    shift: Vector3<f64>,
+}
+
+impl TorusWrap {
+    /// The cylinder's axis in the torus frame (a point and the unit direction) and its radius:
+    /// the tangent points lie on that cylinder's lateral surface.
+    pub fn cylinder(&self) -> (Vector3<f64>, Vector3<f64>, f64) {
+        let axis = self.rows.row(2).transpose();
+        (
+            self.to_torus(&Vector3::zeros()),
+            axis,
+            self.cylinder.radius(),
+        )
+    }
+
+    fn to_torus(self, p: &Vector3<f64>) -> Vector3<f64> {
+        self.rows.transpose() * (p - self.shift)
+    }
+
+    /// The cylinder's helix, back in the torus frame: the wrap's outcome.
+    pub fn finish(self) -> WrapOutcome {
+        let outcome = self.cylinder.finish();
+        WrapOutcome {
+            status: WrapStatus::Wrapped,
+            r1: self.to_torus(&outcome.r1),
+            r2: self.to_torus(&outcome.r2),
+            surface_length: outcome.surface_length,
+            has_surface_points: true,
+        }
+    }
+}
+
+/// [`wrap_torus`] up to the helix: the wrap to finish, or `None` where the segment does not
+/// wrap.
+pub fn prepare_torus(
+    p1: &Vector3<f64>,
+    p2: &Vector3<f64>,
+    inner_radius: f64,
+    outer_radius: f64,
+    quadrant: Option<Quadrant>,
+) -> Option<TorusWrap> {
+    let closest = torus_circle_point(outer_radius, p1, p2, quadrant)?;
     // Cylinder frame: x towards the torus centre, y = -z of the torus, z along the circle.
     let x_axis = normalize_or_zero(-closest);
     let y_axis = Vector3::new(0.0, 0.0, -1.0);
@@ -26,25 +78,20 @@ pub fn wrap_torus(
     let rows = Matrix3::from_rows(&[x_axis.transpose(), y_axis.transpose(), z_axis.transpose()]);
     let shift = rows * (-closest);
     let to_cylinder = |p: &Vector3<f64>| rows * p + shift;
-    let from_cylinder = |p: &Vector3<f64>| rows.transpose() * (p - shift);
-    let outcome = wrap_cylinder(
+    let cylinder = prepare_cylinder(
         &to_cylinder(p1),
         &to_cylinder(p2),
         inner_radius,
         10000.0,
         Some(Quadrant { axis: 0, sign: 1.0 }),
         CylinderTangents::Refined,
-    );
-    if !outcome.wraps() {
-        return WrapOutcome::none(WrapStatus::NoWrap);
-    }
-    WrapOutcome {
-        status: WrapStatus::Wrapped,
-        r1: from_cylinder(&outcome.r1),
-        r2: from_cylinder(&outcome.r2),
-        surface_length: outcome.surface_length,
-        has_surface_points: true,
-    }
+    )
+    .ok()?;
+    Some(TorusWrap {
+        cylinder,
+        rows,
+        shift,
+    })
 }
 
 /// OpenSim's search for the point of the torus' centre circle nearest the line p1p2: a root of

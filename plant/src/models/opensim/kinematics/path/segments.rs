@@ -1,0 +1,154 @@
+//! The wrap solutions of one path computation's segments: the solutions kept per PathWrap and
+//! segment ends, a segment's wrap decided up to its surface path, and the choice of the wrapped
+//! segment whose length grows least, which runs the surface paths (nearly all of a wrap's
+//! cost) only of the segments that a lower bound does not already rule out.
+
+use nalgebra::Vector3;
+
+use super::super::wrap::{self, CylinderWrap, TorusWrap, WrapOutcome, WrapStatus};
+use crate::models::opensim::model::{Transform, WrapObject};
+
+/// The wrap solutions of one path computation, by PathWrap and segment ends (their bits): a
+/// later pass that offers a PathWrap the same segment again (both ends fixed points, or tangent
+/// points that did not move) takes the solution it got, which is a function of those alone at
+/// one posture, instead of solving it again.
+#[derive(Default)]
+pub(super) struct SolvedSegments(Vec<(usize, [u64; 6], WrapOutcome)>);
+
+impl SolvedSegments {
+    fn key(a: &Vector3<f64>, b: &Vector3<f64>) -> [u64; 6] {
+        [a.x, a.y, a.z, b.x, b.y, b.z].map(f64::to_bits)
+    }
+
+    pub(super) fn get(&self, w: usize, a: &Vector3<f64>, b: &Vector3<f64>) -> Option<WrapOutcome> {
+        let key = Self::key(a, b);
+        self.0
+            .iter()
+            .find(|(v, k, _)| *v == w && *k == key)
+            .map(|(_, _, outcome)| *outcome)
+    }
+
+    /// `pending` finished (in the wrap object's body frame) and kept for PathWrap `w`'s
+    /// segment a..b.
+    pub(super) fn finish(
+        &mut self,
+        w: usize,
+        a: &Vector3<f64>,
+        b: &Vector3<f64>,
+        pending: Pending,
+        object: &WrapObject,
+    ) -> WrapOutcome {
+        if let Pending::Done(outcome) = pending {
+            if self.get(w, a, b).is_some() {
+                return outcome;
+            }
+        }
+        let outcome = pending.finish(object);
+        self.0.push((w, Self::key(a, b), outcome));
+        outcome
+    }
+}
+
+/// A segment's wrap decided up to its surface path: finished (in the wrap object's body
+/// frame), or a cylinder's or torus' helix still to run.
+pub(super) enum Pending {
+    Done(WrapOutcome),
+    Cylinder(CylinderWrap),
+    Torus(TorusWrap),
+}
+
+/// A wrapped segment of a PathWrap's range: its ends as the wrap algorithm takes them and as
+/// the length change reads them (see [`OsimModel::compute_path`]).
+pub(super) struct Candidate {
+    pub(super) segment: usize,
+    pub(super) ends: (Vector3<f64>, Vector3<f64>),
+    pub(super) reported: (Vector3<f64>, Vector3<f64>),
+    pub(super) pending: Pending,
+}
+
+/// What the lower bound of a candidate's length change is allowed to exceed the least change
+/// by before the candidate is passed over (m): far above the round-off of either.
+const BOUND_MARGIN: f64 = 1e-9;
+
+impl Pending {
+    pub(super) fn status(&self) -> WrapStatus {
+        match self {
+            Pending::Done(outcome) => outcome.status,
+            Pending::Cylinder(cylinder) => cylinder.status(),
+            Pending::Torus(_) => WrapStatus::Wrapped,
+        }
+    }
+
+    /// An outcome in the wrap object's frame moved into its body's.
+    pub(super) fn in_body(object: &WrapObject, mut outcome: WrapOutcome) -> WrapOutcome {
+        outcome.r1 = object.pose.apply(&outcome.r1);
+        outcome.r2 = object.pose.apply(&outcome.r2);
+        outcome
+    }
+
+    fn finish(self, object: &WrapObject) -> WrapOutcome {
+        match self {
+            Pending::Done(outcome) => outcome,
+            Pending::Cylinder(cylinder) => Self::in_body(object, cylinder.finish()),
+            Pending::Torus(torus) => Self::in_body(object, torus.finish()),
+        }
+    }
+
+    /// A lower bound on how much the wrap lengthens the straight segment between the reported
+    /// ends ra, rb (ground), where `body` is the wrap object's body frame in ground
+    /// ([`wrap::lengthening_bound`] on the cylinder that holds a cylinder's or torus' tangent
+    /// points); 0 for the other shapes.
+    fn added_length_bound(
+        &self,
+        object: &WrapObject,
+        body: &Transform,
+        (ra, rb): (Vector3<f64>, Vector3<f64>),
+    ) -> f64 {
+        let (point, axis, radius) = match self {
+            Pending::Done(_) => return 0.0,
+            Pending::Cylinder(cylinder) => (Vector3::zeros(), Vector3::z(), cylinder.radius()),
+            Pending::Torus(torus) => torus.cylinder(),
+        };
+        let point = body.apply(&object.pose.apply(&point));
+        let axis = body.rotation * (object.pose.rotation * axis);
+        wrap::lengthening_bound(&point, &axis, radius, &ra, &rb)
+    }
+}
+
+/// Of the wrapped segments, the one whose length the wrap grows least (the first of equals,
+/// as a pass over them in order finds it), finishing only those whose lower bound
+/// ([`Pending::added_length_bound`]) does not already exceed the least change found.
+pub(super) fn least_change(
+    object: &WrapObject,
+    body: &Transform,
+    wrapped: Vec<Candidate>,
+    w: usize,
+    solved: &mut SolvedSegments,
+) -> Option<(usize, WrapOutcome)> {
+    let mut bounded: Vec<(f64, Candidate)> = wrapped
+        .into_iter()
+        .map(|c| (c.pending.added_length_bound(object, body, c.reported), c))
+        .collect();
+    // Stable: candidates of equal bounds stay in the path's order.
+    bounded.sort_by(|x, y| x.0.total_cmp(&y.0));
+    let mut best: Option<(usize, f64, WrapOutcome)> = None;
+    for (bound, c) in bounded {
+        if best.is_some_and(|(_, least, _)| bound > least + BOUND_MARGIN) {
+            break;
+        }
+        let outcome = solved.finish(w, &c.ends.0, &c.ends.1, c.pending, object);
+        let (ra, rb) = c.reported;
+        let change = (ra - body.apply(&outcome.r1)).norm()
+            + outcome.surface_length
+            + (rb - body.apply(&outcome.r2)).norm()
+            - (ra - rb).norm();
+        let better = match best {
+            None => change < f64::INFINITY,
+            Some((segment, least, _)) => change < least || (change == least && c.segment < segment),
+        };
+        if better {
+            best = Some((c.segment, change, outcome));
+        }
+    }
+    best.map(|(segment, _, outcome)| (segment, outcome))
+}
