@@ -228,6 +228,24 @@ impl OsimModel {
         }
         Ok(q)
     }
+
+    /// [`OsimModel::all_coordinates`] of the posture whose independent coordinate `j` is
+    /// `value` and whose others are those `all` (all coordinate values) was found from: only
+    /// the couplers that read a changed coordinate are evaluated again, in their order, so this
+    /// is `all_coordinates` to the bit.
+    pub(super) fn all_coordinates_shifted(&self, all: &[f64], j: usize, value: f64) -> Vec<f64> {
+        let mut q = all.to_vec();
+        let mut changed = vec![false; q.len()];
+        q[self.independent[j]] = value;
+        changed[self.independent[j]] = true;
+        for c in &self.couplers {
+            if changed[c.independent] {
+                q[c.dependent] = c.scale * c.function.value(q[c.independent]);
+                changed[c.dependent] = true;
+            }
+        }
+        q
+    }
 }
 
 /// The model's mechanism for the multibody dynamics (`crate::models::multibody`), in terms that

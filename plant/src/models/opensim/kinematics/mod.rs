@@ -282,49 +282,36 @@ impl OsimModel {
             let out = &mut lengths[first[m]..];
             self.add_segment_lengths(path, state, &pose, |s| piece(m, s), out);
         }
+        let directions: Vec<Vec<Option<Vector3<f64>>>> = paths
+            .iter()
+            .zip(&states)
+            .map(|(path, state)| self.working_directions(path, state, &pose))
+            .collect();
         let mut arms = DMatrix::zeros(coordinates.len(), columns);
-        let mut rates = Vec::new();
+        let (mut rates, mut velocities) = (Vec::new(), Vec::new());
         for (row, &j) in coordinates.iter().enumerate() {
-            let shifted = |delta: f64| -> Result<Pose, OsimError> {
-                let mut q = q_independent.to_vec();
-                q[j] += delta;
-                Ok(self.pose_from(&pose, self.all_coordinates(&q)?))
+            let shifted = |delta: f64| {
+                let q =
+                    self.all_coordinates_shifted(&pose.coordinates, j, q_independent[j] + delta);
+                self.pose_from(&pose, q)
             };
-            let plus = shifted(DERIVATIVE_STEP)?;
-            let minus = shifted(-DERIVATIVE_STEP)?;
+            let plus = shifted(DERIVATIVE_STEP);
+            let minus = shifted(-DERIVATIVE_STEP);
             for (m, (path, state)) in paths.iter().zip(&states).enumerate() {
+                let working = &directions[m];
+                self.node_velocities(
+                    path,
+                    state,
+                    working,
+                    [&pose, &plus, &minus],
+                    &mut velocities,
+                );
                 rates.clear();
                 rates.resize(widths[m], 0.0);
-                for (s, pair) in state.nodes.windows(2).enumerate() {
-                    let (a, b) = (pair[0], pair[1]);
-                    if let (Node::Tangent { wrap: wa, .. }, Node::Tangent { wrap: wb, .. }) = (a, b)
-                    {
-                        if wa == wb {
-                            continue;
-                        }
+                for (s, direction) in working.iter().enumerate() {
+                    if let Some(direction) = direction {
+                        rates[piece(m, s)] += direction.dot(&(velocities[s + 1] - velocities[s]));
                     }
-                    // As OpenSim's GeometryPath::addInEquivalentForces: a segment whose ends
-                    // are on one body does no work, even when an end is a moving path point.
-                    if self.node_body(path, a) == self.node_body(path, b) {
-                        continue;
-                    }
-                    // The direction from the reported locations, the velocities at the points
-                    // where the force acts (the tangent points' current locations), as in
-                    // OpenSim's GeometryPath::addInEquivalentForces.
-                    let direction = (self.node_reported(path, state, b, &pose)
-                        - self.node_reported(path, state, a, &pose))
-                    .normalize();
-                    let velocity = |n: Node| {
-                        let at = |shifted: &Pose| {
-                            if self.node_still(path, n, shifted) {
-                                self.node_at_posture(path, state, n, &pose)
-                            } else {
-                                self.node_ground(path, state, n, shifted)
-                            }
-                        };
-                        (at(&plus) - at(&minus)) / (2.0 * DERIVATIVE_STEP)
-                    };
-                    rates[piece(m, s)] += direction.dot(&(velocity(b) - velocity(a)));
                 }
                 for (p, rate) in rates.iter().enumerate() {
                     arms[(row, first[m] + p)] = -rate;
@@ -332,6 +319,71 @@ impl OsimModel {
             }
         }
         Ok((lengths, arms))
+    }
+}
+
+impl OsimModel {
+    /// Per segment of a path found at `pose`, the unit direction along which its tension acts
+    /// on its ends, from the reported locations as in OpenSim's
+    /// `GeometryPath::addInEquivalentForces`; `None` for a segment that does no work: over a
+    /// wrap's surface, or with both ends on one body (even when an end is a moving path point).
+    fn working_directions(
+        &self,
+        path: &GeometryPath,
+        state: &PathState,
+        pose: &Pose,
+    ) -> Vec<Option<Vector3<f64>>> {
+        state
+            .nodes
+            .windows(2)
+            .map(|pair| {
+                let (a, b) = (pair[0], pair[1]);
+                if let (Node::Tangent { wrap: wa, .. }, Node::Tangent { wrap: wb, .. }) = (a, b) {
+                    if wa == wb {
+                        return None;
+                    }
+                }
+                if self.node_body(path, a) == self.node_body(path, b) {
+                    return None;
+                }
+                Some(
+                    (self.node_reported(path, state, b, pose)
+                        - self.node_reported(path, state, a, pose))
+                    .normalize(),
+                )
+            })
+            .collect()
+    }
+
+    /// Each node's velocity per unit of the shifted coordinate, by the central difference of
+    /// its locations in `plus` and `minus` (poses composed from `base`, the one the path was
+    /// found at), held where the force acts: a tangent point at its current location on its
+    /// body. Zero for a node that ends no working segment (`working`, per segment).
+    fn node_velocities(
+        &self,
+        path: &GeometryPath,
+        state: &PathState,
+        working: &[Option<Vector3<f64>>],
+        [base, plus, minus]: [&Pose; 3],
+        velocities: &mut Vec<Vector3<f64>>,
+    ) {
+        let at = |n: Node, shifted: &Pose| {
+            if self.node_still(path, n, shifted) {
+                self.node_at_posture(path, state, n, base)
+            } else {
+                self.node_ground(path, state, n, shifted)
+            }
+        };
+        velocities.clear();
+        velocities.extend(state.nodes.iter().enumerate().map(|(k, &n)| {
+            let works =
+                |s: Option<usize>| s.is_some_and(|s| working.get(s).is_some_and(Option::is_some));
+            if works(k.checked_sub(1)) || works(Some(k)) {
+                (at(n, plus) - at(n, minus)) / (2.0 * DERIVATIVE_STEP)
+            } else {
+                Vector3::zeros()
+            }
+        }));
     }
 }
 
