@@ -389,6 +389,8 @@ impl OsimModel {
 
 #[cfg(test)]
 mod tests {
+    use std::cell::Cell;
+
     use super::*;
 
     /// Every body frame of `a` and `b`, as bits.
@@ -402,7 +404,8 @@ mod tests {
 
     /// A pose composed again from a nearby one is the whole pose to the bit, for each
     /// independent coordinate shifted by the moment arms' ±h and by a large step (the MoBL
-    /// forearm's wrist coordinates drive coupled ones; arm26 has pin joints).
+    /// forearm's wrist coordinates drive coupled ones; arm26 has pin joints), and so are the
+    /// coordinates its couplers give.
     #[test]
     fn a_pose_from_another_is_the_whole_pose() {
         let shared =
@@ -428,6 +431,12 @@ mod tests {
                     let mut shifted = q.clone();
                     shifted[j] += delta;
                     let coordinates = model.all_coordinates(&shifted).unwrap();
+                    let from_base = model.all_coordinates_shifted(&base.coordinates, j, shifted[j]);
+                    assert_eq!(
+                        from_base.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+                        coordinates.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+                        "{name}: the couplers' coordinates with coordinate {j} by {delta}"
+                    );
                     let whole = model.pose(coordinates.clone());
                     let from = model.pose_from(&base, coordinates);
                     assert_eq!(
@@ -436,6 +445,71 @@ mod tests {
                         "{name}: coordinate {j} by {delta}"
                     );
                 }
+            }
+        }
+    }
+
+    /// Passing over the wrapped segments whose length change is bound to exceed the least one
+    /// found changes no bit of any length or moment arm: the full MoBL model (cylinders, tori,
+    /// spheres and ellipsoids over the shoulder, elbow and wrist), its forearm and arm26 at
+    /// random postures over their ranges, against finishing every candidate. Skipped without
+    /// ../shared.
+    #[test]
+    fn passing_over_bounded_wraps_changes_no_bit() {
+        use crate::models::path_surrogate::SplitMix;
+        use path::segment_tests::{FINISH_EVERY_CANDIDATE, PASSED_OVER};
+        let shared =
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/models/opensim");
+        let mut rng = SplitMix(11);
+        for name in [
+            "MOBL_ARMS_41.osim",
+            "reference/MOBL_ARMS_41_forearm.osim",
+            "arm26.osim",
+        ] {
+            let path = shared.join(name);
+            if !path.exists() {
+                println!(
+                    "skipped: {} is absent (../shared is not in this checkout)",
+                    path.display()
+                );
+                continue;
+            }
+            let model = OsimModel::from_file(&path).unwrap();
+            let ranges: Vec<(f64, f64)> = model
+                .independent_coordinates()
+                .iter()
+                .map(|c| (c.range.0.max(-3.0), c.range.1.min(3.0)))
+                .collect();
+            let passed_before = PASSED_OVER.with(Cell::get);
+            for _ in 0..40 {
+                let q: Vec<f64> = ranges
+                    .iter()
+                    .map(|&(lo, hi)| {
+                        if hi > lo {
+                            lo + (hi - lo) * rng.uniform()
+                        } else {
+                            lo
+                        }
+                    })
+                    .collect();
+                let bits = |(lengths, arms): (Vec<f64>, DMatrix<f64>)| -> Vec<u64> {
+                    lengths
+                        .iter()
+                        .chain(arms.iter())
+                        .map(|v| v.to_bits())
+                        .collect()
+                };
+                let passing = bits(model.lengths_and_moment_arms(&q).unwrap());
+                FINISH_EVERY_CANDIDATE.with(|f| f.set(true));
+                let every = bits(model.lengths_and_moment_arms(&q).unwrap());
+                FINISH_EVERY_CANDIDATE.with(|f| f.set(false));
+                assert_eq!(passing, every, "{name} at {q:?}");
+            }
+            if name.starts_with("MOBL") {
+                assert!(
+                    PASSED_OVER.with(Cell::get) > passed_before,
+                    "{name}: no candidate was ever passed over"
+                );
             }
         }
     }

@@ -10,6 +10,9 @@ use nalgebra::Vector3;
 
 mod segments;
 
+#[cfg(test)]
+pub(super) use segments::tests as segment_tests;
+
 use super::wrap::{self, CylinderTangents, WrapOutcome, WrapStatus};
 use super::Pose;
 use crate::models::opensim::model::{

@@ -133,7 +133,7 @@ pub(super) fn least_change(
     bounded.sort_by(|x, y| x.0.total_cmp(&y.0));
     let mut best: Option<(usize, f64, WrapOutcome)> = None;
     for (bound, c) in bounded {
-        if best.is_some_and(|(_, least, _)| bound > least + BOUND_MARGIN) {
+        if best.is_some_and(|(_, least, _)| bound > least + BOUND_MARGIN) && passing_over() {
             break;
         }
         let outcome = solved.finish(w, &c.ends.0, &c.ends.1, c.pending, object);
@@ -151,4 +151,28 @@ pub(super) fn least_change(
         }
     }
     best.map(|(segment, _, outcome)| (segment, outcome))
+}
+
+/// Whether [`least_change`] passes over the candidates its bound rules out (always, but for the
+/// test that compares it with finishing every candidate).
+fn passing_over() -> bool {
+    #[cfg(test)]
+    {
+        tests::PASSED_OVER.with(|n| n.set(n.get() + 1));
+        !tests::FINISH_EVERY_CANDIDATE.with(std::cell::Cell::get)
+    }
+    #[cfg(not(test))]
+    true
+}
+
+#[cfg(test)]
+pub(in crate::models::opensim::kinematics) mod tests {
+    use std::cell::Cell;
+
+    thread_local! {
+        /// Makes [`super::least_change`] finish every wrapped candidate.
+        pub static FINISH_EVERY_CANDIDATE: Cell<bool> = const { Cell::new(false) };
+        /// How many times [`super::least_change`] found candidates its bound rules out.
+        pub static PASSED_OVER: Cell<usize> = const { Cell::new(0) };
+    }
 }
