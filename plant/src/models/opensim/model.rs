@@ -231,8 +231,9 @@ impl OsimModel {
 
     /// [`OsimModel::all_coordinates`] of the posture whose independent coordinate `j` is
     /// `value` and whose others are those `all` (all coordinate values) was found from: only
-    /// the couplers that read a changed coordinate are evaluated again, in their order, so this
-    /// is `all_coordinates` to the bit.
+    /// the couplers that read a changed coordinate are evaluated again, in their order. The
+    /// reader gives each dependent coordinate one coupler and orders the couplers so that each
+    /// reads coordinates final before it, so this is `all_coordinates` to the bit.
     pub(super) fn all_coordinates_shifted(&self, all: &[f64], j: usize, value: f64) -> Vec<f64> {
         let mut q = all.to_vec();
         let mut changed = vec![false; q.len()];

@@ -41,9 +41,11 @@ struct Pose {
     /// Every coordinate's value, dependent ones included.
     coordinates: Vec<f64>,
     bodies: Vec<Transform>,
-    /// Per coordinate and per body: whether it differs from the pose this one was composed
-    /// from ([`OsimModel::pose_from`]); all true for a pose composed afresh.
+    /// Per coordinate: whether it differs from the pose's this one was composed from
+    /// ([`OsimModel::pose_from`]); all true for a pose composed afresh.
     changed: Vec<bool>,
+    /// Per body: whether its frame was composed again from that pose's; all true for a pose
+    /// composed afresh.
     moved: Vec<bool>,
 }
 
@@ -110,7 +112,7 @@ impl OsimModel {
                 PointKind::Moving { location } => location
                     .iter()
                     .all(|(_, c)| c.is_none_or(|c| !pose.changed[c])),
-                _ => true,
+                PointKind::Fixed | PointKind::Conditional { .. } => true,
             },
             Node::Tangent { .. } => true,
         }
@@ -452,12 +454,12 @@ mod tests {
     /// Passing over the wrapped segments whose length change is bound to exceed the least one
     /// found changes no bit of any length or moment arm: the full MoBL model (cylinders, tori,
     /// spheres and ellipsoids over the shoulder, elbow and wrist), its forearm and arm26 at
-    /// random postures over their ranges, against finishing every candidate. Skipped without
-    /// ../shared.
+    /// random postures over their ranges, against solving every candidate in the path's order
+    /// and keeping the first least change. Skipped without ../shared.
     #[test]
     fn passing_over_bounded_wraps_changes_no_bit() {
         use crate::models::path_surrogate::SplitMix;
-        use path::segment_tests::{FINISH_EVERY_CANDIDATE, PASSED_OVER};
+        use path::segment_tests::{IN_PATH_ORDER, PASSED_OVER};
         let shared =
             std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/models/opensim");
         let mut rng = SplitMix(11);
@@ -500,9 +502,9 @@ mod tests {
                         .collect()
                 };
                 let passing = bits(model.lengths_and_moment_arms(&q).unwrap());
-                FINISH_EVERY_CANDIDATE.with(|f| f.set(true));
+                IN_PATH_ORDER.with(|f| f.set(true));
                 let every = bits(model.lengths_and_moment_arms(&q).unwrap());
-                FINISH_EVERY_CANDIDATE.with(|f| f.set(false));
+                IN_PATH_ORDER.with(|f| f.set(false));
                 assert_eq!(passing, every, "{name} at {q:?}");
             }
             if name.starts_with("MOBL") {
@@ -510,6 +512,92 @@ mod tests {
                     PASSED_OVER.with(Cell::get) > passed_before,
                     "{name}: no candidate was ever passed over"
                 );
+            }
+        }
+    }
+
+    /// Each node's velocity, where a working segment ends on it, is the central difference of
+    /// its locations composed afresh in the shifted poses, to the bit (a node left where it was
+    /// takes its base location; a shifted pose recomposes only what moved): the MoBL models and
+    /// arm26 at random postures, every muscle, every coordinate. Skipped without ../shared.
+    #[test]
+    fn node_velocities_are_the_central_differences_of_fresh_poses() {
+        use crate::models::path_surrogate::SplitMix;
+        let shared =
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/models/opensim");
+        let mut rng = SplitMix(5);
+        for name in [
+            "MOBL_ARMS_41.osim",
+            "reference/MOBL_ARMS_41_forearm.osim",
+            "arm26.osim",
+        ] {
+            let path = shared.join(name);
+            if !path.exists() {
+                println!(
+                    "skipped: {} is absent (../shared is not in this checkout)",
+                    path.display()
+                );
+                continue;
+            }
+            let model = OsimModel::from_file(&path).unwrap();
+            let ranges: Vec<(f64, f64)> = model
+                .independent_coordinates()
+                .iter()
+                .map(|c| (c.range.0.max(-3.0), c.range.1.min(3.0)))
+                .collect();
+            let mut velocities = Vec::new();
+            for _ in 0..10 {
+                let q: Vec<f64> = ranges
+                    .iter()
+                    .map(|&(lo, hi)| {
+                        if hi > lo {
+                            lo + (hi - lo) * rng.uniform()
+                        } else {
+                            lo
+                        }
+                    })
+                    .collect();
+                let pose = model.pose(model.all_coordinates(&q).unwrap());
+                for j in 0..q.len() {
+                    let fresh = |delta: f64| {
+                        let mut shifted = q.clone();
+                        shifted[j] += delta;
+                        model.pose(model.all_coordinates(&shifted).unwrap())
+                    };
+                    let composed = |delta: f64| {
+                        let c = model.all_coordinates_shifted(&pose.coordinates, j, q[j] + delta);
+                        model.pose_from(&pose, c)
+                    };
+                    let (plus, minus) = (composed(DERIVATIVE_STEP), composed(-DERIVATIVE_STEP));
+                    let (fresh_plus, fresh_minus) =
+                        (fresh(DERIVATIVE_STEP), fresh(-DERIVATIVE_STEP));
+                    for path in &model.paths {
+                        let state = model.compute_path(path, &pose);
+                        let working = model.working_directions(path, &state, &pose);
+                        model.node_velocities(
+                            path,
+                            &state,
+                            &working,
+                            [&pose, &plus, &minus],
+                            &mut velocities,
+                        );
+                        for (k, &node) in state.nodes.iter().enumerate() {
+                            let ends_working = (k > 0 && working[k - 1].is_some())
+                                || working.get(k).is_some_and(Option::is_some);
+                            if !ends_working {
+                                continue;
+                            }
+                            let expected = (model.node_ground(path, &state, node, &fresh_plus)
+                                - model.node_ground(path, &state, node, &fresh_minus))
+                                / (2.0 * DERIVATIVE_STEP);
+                            assert_eq!(
+                                velocities[k].map(f64::to_bits),
+                                expected.map(f64::to_bits),
+                                "{name}: node {k} of a path about coordinate {j} at {q:?}"
+                            );
+                        }
+                    }
+                }
             }
         }
     }

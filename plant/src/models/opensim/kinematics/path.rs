@@ -109,7 +109,8 @@ impl OsimModel {
     }
 
     /// A node's location in ground as OpenSim reports it (`Point::getLocationInGround`): a
-    /// tangent point's location as first asked for at this posture, if it has been.
+    /// tangent point's location as first asked for at this posture, if it has been. `pose` is
+    /// the one `state` was found at (a path point's location is the one found then).
     pub(super) fn node_reported(
         &self,
         path: &GeometryPath,
@@ -125,8 +126,8 @@ impl OsimModel {
         self.node_at_posture(path, state, node, pose)
     }
 
-    /// [`Self::node_ground`] at the posture the path was found at (`pose`), a path point's
-    /// location as found then.
+    /// [`Self::node_ground`] at the posture `state` was found at, which `pose` must be: a path
+    /// point's location as found then.
     pub(super) fn node_at_posture(
         &self,
         path: &GeometryPath,

@@ -58,7 +58,7 @@ pub(super) enum Pending {
 }
 
 /// A wrapped segment of a PathWrap's range: its ends as the wrap algorithm takes them and as
-/// the length change reads them (see [`OsimModel::compute_path`]).
+/// the length change reads them (the tangent points' first reported locations).
 pub(super) struct Candidate {
     pub(super) segment: usize,
     pub(super) ends: (Vector3<f64>, Vector3<f64>),
@@ -125,6 +125,10 @@ pub(super) fn least_change(
     w: usize,
     solved: &mut SolvedSegments,
 ) -> Option<(usize, WrapOutcome)> {
+    #[cfg(test)]
+    if tests::IN_PATH_ORDER.with(std::cell::Cell::get) {
+        return tests::least_change_in_path_order(object, body, wrapped, w, solved);
+    }
     let mut bounded: Vec<(f64, Candidate)> = wrapped
         .into_iter()
         .map(|c| (c.pending.added_length_bound(object, body, c.reported), c))
@@ -133,7 +137,9 @@ pub(super) fn least_change(
     bounded.sort_by(|x, y| x.0.total_cmp(&y.0));
     let mut best: Option<(usize, f64, WrapOutcome)> = None;
     for (bound, c) in bounded {
-        if best.is_some_and(|(_, least, _)| bound > least + BOUND_MARGIN) && passing_over() {
+        if best.is_some_and(|(_, least, _)| bound > least + BOUND_MARGIN) {
+            #[cfg(test)]
+            tests::PASSED_OVER.with(|n| n.set(n.get() + 1));
             break;
         }
         let outcome = solved.finish(w, &c.ends.0, &c.ends.1, c.pending, object);
@@ -153,26 +159,142 @@ pub(super) fn least_change(
     best.map(|(segment, _, outcome)| (segment, outcome))
 }
 
-/// Whether [`least_change`] passes over the candidates its bound rules out (always, but for the
-/// test that compares it with finishing every candidate).
-fn passing_over() -> bool {
-    #[cfg(test)]
-    {
-        tests::PASSED_OVER.with(|n| n.set(n.get() + 1));
-        !tests::FINISH_EVERY_CANDIDATE.with(std::cell::Cell::get)
-    }
-    #[cfg(not(test))]
-    true
-}
-
 #[cfg(test)]
 pub(in crate::models::opensim::kinematics) mod tests {
     use std::cell::Cell;
 
+    use super::*;
+    use crate::models::opensim::model::Shape;
+    use crate::models::opensim::wrap::{CylinderTangents, Quadrant};
+
     thread_local! {
-        /// Makes [`super::least_change`] finish every wrapped candidate.
-        pub static FINISH_EVERY_CANDIDATE: Cell<bool> = const { Cell::new(false) };
-        /// How many times [`super::least_change`] found candidates its bound rules out.
+        /// Makes [`least_change`] solve every candidate in the path's order and keep the first
+        /// of the least changes, as solving each segment in turn does.
+        pub static IN_PATH_ORDER: Cell<bool> = const { Cell::new(false) };
+        /// How many of [`least_change`]'s calls passed over candidates.
         pub static PASSED_OVER: Cell<usize> = const { Cell::new(0) };
+    }
+
+    /// The bound in ground holds for wrap objects posed in their bodies and bodies posed in
+    /// ground, with reported ends off the ends the wrap was solved for (a tangent point first
+    /// reported before a later pass moved it): a candidate passed over cannot have grown less.
+    #[test]
+    fn the_bound_in_ground_holds_for_posed_wraps_and_moved_ends() {
+        use nalgebra::Rotation3;
+
+        use crate::models::path_surrogate::SplitMix;
+        let mut rng = SplitMix(3);
+        let mut vector = |scale: f64| {
+            Vector3::new(
+                rng.uniform() - 0.5,
+                rng.uniform() - 0.5,
+                rng.uniform() - 0.5,
+            ) * scale
+        };
+        let transform = |v: &mut dyn FnMut(f64) -> Vector3<f64>| Transform {
+            rotation: *Rotation3::from_scaled_axis(v(6.0)).matrix(),
+            translation: v(0.5),
+        };
+        let (mut checked, mut positive) = (0, 0);
+        for k in 0..20_000 {
+            let object = WrapObject {
+                body: 0,
+                pose: transform(&mut vector),
+                active: true,
+                quadrant: None,
+                shape: if k % 2 == 0 {
+                    Shape::Cylinder {
+                        radius: 0.01,
+                        length: 0.3,
+                    }
+                } else {
+                    Shape::Torus {
+                        inner_radius: 0.008,
+                        outer_radius: 0.016,
+                    }
+                },
+            };
+            let body = transform(&mut vector);
+            let centre = body.apply(&object.pose.apply(&Vector3::zeros()));
+            let (ga, gb) = (centre + vector(0.2), centre + vector(0.2));
+            let (p1, p2) = (
+                object.pose.apply_inverse(&body.apply_inverse(&ga)),
+                object.pose.apply_inverse(&body.apply_inverse(&gb)),
+            );
+            let quadrant = Some(Quadrant {
+                axis: k % 3,
+                sign: 1.0,
+            });
+            let pending = match object.shape {
+                Shape::Cylinder { radius, length } => {
+                    match wrap::prepare_cylinder(
+                        &p1,
+                        &p2,
+                        radius,
+                        length,
+                        quadrant,
+                        CylinderTangents::Refined,
+                    ) {
+                        Ok(c) => Pending::Cylinder(c),
+                        Err(_) => continue,
+                    }
+                }
+                Shape::Torus {
+                    inner_radius,
+                    outer_radius,
+                } => match wrap::prepare_torus(&p1, &p2, inner_radius, outer_radius, None) {
+                    Some(t) => Pending::Torus(t),
+                    None => continue,
+                },
+                _ => unreachable!(),
+            };
+            let reported = if k % 3 == 0 {
+                (ga, gb)
+            } else {
+                (ga + vector(0.01), gb + vector(0.01))
+            };
+            let bound = pending.added_length_bound(&object, &body, reported);
+            let outcome = pending.finish(&object);
+            let (ra, rb) = reported;
+            let change = (ra - body.apply(&outcome.r1)).norm()
+                + outcome.surface_length
+                + (rb - body.apply(&outcome.r2)).norm()
+                - (ra - rb).norm();
+            assert!(
+                bound <= change + 1e-12,
+                "bound {bound} above the change {change}"
+            );
+            checked += 1;
+            positive += usize::from(bound > 1e-3);
+        }
+        assert!(
+            checked > 2000 && positive > checked / 20,
+            "{checked} {positive}"
+        );
+    }
+
+    /// The wrapped segment whose length grows least, every candidate solved in turn.
+    pub(super) fn least_change_in_path_order(
+        object: &WrapObject,
+        body: &Transform,
+        wrapped: Vec<Candidate>,
+        w: usize,
+        solved: &mut SolvedSegments,
+    ) -> Option<(usize, WrapOutcome)> {
+        let mut best = None;
+        let mut smallest_change = f64::INFINITY;
+        for c in wrapped {
+            let outcome = solved.finish(w, &c.ends.0, &c.ends.1, c.pending, object);
+            let (ra, rb) = c.reported;
+            let change = (ra - body.apply(&outcome.r1)).norm()
+                + outcome.surface_length
+                + (rb - body.apply(&outcome.r2)).norm()
+                - (ra - rb).norm();
+            if change < smallest_change {
+                best = Some((c.segment, outcome));
+                smallest_change = change;
+            }
+        }
+        best
     }
 }

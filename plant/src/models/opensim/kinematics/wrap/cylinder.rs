@@ -52,7 +52,7 @@ pub fn wrap_cylinder(
 /// [`wrap_cylinder`] does; the refinement is nearly all of a wrap's cost, and the tangent
 /// points stay on the cylinder's lateral surface through it (they slide along the axis).
 #[derive(Debug, Clone, Copy)]
-pub struct CylinderWrap {
+pub(crate) struct CylinderWrap {
     status: WrapStatus,
     p1: Vector3<f64>,
     p2: Vector3<f64>,
@@ -64,16 +64,16 @@ pub struct CylinderWrap {
 }
 
 impl CylinderWrap {
-    pub fn status(&self) -> WrapStatus {
+    pub(crate) fn status(&self) -> WrapStatus {
         self.status
     }
 
-    pub fn radius(&self) -> f64 {
+    pub(crate) fn radius(&self) -> f64 {
         self.radius
     }
 
     /// The helix over the surface (refined to tangency when asked): the wrap's outcome.
-    pub fn finish(mut self) -> WrapOutcome {
+    pub(crate) fn finish(mut self) -> WrapOutcome {
         let surface_length = spiral_path(
             &self.p1,
             &self.p2,
@@ -95,7 +95,7 @@ impl CylinderWrap {
 
 /// [`wrap_cylinder`] up to the helix: the wrap to finish, or the outcome of a segment that
 /// does not wrap.
-pub fn prepare_cylinder(
+pub(crate) fn prepare_cylinder(
     p1: &Vector3<f64>,
     p2: &Vector3<f64>,
     radius: f64,

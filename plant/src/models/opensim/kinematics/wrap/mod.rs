@@ -24,10 +24,12 @@ mod torus;
 
 use nalgebra::Vector3;
 
-pub use cylinder::{prepare_cylinder, wrap_cylinder, CylinderWrap};
+pub use cylinder::wrap_cylinder;
+pub(crate) use cylinder::{prepare_cylinder, CylinderWrap};
 pub use ellipsoid::wrap_ellipsoid;
 pub use sphere::wrap_sphere;
-pub use torus::{prepare_torus, wrap_torus, TorusWrap};
+pub use torus::wrap_torus;
+pub(crate) use torus::{prepare_torus, TorusWrap};
 
 /// OpenSim's wrap outcomes (`WrapObject::WrapAction`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -62,12 +64,6 @@ impl WrapOutcome {
             surface_length: 0.0,
             has_surface_points: false,
         }
-    }
-
-    /// True when the segment is wrapped (wrapped or mandatory, with surface points).
-    pub fn wraps(&self) -> bool {
-        matches!(self.status, WrapStatus::Wrapped | WrapStatus::Mandatory)
-            && self.has_surface_points
     }
 }
 
@@ -148,16 +144,17 @@ pub(super) fn intersect_lines(
 }
 
 /// A lower bound on how much a path from `a` to `b` that touches the lateral surface of a
-/// cylinder (axis through `point` along the unit `axis`, `radius`) is longer than the segment
-/// a..b; 0 where the segment comes within the radius of the axis.
+/// cylinder (axis through `point` along the unit `axis`, `radius`, whose sign the wrap
+/// algorithms ignore) is longer than the segment a..b; 0 where the segment comes within the
+/// radius of the axis.
 ///
 /// A cylinder's and a torus' wrap keeps its tangent points R1, R2 on such a cylinder (they
 /// only slide along its axis) and its surface path is at least the chord R1R2, so the
 /// wrapped length is at least |a - R1| + |R1 - b| (triangle inequality). For a point X at
-/// distance e from the segment, of length L, that sum is at least sqrt(L² + 4e²): with equality
-/// on the perpendicular bisector; beyond an end the angle there is obtuse, so the far end is at
-/// least sqrt(L² + e²) away. And e is at least the distance between the axis and the segment
-/// less the radius.
+/// distance at least e from the segment, of length L, that sum is at least sqrt(L² + 4e²):
+/// with equality on the perpendicular bisector at distance e; beyond an end the angle there is
+/// obtuse, so the far end is at least sqrt(L² + e²) away. And e is the distance between the
+/// axis and the segment less the radius.
 pub(crate) fn lengthening_bound(
     point: &Vector3<f64>,
     axis: &Vector3<f64>,
@@ -174,7 +171,7 @@ pub(crate) fn lengthening_bound(
     } else {
         0.0
     };
-    let e = ((start + s * direction).norm() - radius).max(0.0);
+    let e = ((start + s * direction).norm() - radius.abs()).max(0.0);
     let length = (b - a).norm();
     // sqrt(L² + 4e²) - L without the cancellation; NaN (a degenerate segment) gives 0.
     (4.0 * e * e / ((length * length + 4.0 * e * e).sqrt() + length)).max(0.0)
@@ -234,7 +231,8 @@ mod tests {
     }
 
     /// The bound that lets a path pass over wrapped segments without their helices holds for
-    /// every cylinder and torus wrap of random segments, and is not vacuous.
+    /// cylinder wraps (every quadrant and none, refined and preliminary tangent points) and
+    /// torus wraps of random segments, and is not vacuous for either.
     #[test]
     fn the_lengthening_bound_holds_for_cylinder_and_torus_wraps() {
         let mut rng = SplitMix(7);
@@ -245,22 +243,26 @@ mod tests {
                 rng.uniform() - 0.5,
             ) * scale
         };
-        let (mut checked, mut positive) = (0, 0);
-        for k in 0..20_000 {
+        let (mut checked, mut positive) = ([0; 2], [0; 2]);
+        for k in 0..40_000 {
             let (p1, p2) = (point(0.2), point(0.2));
-            let quadrant = Some(Quadrant {
-                axis: k % 2,
-                sign: if k % 4 < 2 { 1.0 } else { -1.0 },
+            let quadrant = (k % 7 != 0).then(|| Quadrant {
+                axis: (k / 2) % 3,
+                sign: if (k / 6) % 2 == 0 { 1.0 } else { -1.0 },
             });
-            let (outcome, axis_point, axis, radius) = if k % 2 == 0 {
-                let Ok(wrap) =
-                    prepare_cylinder(&p1, &p2, 0.01, 0.3, quadrant, CylinderTangents::Refined)
-                else {
+            let tangents = if k % 5 == 0 {
+                CylinderTangents::Preliminary
+            } else {
+                CylinderTangents::Refined
+            };
+            let shape = k % 2;
+            let (outcome, axis_point, axis, radius) = if shape == 0 {
+                let Ok(wrap) = prepare_cylinder(&p1, &p2, 0.01, 0.3, quadrant, tangents) else {
                     continue;
                 };
                 (wrap.finish(), Vector3::zeros(), Vector3::z(), wrap.radius())
             } else {
-                let Some(wrap) = prepare_torus(&p1, &p2, 0.008, 0.016, None) else {
+                let Some(wrap) = prepare_torus(&p1, &p2, 0.008, 0.016, quadrant) else {
                     continue;
                 };
                 let (axis_point, axis, radius) = wrap.cylinder();
@@ -272,12 +274,14 @@ mod tests {
                 bound <= added + 1e-12,
                 "bound {bound} above the added length {added} ({p1:?} {p2:?})"
             );
-            checked += 1;
-            positive += usize::from(bound > 1e-3);
+            checked[shape] += 1;
+            positive[shape] += usize::from(bound > 1e-3);
         }
-        assert!(
-            checked > 2000 && positive > checked / 10,
-            "{checked} {positive}"
-        );
+        for shape in 0..2 {
+            assert!(
+                checked[shape] > 1000 && positive[shape] > checked[shape] / 20,
+                "shape {shape}: {checked:?} {positive:?}"
+            );
+        }
     }
 }

@@ -25,7 +25,7 @@ pub fn wrap_torus(
 /// circle's point, and that cylinder's frame. [`TorusWrap::finish`] completes it as
 /// [`wrap_torus`] does.
 #[derive(Debug, Clone, Copy)]
-pub struct TorusWrap {
+pub(crate) struct TorusWrap {
     cylinder: CylinderWrap,
     /// Torus frame to cylinder frame: p_cylinder = rows p + shift.
     rows: Matrix3<f64>,
@@ -35,26 +35,26 @@ pub struct TorusWrap {
 impl TorusWrap {
     /// The cylinder's axis in the torus frame (a point and the unit direction) and its radius:
     /// the tangent points lie on that cylinder's lateral surface.
-    pub fn cylinder(&self) -> (Vector3<f64>, Vector3<f64>, f64) {
+    pub(crate) fn cylinder(&self) -> (Vector3<f64>, Vector3<f64>, f64) {
         let axis = self.rows.row(2).transpose();
         (
-            self.to_torus(&Vector3::zeros()),
+            self.torus_point(&Vector3::zeros()),
             axis,
             self.cylinder.radius(),
         )
     }
 
-    fn to_torus(self, p: &Vector3<f64>) -> Vector3<f64> {
+    fn torus_point(&self, p: &Vector3<f64>) -> Vector3<f64> {
         self.rows.transpose() * (p - self.shift)
     }
 
     /// The cylinder's helix, back in the torus frame: the wrap's outcome.
-    pub fn finish(self) -> WrapOutcome {
+    pub(crate) fn finish(self) -> WrapOutcome {
         let outcome = self.cylinder.finish();
         WrapOutcome {
             status: WrapStatus::Wrapped,
-            r1: self.to_torus(&outcome.r1),
-            r2: self.to_torus(&outcome.r2),
+            r1: self.torus_point(&outcome.r1),
+            r2: self.torus_point(&outcome.r2),
             surface_length: outcome.surface_length,
             has_surface_points: true,
         }
@@ -63,7 +63,7 @@ impl TorusWrap {
 
 /// [`wrap_torus`] up to the helix: the wrap to finish, or `None` where the segment does not
 /// wrap.
-pub fn prepare_torus(
+pub(crate) fn prepare_torus(
     p1: &Vector3<f64>,
     p2: &Vector3<f64>,
     inner_radius: f64,
