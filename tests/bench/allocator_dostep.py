@@ -1,9 +1,10 @@
 """Benchmark (not a test): the MuscleAllocator FMU's whole doStep as a user sees it, timed from
 outside the FMU (cosim's timer around each fmi2DoStep, through the `cosim` Python package), with
-the posture and the torques changing at every step, beside its part that the allocation alone
-takes (`cargo bench -p controllers --bench allocation`, target/bench/allocation.json, when it
-exists): what is left is the moment arms (the paths through their wrapping surfaces) and the
-layer's own work.
+the posture and the torques changing at every step, beside the allocation alone per frame
+(`cargo bench -p controllers --bench allocation`, target/bench/allocation.json, when it exists;
+measured on its own reference frames, so not subtracted) and, for the MoBL surrogate, the cost
+of its four exact paths in this run (its whole doStep less the export that interpolates them
+too).
 
 Cases: the shipped forearm (MuscleAllocator.fmu, 18 muscles, 8 actuators) and, where ../shared
 is present, the MoBL forearm exported from MOBL_ARMS_41_forearm.osim (50 muscles) three times:
@@ -110,7 +111,8 @@ def allocation_alone():
     if not ALLOCATION_JSON.exists():
         return {}
     cases = json.loads(ALLOCATION_JSON.read_text())["cases"]
-    return {c["key"]: c.get("median_us") for c in cases if "key" in c}
+    return {c["key"]: c["dual_newton"]["median_us"] for c in cases
+            if "key" in c and "dual_newton" in c}
 
 
 def main():
@@ -140,13 +142,18 @@ def main():
         alone = allocation_alone()
         print(f"MuscleAllocator whole doStep at {STEP * 1e3:g} ms, postures and torques changing "
               f"every step, {args.steps} steps, median of 3 runs (cosim's timer around fmi2DoStep)")
+        wholes = {}
         for key, fmu in cases:
             whole, feasible = whole_dostep(fmu, args.steps, work)
+            wholes[key] = whole
             part = alone.get(key.split("-")[0])
-            parts = (f"; allocation alone {part:.1f} us (cargo bench), the rest (moment arms "
-                     f"and the layer) {whole * 1e6 - part:.1f} us" if part else "")
+            parts = (f"; the allocation alone {part:.1f} us per frame on its reference frames "
+                     f"(cargo bench, other frames than these)" if part else "")
             print(f"  {key:21s} whole doStep {whole * 1e6:8.1f} us ({feasible:.0%} of the frames "
                   f"feasible){parts}")
+        if "mobl-sur" in wholes:
+            print(f"  mobl-sur less mobl-sur-interpolated (the exact paths of ECRL, ECRB, FCU and "
+                  f"EDCM, in this run): {(wholes['mobl-sur'] - wholes['mobl-sur-interpolated']) * 1e6:.1f} us")
         paths = dict(cases)
         if "mobl" in paths:
             exact = moment_arms_along(paths["mobl"], args.steps)
