@@ -268,10 +268,9 @@ impl OsimModel {
             }
             let ga = self.node_at_posture(path, state, a, pose);
             let gb = self.node_at_posture(path, state, b, pose);
-            let pending = match solved.get(w, &ga, &gb) {
-                Some(outcome) => Pending::Done(outcome),
-                None => self.prepare_segment(object, pw, &ga, &gb, pose, single),
-            };
+            let pending = solved.get_or_decide(w, &ga, &gb, || {
+                self.prepare_segment(object, pw, &ga, &gb, pose, single)
+            });
             status = pending.status();
             match status {
                 WrapStatus::Mandatory => {
@@ -288,9 +287,7 @@ impl OsimModel {
                         pending,
                     });
                 }
-                _ => {
-                    solved.finish(w, &ga, &gb, pending, object);
-                }
+                _ => {}
             }
         }
         if best.is_none() {

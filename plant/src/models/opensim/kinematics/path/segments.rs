@@ -10,26 +10,39 @@ use crate::models::opensim::model::{Transform, WrapObject};
 
 /// The wrap solutions of one path computation, by PathWrap and segment ends (their bits): a
 /// later pass that offers a PathWrap the same segment again (both ends fixed points, or tangent
-/// points that did not move) takes the solution it got, which is a function of those alone at
-/// one posture, instead of solving it again.
+/// points that did not move) takes the solution it got, decided or finished, which is a
+/// function of those alone at one posture, instead of solving it again.
 #[derive(Default)]
-pub(super) struct SolvedSegments(Vec<(usize, [u64; 6], WrapOutcome)>);
+pub(super) struct SolvedSegments(Vec<(usize, [u64; 6], Pending)>);
 
 impl SolvedSegments {
     fn key(a: &Vector3<f64>, b: &Vector3<f64>) -> [u64; 6] {
         [a.x, a.y, a.z, b.x, b.y, b.z].map(f64::to_bits)
     }
 
-    pub(super) fn get(&self, w: usize, a: &Vector3<f64>, b: &Vector3<f64>) -> Option<WrapOutcome> {
-        let key = Self::key(a, b);
-        self.0
-            .iter()
-            .find(|(v, k, _)| *v == w && *k == key)
-            .map(|(_, _, outcome)| *outcome)
+    fn slot(&self, w: usize, key: &[u64; 6]) -> Option<usize> {
+        self.0.iter().position(|(v, k, _)| *v == w && k == key)
     }
 
-    /// `pending` finished (in the wrap object's body frame) and kept for PathWrap `w`'s
-    /// segment a..b.
+    /// PathWrap `w`'s wrap of the segment a..b as kept, or as `decide` gives it (then kept).
+    pub(super) fn get_or_decide(
+        &mut self,
+        w: usize,
+        a: &Vector3<f64>,
+        b: &Vector3<f64>,
+        decide: impl FnOnce() -> Pending,
+    ) -> Pending {
+        let key = Self::key(a, b);
+        if let Some(i) = self.slot(w, &key) {
+            return self.0[i].2;
+        }
+        let pending = decide();
+        self.0.push((w, key, pending));
+        pending
+    }
+
+    /// `pending`, PathWrap `w`'s wrap of the segment a..b, finished (in the wrap object's body
+    /// frame) and kept so.
     pub(super) fn finish(
         &mut self,
         w: usize,
@@ -39,18 +52,21 @@ impl SolvedSegments {
         object: &WrapObject,
     ) -> WrapOutcome {
         if let Pending::Done(outcome) = pending {
-            if self.get(w, a, b).is_some() {
-                return outcome;
-            }
+            return outcome;
         }
         let outcome = pending.finish(object);
-        self.0.push((w, Self::key(a, b), outcome));
+        let key = Self::key(a, b);
+        match self.slot(w, &key) {
+            Some(i) => self.0[i].2 = Pending::Done(outcome),
+            None => self.0.push((w, key, Pending::Done(outcome))),
+        }
         outcome
     }
 }
 
 /// A segment's wrap decided up to its surface path: finished (in the wrap object's body
 /// frame), or a cylinder's or torus' helix still to run.
+#[derive(Debug, Clone, Copy)]
 pub(super) enum Pending {
     Done(WrapOutcome),
     Cylinder(CylinderWrap),
