@@ -76,6 +76,11 @@ fn fit_and_report(
         println!("  grid {names:?} points {points:?}: {} muscles", ms.len());
     }
     let report = surrogate.errors(body, postures);
+    assert_eq!(
+        (report.exact_failures, report.surrogate_failures),
+        (0, 0),
+        "{name}: postures where the exact geometry or the surrogate's failed"
+    );
     for (m, (el, ea)) in report.per_muscle.iter().enumerate() {
         println!(
             "  {:>12}: length {el:.2e} m, moment arm {ea:.2e} m",

@@ -85,7 +85,8 @@ impl PathSurrogate {
         (report.length, report.moment_arm)
     }
 
-    /// [`PathSurrogate::validate`] with the largest errors per muscle and where they are.
+    /// [`PathSurrogate::validate`] with the largest errors per muscle and where they are, and
+    /// the postures left out where the exact or the surrogate geometry failed.
     pub fn errors(&self, body: &Musculoskeletal, postures: usize) -> SurrogateErrors {
         let (ranges, _) = ranges_and_defaults(body);
         let mut rng = SplitMix(0x5eed_cafe_f00d_0001);
@@ -100,9 +101,11 @@ impl PathSurrogate {
                 .map(|r| r[0] + (r[1] - r[0]) * rng.uniform())
                 .collect();
             let Ok((l, a)) = body.muscle_geometry(&q) else {
+                report.exact_failures += 1;
                 continue;
             };
             let Ok((ls, as_)) = self.geometry(body, &q) else {
+                report.surrogate_failures += 1;
                 continue;
             };
             for m in 0..self.n_muscles {
@@ -156,6 +159,10 @@ pub struct SurrogateErrors {
     /// of the largest moment-arm error of a muscle (m).
     pub length_quantiles: [f64; 3],
     pub moment_arm_quantiles: [f64; 3],
+    /// Postures drawn where the exact geometry failed (left out: nothing to compare with).
+    pub exact_failures: usize,
+    /// Postures where the exact geometry succeeded and the surrogate's failed.
+    pub surrogate_failures: usize,
 }
 
 /// SplitMix64: a fixed, dependency-free pseudo-random sequence for the validation postures.
