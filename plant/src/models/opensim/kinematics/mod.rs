@@ -451,6 +451,51 @@ mod tests {
         }
     }
 
+    /// The models with many wrap objects in ../shared (the full MoBL model, its forearm, arm26),
+    /// each loaded, with its name; none, with a message, without ../shared.
+    fn wrapping_models() -> Vec<(&'static str, OsimModel)> {
+        let shared =
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/models/opensim");
+        let names = [
+            "MOBL_ARMS_41.osim",
+            "reference/MOBL_ARMS_41_forearm.osim",
+            "arm26.osim",
+        ];
+        names
+            .into_iter()
+            .filter_map(|name| {
+                let path = shared.join(name);
+                if !path.exists() {
+                    println!(
+                        "skipped: {} is absent (../shared is not in this checkout)",
+                        path.display()
+                    );
+                    return None;
+                }
+                Some((name, OsimModel::from_file(&path).unwrap()))
+            })
+            .collect()
+    }
+
+    /// A posture drawn uniformly over the independent coordinates' ranges (within ±3).
+    fn random_posture(
+        model: &OsimModel,
+        rng: &mut crate::models::path_surrogate::SplitMix,
+    ) -> Vec<f64> {
+        model
+            .independent_coordinates()
+            .iter()
+            .map(|c| {
+                let (lo, hi) = (c.range.0.max(-3.0), c.range.1.min(3.0));
+                if hi > lo {
+                    lo + (hi - lo) * rng.uniform()
+                } else {
+                    lo
+                }
+            })
+            .collect()
+    }
+
     /// Passing over the wrapped segments whose length change is bound to exceed the least one
     /// found changes no bit of any length or moment arm: the full MoBL model (cylinders, tori,
     /// spheres and ellipsoids over the shoulder, elbow and wrist), its forearm and arm26 at
@@ -460,40 +505,11 @@ mod tests {
     fn passing_over_bounded_wraps_changes_no_bit() {
         use crate::models::path_surrogate::SplitMix;
         use path::segment_tests::{IN_PATH_ORDER, PASSED_OVER};
-        let shared =
-            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/models/opensim");
         let mut rng = SplitMix(11);
-        for name in [
-            "MOBL_ARMS_41.osim",
-            "reference/MOBL_ARMS_41_forearm.osim",
-            "arm26.osim",
-        ] {
-            let path = shared.join(name);
-            if !path.exists() {
-                println!(
-                    "skipped: {} is absent (../shared is not in this checkout)",
-                    path.display()
-                );
-                continue;
-            }
-            let model = OsimModel::from_file(&path).unwrap();
-            let ranges: Vec<(f64, f64)> = model
-                .independent_coordinates()
-                .iter()
-                .map(|c| (c.range.0.max(-3.0), c.range.1.min(3.0)))
-                .collect();
+        for (name, model) in wrapping_models() {
             let passed_before = PASSED_OVER.with(Cell::get);
             for _ in 0..40 {
-                let q: Vec<f64> = ranges
-                    .iter()
-                    .map(|&(lo, hi)| {
-                        if hi > lo {
-                            lo + (hi - lo) * rng.uniform()
-                        } else {
-                            lo
-                        }
-                    })
-                    .collect();
+                let q = random_posture(&model, &mut rng);
                 let bits = |(lengths, arms): (Vec<f64>, DMatrix<f64>)| -> Vec<u64> {
                     lengths
                         .iter()
@@ -523,40 +539,11 @@ mod tests {
     #[test]
     fn node_velocities_are_the_central_differences_of_fresh_poses() {
         use crate::models::path_surrogate::SplitMix;
-        let shared =
-            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/models/opensim");
         let mut rng = SplitMix(5);
-        for name in [
-            "MOBL_ARMS_41.osim",
-            "reference/MOBL_ARMS_41_forearm.osim",
-            "arm26.osim",
-        ] {
-            let path = shared.join(name);
-            if !path.exists() {
-                println!(
-                    "skipped: {} is absent (../shared is not in this checkout)",
-                    path.display()
-                );
-                continue;
-            }
-            let model = OsimModel::from_file(&path).unwrap();
-            let ranges: Vec<(f64, f64)> = model
-                .independent_coordinates()
-                .iter()
-                .map(|c| (c.range.0.max(-3.0), c.range.1.min(3.0)))
-                .collect();
+        for (name, model) in wrapping_models() {
             let mut velocities = Vec::new();
             for _ in 0..10 {
-                let q: Vec<f64> = ranges
-                    .iter()
-                    .map(|&(lo, hi)| {
-                        if hi > lo {
-                            lo + (hi - lo) * rng.uniform()
-                        } else {
-                            lo
-                        }
-                    })
-                    .collect();
+                let q = random_posture(&model, &mut rng);
                 let pose = model.pose(model.all_coordinates(&q).unwrap());
                 for j in 0..q.len() {
                     let fresh = |delta: f64| {

@@ -131,6 +131,19 @@ impl Pending {
     }
 }
 
+/// How much `outcome` (in the wrap object's `body` frame) lengthens the straight segment
+/// between the reported ends ra, rb (ground).
+fn length_change(
+    body: &Transform,
+    (ra, rb): (Vector3<f64>, Vector3<f64>),
+    outcome: &WrapOutcome,
+) -> f64 {
+    (ra - body.apply(&outcome.r1)).norm()
+        + outcome.surface_length
+        + (rb - body.apply(&outcome.r2)).norm()
+        - (ra - rb).norm()
+}
+
 /// Of the wrapped segments, the one whose length the wrap grows least (the first of equals,
 /// as a pass over them in order finds it), finishing only those whose lower bound
 /// ([`Pending::added_length_bound`]) does not already exceed the least change found.
@@ -159,11 +172,7 @@ pub(super) fn least_change(
             break;
         }
         let outcome = solved.finish(w, &c.ends.0, &c.ends.1, c.pending, object);
-        let (ra, rb) = c.reported;
-        let change = (ra - body.apply(&outcome.r1)).norm()
-            + outcome.surface_length
-            + (rb - body.apply(&outcome.r2)).norm()
-            - (ra - rb).norm();
+        let change = length_change(body, c.reported, &outcome);
         let better = match best {
             None => change < f64::INFINITY,
             Some((segment, least, _)) => change < least || (change == least && c.segment < segment),
@@ -271,11 +280,7 @@ pub(in crate::models::opensim::kinematics) mod tests {
             };
             let bound = pending.added_length_bound(&object, &body, reported);
             let outcome = pending.finish(&object);
-            let (ra, rb) = reported;
-            let change = (ra - body.apply(&outcome.r1)).norm()
-                + outcome.surface_length
-                + (rb - body.apply(&outcome.r2)).norm()
-                - (ra - rb).norm();
+            let change = length_change(&body, reported, &outcome);
             assert!(
                 bound <= change + 1e-12,
                 "bound {bound} above the change {change}"
@@ -301,11 +306,7 @@ pub(in crate::models::opensim::kinematics) mod tests {
         let mut smallest_change = f64::INFINITY;
         for c in wrapped {
             let outcome = solved.finish(w, &c.ends.0, &c.ends.1, c.pending, object);
-            let (ra, rb) = c.reported;
-            let change = (ra - body.apply(&outcome.r1)).norm()
-                + outcome.surface_length
-                + (rb - body.apply(&outcome.r2)).norm()
-                - (ra - rb).norm();
+            let change = length_change(body, c.reported, &outcome);
             if change < smallest_change {
                 best = Some((c.segment, outcome));
                 smallest_change = change;
