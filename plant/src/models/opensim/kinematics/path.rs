@@ -201,7 +201,7 @@ impl OsimModel {
         let mut results = vec![WrapStatus::NoWrap; path.wraps.len()];
         let passes = if single { 1 } else { 8 };
         let mut last_length = f64::INFINITY;
-        let mut solved = SolvedSegments::default();
+        let mut solved = SolvedSegments::with_capacity(4 * path.wraps.len());
         for pass in 0..passes {
             for slot in 0..order.len() {
                 results[slot] = WrapStatus::NoWrap;
@@ -258,7 +258,7 @@ impl OsimModel {
         let (start, end) = Self::wrap_range(path, pose, state, pw)?;
         let mut status = WrapStatus::NoWrap;
         let mut best: Option<(usize, WrapOutcome)> = None;
-        let mut wrapped = Vec::new();
+        let mut wrapped = Vec::with_capacity(end - start);
         for segment in start..end {
             let (a, b) = (state.nodes[segment], state.nodes[segment + 1]);
             if let (Node::Tangent { wrap: wa, .. }, Node::Tangent { wrap: wb, .. }) = (a, b) {
@@ -285,6 +285,7 @@ impl OsimModel {
                         ends: (ga, gb),
                         reported: (ra, rb),
                         pending,
+                        bound: 0.0,
                     });
                 }
                 _ => {}

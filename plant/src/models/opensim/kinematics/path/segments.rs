@@ -12,10 +12,13 @@ use crate::models::opensim::model::{Transform, WrapObject};
 /// later pass that offers a PathWrap the same segment again (both ends fixed points, or tangent
 /// points that did not move) takes the solution it got, decided or finished, which is a
 /// function of those alone at one posture, instead of solving it again.
-#[derive(Default)]
 pub(super) struct SolvedSegments(Vec<(usize, [u64; 6], Pending)>);
 
 impl SolvedSegments {
+    pub(super) fn with_capacity(segments: usize) -> Self {
+        Self(Vec::with_capacity(segments))
+    }
+
     fn key(a: &Vector3<f64>, b: &Vector3<f64>) -> [u64; 6] {
         [a.x, a.y, a.z, b.x, b.y, b.z].map(f64::to_bits)
     }
@@ -80,6 +83,9 @@ pub(super) struct Candidate {
     pub(super) ends: (Vector3<f64>, Vector3<f64>),
     pub(super) reported: (Vector3<f64>, Vector3<f64>),
     pub(super) pending: Pending,
+    /// The lower bound of its length change ([`Pending::added_length_bound`]), once
+    /// [`least_change`] has compared it with others.
+    pub(super) bound: f64,
 }
 
 /// What the lower bound of a candidate's length change is allowed to exceed the least change
@@ -150,7 +156,7 @@ fn length_change(
 pub(super) fn least_change(
     object: &WrapObject,
     body: &Transform,
-    wrapped: Vec<Candidate>,
+    mut wrapped: Vec<Candidate>,
     w: usize,
     solved: &mut SolvedSegments,
 ) -> Option<(usize, WrapOutcome)> {
@@ -158,15 +164,16 @@ pub(super) fn least_change(
     if tests::IN_PATH_ORDER.with(std::cell::Cell::get) {
         return tests::least_change_in_path_order(object, body, wrapped, w, solved);
     }
-    let mut bounded: Vec<(f64, Candidate)> = wrapped
-        .into_iter()
-        .map(|c| (c.pending.added_length_bound(object, body, c.reported), c))
-        .collect();
-    // Stable: candidates of equal bounds stay in the path's order.
-    bounded.sort_by(|x, y| x.0.total_cmp(&y.0));
+    if wrapped.len() > 1 {
+        for c in &mut wrapped {
+            c.bound = c.pending.added_length_bound(object, body, c.reported);
+        }
+        // Stable: candidates of equal bounds stay in the path's order.
+        wrapped.sort_by(|x, y| x.bound.total_cmp(&y.bound));
+    }
     let mut best: Option<(usize, f64, WrapOutcome)> = None;
-    for (bound, c) in bounded {
-        if best.is_some_and(|(_, least, _)| bound > least + BOUND_MARGIN) {
+    for c in wrapped {
+        if best.is_some_and(|(_, least, _)| c.bound > least + BOUND_MARGIN) {
             #[cfg(test)]
             tests::PASSED_OVER.with(|n| n.set(n.get() + 1));
             break;
