@@ -42,7 +42,7 @@
 //!   spacing, and cannot follow a path that jumps: MoBL's ECRL, ECRB, FCU and EDCM, whose wraps
 //!   make each one function of the four coordinates on a grid about 0.15 rad apart (7.6 times
 //!   the spacing aimed at), were off by up to 124 mm at random postures near their transitions
-//!   and by 1.8 mm along the forearm motion. Their exact paths cost about 290k instructions
+//!   and by 1.8 mm along the forearm motion. Their exact paths cost about 285k instructions
 //!   per posture together, where the 46 interpolated muscles take about 1.3 µs. The allocator
 //!   export asks for this by default (twice the spacing); a plant's export, which evaluates its
 //!   geometry several times a step, does not by default (`None`: every muscle interpolated),

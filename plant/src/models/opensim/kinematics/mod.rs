@@ -499,8 +499,9 @@ mod tests {
     /// Passing over the wrapped segments whose length change is bound to exceed the least one
     /// found changes no bit of any length or moment arm: the full MoBL model (cylinders, tori,
     /// spheres and ellipsoids over the shoulder, elbow and wrist), its forearm and arm26 at
-    /// random postures over their ranges, against solving every candidate in the path's order
-    /// and keeping the first least change. Skipped without ../shared.
+    /// random postures over their ranges, against deciding and solving every segment on every
+    /// pass in the path's order and keeping the first least change. Skipped without
+    /// ../shared.
     #[test]
     fn passing_over_bounded_wraps_changes_no_bit() {
         use crate::models::path_surrogate::SplitMix;

@@ -35,6 +35,10 @@ impl SolvedSegments {
         b: &Vector3<f64>,
         decide: impl FnOnce() -> Pending,
     ) -> Pending {
+        #[cfg(test)]
+        if tests::IN_PATH_ORDER.with(std::cell::Cell::get) {
+            return decide();
+        }
         let key = Self::key(a, b);
         if let Some(i) = self.slot(w, &key) {
             return self.0[i].2;
@@ -45,7 +49,7 @@ impl SolvedSegments {
     }
 
     /// `pending`, PathWrap `w`'s wrap of the segment a..b, finished (in the wrap object's body
-    /// frame) and kept so.
+    /// frame); a helix it runs is kept in place of the decision [`Self::get_or_decide`] kept.
     pub(super) fn finish(
         &mut self,
         w: usize,
@@ -83,8 +87,8 @@ pub(super) struct Candidate {
     pub(super) ends: (Vector3<f64>, Vector3<f64>),
     pub(super) reported: (Vector3<f64>, Vector3<f64>),
     pub(super) pending: Pending,
-    /// The lower bound of its length change ([`Pending::added_length_bound`]), once
-    /// [`least_change`] has compared it with others.
+    /// The lower bound of its length change ([`Pending::added_length_bound`]) where
+    /// [`least_change`] compares it with others; 0 for a lone candidate.
     pub(super) bound: f64,
 }
 
@@ -200,8 +204,9 @@ pub(in crate::models::opensim::kinematics) mod tests {
     use crate::models::opensim::wrap::{CylinderTangents, Quadrant};
 
     thread_local! {
-        /// Makes [`least_change`] solve every candidate in the path's order and keep the first
-        /// of the least changes, as solving each segment in turn does.
+        /// Makes every segment decided afresh ([`SolvedSegments::get_or_decide`] keeps none)
+        /// and [`least_change`] solve every candidate in the path's order and keep the first of
+        /// the least changes: solving each segment in turn, on every pass.
         pub static IN_PATH_ORDER: Cell<bool> = const { Cell::new(false) };
         /// How many of [`least_change`]'s calls passed over candidates.
         pub static PASSED_OVER: Cell<usize> = const { Cell::new(0) };
