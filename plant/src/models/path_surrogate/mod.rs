@@ -89,7 +89,7 @@
 //! | --- | --- | --- | --- | --- | --- | --- |
 //! | shipped forearm (18 muscles, 4 coordinates) | 5, 99 769, 0.2 s | 3.4e-4 / 1.4e-2 m | 7.6e-6 / 1.4e-4 m | 6.1e-9 / 5.3e-8 m | 1.8 µs (2.5 µs random) | 1.9 µs |
 //! | arm26 (6 muscles, 2 coordinates) | 2 (one per coordinate), 4 820, 0.3 s | 1.9e-2 / 1.8e-2 m | 5.8e-8 / 9.8e-8 m | 7.2e-7 / 2.2e-6 m | 0.15 µs | 64 µs |
-//! | MoBL forearm (50 muscles, 4 coordinates) | 6, 56 966, 5.3 s | 0.86 / 0.24 m | 2.7e-3 / 7.9e-4 m | 8.1e-7 / 6.2e-6 m | 1.3 µs (1.6 µs random) | 560 µs |
+//! | MoBL forearm (50 muscles, 4 coordinates) | 6, 56 966, 4.0 s | 0.86 / 0.24 m | 2.7e-3 / 7.9e-4 m | 8.1e-7 / 6.2e-6 m | 1.5 µs (1.8 µs random) | 530 µs |
 //!
 //! The largest errors are where the exact path is discontinuous: arm26's TRIlong, whose
 //! glenoid wrap engages in a sliver about 2 mrad wide (its length 8.5 mm longer there),
