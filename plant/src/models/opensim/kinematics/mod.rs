@@ -322,9 +322,7 @@ impl OsimModel {
         }
         Ok((lengths, arms))
     }
-}
 
-impl OsimModel {
     /// Per segment of a path found at `pose`, the unit direction along which its tension acts
     /// on its ends, from the reported locations as in OpenSim's
     /// `GeometryPath::addInEquivalentForces`; `None` for a segment that does no work: over a

@@ -280,12 +280,13 @@ impl OsimModel {
                 WrapStatus::Wrapped => {
                     let ra = self.node_reported_freezing(path, state, a, pose);
                     let rb = self.node_reported_freezing(path, state, b, pose);
+                    let body = &pose.bodies[object.body];
                     wrapped.push(Candidate {
                         segment,
                         ends: (ga, gb),
                         reported: (ra, rb),
+                        bound: pending.added_length_bound(object, body, (ra, rb)),
                         pending,
-                        bound: 0.0,
                     });
                 }
                 _ => {}

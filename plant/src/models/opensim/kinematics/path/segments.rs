@@ -87,8 +87,7 @@ pub(super) struct Candidate {
     pub(super) ends: (Vector3<f64>, Vector3<f64>),
     pub(super) reported: (Vector3<f64>, Vector3<f64>),
     pub(super) pending: Pending,
-    /// The lower bound of its length change ([`Pending::added_length_bound`]) where
-    /// [`least_change`] compares it with others; 0 for a lone candidate.
+    /// The lower bound of its length change ([`Pending::added_length_bound`]).
     pub(super) bound: f64,
 }
 
@@ -124,7 +123,7 @@ impl Pending {
     /// ends ra, rb (ground), where `body` is the wrap object's body frame in ground
     /// ([`wrap::lengthening_bound`] on the cylinder that holds a cylinder's or torus' tangent
     /// points); 0 for the other shapes.
-    fn added_length_bound(
+    pub(super) fn added_length_bound(
         &self,
         object: &WrapObject,
         body: &Transform,
@@ -132,7 +131,7 @@ impl Pending {
     ) -> f64 {
         let (point, axis, radius) = match self {
             Pending::Done(_) => return 0.0,
-            Pending::Cylinder(cylinder) => (Vector3::zeros(), Vector3::z(), cylinder.radius()),
+            Pending::Cylinder(cylinder) => cylinder.cylinder(),
             Pending::Torus(torus) => torus.cylinder(),
         };
         let point = body.apply(&object.pose.apply(&point));
@@ -168,13 +167,8 @@ pub(super) fn least_change(
     if tests::IN_PATH_ORDER.with(std::cell::Cell::get) {
         return tests::least_change_in_path_order(object, body, wrapped, w, solved);
     }
-    if wrapped.len() > 1 {
-        for c in &mut wrapped {
-            c.bound = c.pending.added_length_bound(object, body, c.reported);
-        }
-        // Stable: candidates of equal bounds stay in the path's order.
-        wrapped.sort_by(|x, y| x.bound.total_cmp(&y.bound));
-    }
+    // Stable: candidates of equal bounds stay in the path's order.
+    wrapped.sort_by(|x, y| x.bound.total_cmp(&y.bound));
     let mut best: Option<(usize, f64, WrapOutcome)> = None;
     for c in wrapped {
         if best.is_some_and(|(_, least, _)| c.bound > least + BOUND_MARGIN) {

@@ -68,8 +68,10 @@ impl CylinderWrap {
         self.status
     }
 
-    pub(crate) fn radius(&self) -> f64 {
-        self.radius
+    /// The cylinder's axis (a point and the unit direction) and its radius: the tangent
+    /// points lie on its lateral surface.
+    pub(crate) fn cylinder(&self) -> (Vector3<f64>, Vector3<f64>, f64) {
+        (Vector3::zeros(), Vector3::z(), self.radius)
     }
 
     /// The helix over the surface (refined to tangency when asked): the wrap's outcome.

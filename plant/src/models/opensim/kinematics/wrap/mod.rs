@@ -260,7 +260,8 @@ mod tests {
                 let Ok(wrap) = prepare_cylinder(&p1, &p2, 0.01, 0.3, quadrant, tangents) else {
                     continue;
                 };
-                (wrap.finish(), Vector3::zeros(), Vector3::z(), wrap.radius())
+                let (axis_point, axis, radius) = wrap.cylinder();
+                (wrap.finish(), axis_point, axis, radius)
             } else {
                 let Some(wrap) = prepare_torus(&p1, &p2, 0.008, 0.016, quadrant) else {
                     continue;

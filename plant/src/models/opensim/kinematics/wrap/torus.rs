@@ -37,11 +37,8 @@ impl TorusWrap {
     /// the tangent points lie on that cylinder's lateral surface.
     pub(crate) fn cylinder(&self) -> (Vector3<f64>, Vector3<f64>, f64) {
         let axis = self.rows.row(2).transpose();
-        (
-            self.torus_point(&Vector3::zeros()),
-            axis,
-            self.cylinder.radius(),
-        )
+        let (_, _, radius) = self.cylinder.cylinder();
+        (self.torus_point(&Vector3::zeros()), axis, radius)
     }
 
     fn torus_point(&self, p: &Vector3<f64>) -> Vector3<f64> {
